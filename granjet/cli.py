@@ -1,0 +1,150 @@
+"""The ``granjet`` command: a thin layer over library calls.
+
+Every subcommand is a function of the package that a notebook can call too; this module
+only parses arguments, prints, and turns :class:`GranjetError` into a one-line message and
+a non-zero exit (``--debug`` shows the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+from .errors import GranjetError
+
+
+def _ratio(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--target-ratio = {text!r}: must be a number in [0.05, 20]") from None
+    if not math.isfinite(value) or not 0.05 <= value <= 20.0:
+        raise argparse.ArgumentTypeError(f"--target-ratio = {text}: must be in [0.05, 20]")
+    return value
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} = {text!r}: must be an integer >= 1") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name} = {text}: must be an integer >= 1")
+        return value
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but errors are one line (plus the usage) and exit with 2."""
+
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _cmd_euler(args) -> int:
+    from .euler_report import euler_report
+
+    numbers = euler_report(args.target_ratio, Path(args.out))
+    if args.json:
+        print(json.dumps(numbers, indent=2))
+    else:
+        print(f"D_tar/D_jet          = {numbers['target_ratio']:g}")
+        print(f"ejecta angle Psi0    = {numbers['ejecta_angle_deg']:.4f} deg (from the jet axis)")
+        print(f"plate force F/(rho U0^2 D_jet) = {numbers['plate_force']:.6f}")
+        print(f"figure               : {numbers['figure']}")
+    return 0
+
+
+def _cmd_config(args) -> int:
+    from . import config
+
+    if args.file:
+        print(config.load(args.file).to_toml(), end="")
+    else:
+        print(config.describe(), end="")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from .run import run_cli
+
+    return run_cli(args)
+
+
+def _cmd_analyze(args) -> int:
+    from .analysis import analyze_cli
+
+    return analyze_cli(args)
+
+
+def _cmd_report(args) -> int:
+    from .analysis import report_cli
+
+    return report_cli(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="granjet", description=__doc__.splitlines()[0])
+    p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    e = sub.add_parser("euler", help="the exact 2D perfect-fluid jet impact solution")
+    e.add_argument("--target-ratio", type=_ratio, default=1.0, metavar="R",
+                   help="D_tar/D_jet, in [0.05, 20] (default 1)")
+    e.add_argument("--out", default="euler", help="directory for the figure (default ./euler)")
+    e.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    e.set_defaults(func=_cmd_euler)
+
+    c = sub.add_parser("config", help="print every setting with its default and range, "
+                                      "or the resolved form of a config file")
+    c.add_argument("file", nargs="?", help="a TOML config to validate and print")
+    c.set_defaults(func=_cmd_config)
+
+    r = sub.add_parser("run", help="simulate a jet (no CONFIG: the built-in default), "
+                                   "then analyse it")
+    r.add_argument("config", nargs="?", help="TOML config (default: the built-in default)")
+    r.add_argument("--out", help="run directory (default runs/<config name>)")
+    r.add_argument("--np", type=_positive_int("--np"), dest="np",
+                   help="MPI ranks (overrides run.ranks)")
+    r.add_argument("--engine", choices=("lammps", "liggghts"), help="overrides run.engine")
+    r.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
+    r.add_argument("--no-analyze", action="store_true", help="skip the analysis at the end")
+    r.set_defaults(func=_cmd_run)
+
+    a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")
+    a.add_argument("run_dir")
+    a.add_argument("--complete-frames", action="store_true",
+                   help="skip broken dump frames instead of failing, and say how many")
+    a.set_defaults(func=_cmd_analyze)
+
+    rp = sub.add_parser("report", help="all figures of an analysed run")
+    rp.add_argument("run_dir")
+    rp.set_defaults(func=_cmd_report)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except GranjetError as exc:
+        if args.debug:
+            raise
+        print(f"granjet: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("granjet: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""DEM engines: LAMMPS in-process through its Python module, LIGGGHTS as a subprocess."""

@@ -1,0 +1,59 @@
+"""The errors granjet raises on purpose.
+
+Every error a user can cause (a bad setting, a missing file, an engine failure) is a
+:class:`GranjetError`; the CLI prints its message on one line and exits non-zero.
+Anything else is a bug and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class GranjetError(Exception):
+    """Base class: a message meant for the user, printed without a traceback."""
+
+    exit_code = 2
+
+
+class ConfigError(GranjetError):
+    """A setting is missing, unknown, of the wrong type or out of range.
+
+    The message names the setting's dotted key, the value and what is allowed, e.g.
+    ``target.width_ratio = -1.0: must be > 0``.
+    """
+
+
+class InputFileError(GranjetError):
+    """A file granjet must read is missing, unreadable, truncated or malformed."""
+
+
+class EngineError(GranjetError):
+    """A DEM engine failed.
+
+    Parameters
+    ----------
+    stage : str
+        What granjet was doing (``"packing"``, ``"setup"``, ``"run"``, ...).
+    command : str
+        The engine command or command line that failed.
+    message : str
+        The engine's own last message.
+    run_dir : str or None
+        The run directory, which is kept for inspection.
+    exit_code : int or None
+        The engine's exit code when it ran as a subprocess.
+    """
+
+    exit_code = 3
+
+    def __init__(self, stage, command, message, run_dir=None, returncode=None):
+        self.stage = stage
+        self.command = command
+        self.engine_message = message
+        self.run_dir = None if run_dir is None else str(run_dir)
+        self.returncode = returncode
+        parts = [f"engine failed during {stage}: {message.strip()}", f"command: {command}"]
+        if returncode is not None:
+            parts.append(f"exit code {returncode}")
+        if run_dir is not None:
+            parts.append(f"run directory kept: {run_dir}")
+        super().__init__("; ".join(parts))
