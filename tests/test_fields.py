@@ -1,0 +1,214 @@
+"""Coarse-graining kernels and the CoarseGrain analysis, checked on synthetic grains
+whose fields are known exactly or to a stated sampling error."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from granjet.fields import (SUMS, CoarseGrain, Grid, ResultsNotComputed, bin_sums,
+                            block_error, derive, fold_half)
+
+H = 2.0  # bin side, d
+
+
+def _lattice(grid, per_side=2):
+    """per_side^2 grains per bin, placed symmetrically about each bin centre, so each
+    bin's mean grain position is its centre exactly."""
+    offsets = (np.arange(per_side) + 0.5) / per_side - 0.5
+    ox, oy = np.meshgrid(offsets * grid.bin_size, offsets * grid.bin_size)
+    X, Y = grid.mesh()
+    x = (X.ravel()[:, None] + ox.ravel()[None, :]).ravel()
+    y = (Y.ravel()[:, None] + oy.ravel()[None, :]).ravel()
+    return np.column_stack([x, y])
+
+
+def _frame(pos, vel, mass=None, radius=None, virial=None, step=0):
+    n = len(pos)
+    return SimpleNamespace(pos=pos, vel=vel, step=step, types=np.ones(n, int),
+                           mass=np.ones(n) if mass is None else mass,
+                           radius=np.full(n, 0.5) if radius is None else radius,
+                           virial=np.zeros((n, 3)) if virial is None else virial)
+
+
+def test_grid_edges_on_multiples_of_bin():
+    g = Grid.covering((-11.0, 11.0, -5.0, 23.0), 2.5)
+    assert 0.0 in g.x_edges and 0.0 in g.y_edges
+    assert g.x_edges[0] <= -11 and g.x_edges[-1] >= 11 and g.y_edges[-1] >= 23
+    f = Grid.covering((-11.0, 11.0, -5.0, 23.0), 2.5, fold=True)
+    assert f.x_edges[0] == 0.0 and f.x_edges[-1] >= 11 and f.shape[0] == g.shape[0]
+
+
+@pytest.mark.parametrize("fold", [False, True])
+def test_linear_velocity_field_divergence_and_curl(fold):
+    # u = A x + b. Folding needs a mirror-symmetric flow (ux odd, uy even in x), so the
+    # folded case uses a diagonal A.
+    A = np.array([[0.3, 0.0], [0.0, -0.1]]) if fold else np.array([[0.3, -0.7], [0.2, -0.1]])
+    b = np.array([0.0, -1.0])
+    grid = Grid.covering((-10, 10, -6, 8), H, fold=fold)
+    full = Grid.covering((-10, 10, -6, 8), H)
+    pos = _lattice(full)
+    vel = pos @ A.T + b
+    D_tar = 7.0
+    f = derive(bin_sums(grid, pos, vel, np.ones(len(pos)), np.full(len(pos), 0.3),
+                        np.zeros((len(pos), 3))), 1, grid, target_width=D_tar)
+    inner = np.isfinite(f["divergence"])
+    # Interior bins: all but the outer ring (no neighbour there); with folding the x = 0
+    # column has its mirror neighbour, so only the far x edge is lost.
+    assert inner.sum() == (grid.shape[0] - 2) * (grid.shape[1] - (1 if fold else 2))
+    # The bin means of a linear field at the bins' centroids are exact and centred
+    # differences of a linear function are exact: only float64 round-off remains.
+    np.testing.assert_allclose(f["divergence"][inner], D_tar * np.trace(A), atol=1e-12)
+    np.testing.assert_allclose(f["curl"][inner], D_tar * (A[1, 0] - A[0, 1]), atol=1e-12)
+    np.testing.assert_allclose(f["vorticity"][inner], D_tar * abs(A[1, 0] - A[0, 1]),
+                               atol=1e-12)
+
+
+def test_masked_neighbours_mask_gradients():
+    grid = Grid.covering((0, 10, 0, 10), H)
+    pos = _lattice(grid)
+    keep = ~((pos[:, 0] > 4) & (pos[:, 0] < 6) & (pos[:, 1] > 4) & (pos[:, 1] < 6))
+    pos = pos[keep]
+    f = derive(bin_sums(grid, pos, pos * 0.1, np.ones(len(pos)), np.ones(len(pos)),
+                        np.zeros((len(pos), 3))), 1, grid)
+    # The emptied bin (2, 2) and its four neighbours have no centred difference.
+    assert not f["valid"][2, 2]
+    for j, i in [(2, 2), (1, 2), (3, 2), (2, 1), (2, 3)]:
+        assert np.isnan(f["divergence"][j, i])
+    assert np.isfinite(f["divergence"][1, 1])
+
+
+def test_maxwellian_temperature():
+    rng = np.random.default_rng(7)
+    grid = Grid.covering((0, 8, 0, 8), H)  # 16 bins
+    per_bin, frames, s, u0 = 50, 40, 0.05, np.array([0.2, -1.0])
+    m = 0.8
+    sums = 0
+    for _ in range(frames):
+        pos = rng.uniform(0, 8, size=(16 * per_bin, 2))
+        vel = u0 + rng.normal(0, s, size=pos.shape)
+        sums = sums + bin_sums(grid, pos, vel, np.full(len(pos), m), np.full(len(pos), 0.5),
+                               np.zeros((len(pos), 3)))
+    rho = m * 16 * per_bin / 64.0  # mean mass per area
+    f = derive(sums, frames, grid, rho_jet=rho)
+    # T_G = rho (<u^2> - <u>^2)/2 = rho s^2 (two components of variance s^2), so in
+    # units of rho U0^2 with rho_jet = rho: T = s^2 * (local rho / mean rho). The local
+    # density fluctuates (Poisson), so compare T / density with s^2 bin by bin.
+    ratio = f["temperature"] / f["density"] / s ** 2
+    n = sums[SUMS.index("count")]
+    # Sample variance of 2n normal values: relative std sqrt(1/n) per bin (n ~ 2000),
+    # mean bias -1/n from removing the sample mean; 5 sigma per bin and for the mean.
+    assert np.all(np.abs(ratio - 1) < 5 / np.sqrt(n))
+    assert abs(ratio.mean() - 1) < 5 / np.sqrt(n.sum())
+    np.testing.assert_allclose(f["ux"], u0[0], atol=5 * s / np.sqrt(n.min()))
+
+
+def test_uniform_contact_virial_gives_its_pressure():
+    grid = Grid.covering((-6, 6, 0, 6), H)
+    pos = _lattice(grid, per_side=3)
+    n_per_bin, P0, rho_jet = 9, 0.37, 0.8
+    # Each grain carries S = -P0 A_bin / n (LAMMPS sign: negative in compression).
+    virial = np.zeros((len(pos), 3))
+    virial[:, :2] = -P0 * grid.area / n_per_bin
+    virial[:, 2] = 0.1 * P0 * grid.area / n_per_bin  # a shear part, does not enter p
+    frames = 3
+    sums = sum(bin_sums(grid, pos, np.zeros_like(pos), np.ones(len(pos)),
+                        np.full(len(pos), 0.4), virial) for _ in range(frames))
+    f = derive(sums, frames, grid, rho_jet=rho_jet)
+    # Motionless grains: no kinetic stress; sums of identical terms: round-off only.
+    np.testing.assert_allclose(f["pressure"], P0 / rho_jet, rtol=1e-12)
+    np.testing.assert_allclose(f["sigma_xy"], -0.1 * P0 / rho_jet, rtol=1e-12)
+    np.testing.assert_allclose(f["p_over_pmax"], 1.0, rtol=1e-12)
+    assert f["p_max"] == pytest.approx(P0 / rho_jet, rel=1e-12)
+    # Packing fraction: 9 disks of radius 0.4 per 4 d^2 bin.
+    np.testing.assert_allclose(f["packing_fraction"], 9 * math.pi * 0.16 / 4, rtol=1e-12)
+
+
+def _random_grains(rng, n, box=(-10, 10, -5, 15)):
+    pos = np.column_stack([rng.uniform(box[0], box[1], n), rng.uniform(box[2], box[3], n)])
+    return (pos, rng.normal(size=(n, 2)), rng.uniform(0.5, 1.5, n), rng.uniform(0.4, 0.6, n),
+            rng.normal(size=(n, 3)))
+
+
+def test_sums_conserve_mass_and_momentum():
+    rng = np.random.default_rng(3)
+    pos, vel, mass, radius, virial = _random_grains(rng, 5000)
+    grid = Grid.covering((-10, 10, -5, 15), 2.5)
+    s = bin_sums(grid, pos, vel, mass, radius, virial)
+    total = {name: s[k].sum() for k, name in enumerate(SUMS)}
+    # Sums of the same terms in another order: float64 round-off (~1e-13 relative).
+    assert total["count"] == len(pos)
+    assert total["mass"] == pytest.approx(mass.sum(), rel=1e-12)
+    assert total["px"] == pytest.approx((mass * vel[:, 0]).sum(), rel=1e-12)
+    assert total["py"] == pytest.approx((mass * vel[:, 1]).sum(), rel=1e-12)
+    assert total["mvxy"] == pytest.approx((mass * vel[:, 0] * vel[:, 1]).sum(), rel=1e-12)
+    assert total["sxx"] == pytest.approx(virial[:, 0].sum(), rel=1e-12)
+    assert total["area"] == pytest.approx((math.pi * radius ** 2).sum(), rel=1e-12)
+
+
+def test_folding_conserves_mass_and_flips_the_odd_components():
+    rng = np.random.default_rng(4)
+    pos, vel, mass, radius, virial = _random_grains(rng, 4000)
+    left = pos[:, 0] < 0
+    fp, fv, fs = fold_half(pos, vel, virial)
+    assert np.all(fp[:, 0] >= 0)
+    np.testing.assert_array_equal(fp[:, 1], pos[:, 1])
+    np.testing.assert_array_equal(fv[left, 0], -vel[left, 0])
+    np.testing.assert_array_equal(fv[:, 1], vel[:, 1])
+    np.testing.assert_array_equal(fs[left, 2], -virial[left, 2])
+    np.testing.assert_array_equal(fs[:, :2], virial[:, :2])
+    grid = Grid.covering((-10, 10, -5, 15), 2.5, fold=True)
+    s = bin_sums(grid, pos, vel, mass, radius, virial)
+    sign = np.where(left, -1.0, 1.0)
+    # Round-off only, as above.
+    assert s[SUMS.index("count")].sum() == len(pos)
+    assert s[SUMS.index("mass")].sum() == pytest.approx(mass.sum(), rel=1e-12)
+    assert s[SUMS.index("px")].sum() == pytest.approx((sign * mass * vel[:, 0]).sum(),
+                                                       rel=1e-12)
+    assert s[SUMS.index("py")].sum() == pytest.approx((mass * vel[:, 1]).sum(), rel=1e-12)
+    assert s[SUMS.index("mvxx")].sum() == pytest.approx((mass * vel[:, 0] ** 2).sum(),
+                                                         rel=1e-12)
+    assert s[SUMS.index("mvxy")].sum() == pytest.approx(
+        (sign * mass * vel[:, 0] * vel[:, 1]).sum(), rel=1e-12)
+    assert s[SUMS.index("sxy")].sum() == pytest.approx((sign * virial[:, 2]).sum(), rel=1e-12)
+
+
+def _noisy_frames(rng, frames, n=64, s=0.1):
+    out = []
+    for k in range(frames):
+        pos = rng.uniform(0, 4, size=(n, 2))
+        out.append(_frame(pos, np.array([0.0, -1.0]) + rng.normal(0, s, (n, 2)), step=k))
+    return out
+
+
+def test_block_error_bars_shrink_as_one_over_sqrt_frames():
+    rng = np.random.default_rng(11)
+    blocks, s, n = 64, 0.1, 64
+    errors = {}
+    for frames in (128, 2048):
+        cg = CoarseGrain(_noisy_frames(rng, frames, n, s), (0, 4, 0, 4), bin_size=4.0,
+                         fold=False, blocks=blocks, min_samples=1).run()
+        ux = [b["ux"][0, 0] for b in cg.results.block_fields]
+        errors[frames] = block_error(ux)
+        # The mean of frames * n samples of std s has error s / sqrt(frames n); the
+        # block estimate of it has relative scatter 1/sqrt(2 (blocks - 1)) ~ 9 %: 4 sigma.
+        assert errors[frames] == pytest.approx(s / math.sqrt(frames * n), rel=0.36)
+    # 16 times more frames: error bars 4 times smaller, up to the same scatter (~13 %
+    # for the ratio): 4 sigma.
+    assert errors[128] / errors[2048] == pytest.approx(4.0, rel=0.5)
+
+
+def test_coarse_grain_blocks_add_up_and_results_raise_until_run():
+    rng = np.random.default_rng(2)
+    frames = _noisy_frames(rng, 10)
+    cg = CoarseGrain(frames, (0, 4, 0, 4), bin_size=2.0, fold=False, blocks=3, min_samples=1)
+    with pytest.raises(ResultsNotComputed):
+        cg.results
+    r = cg.run().results
+    assert r.n_frames == 10 and list(r.frames_per_block) == [4, 3, 3]
+    direct = sum(bin_sums(r.grid, f.pos, f.vel, f.mass, f.radius, f.virial) for f in frames)
+    np.testing.assert_allclose(r.sums.sum(axis=0), direct, rtol=1e-12)
+    r2 = CoarseGrain(frames, (0, 4, 0, 4), bin_size=2.0, fold=False, blocks=2,
+                     min_samples=1).run(start=2, step=2).results
+    assert r2.steps == [2, 4, 6, 8]
