@@ -1,0 +1,58 @@
+"""Ejecta angle from synthetic outgoing streams at a known angle."""
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from granjet.ejecta import EjectaAngle, stream_sums
+
+D_JET, D_TAR = 20.0, 20.0
+
+
+def _frame(rng, psi, n_stream=300, noise=0.02, step=0):
+    """Two sheets leaving the target edges at psi from -y, plus an incoming jet above the
+    target and a few stuck (type 2) grains, which must not count."""
+    d = np.array([math.sin(psi), -math.cos(psi)])
+    parts = []
+    for side in (1.0, -1.0):
+        s = rng.uniform(0.3 * D_JET, 1.5 * D_JET, n_stream)      # distance along the sheet
+        w = rng.uniform(0, 0.5 * D_JET, n_stream)                 # across it
+        normal = np.array([math.cos(psi), math.sin(psi)])
+        pos = np.array([0.5 * D_TAR, 0.0]) + s[:, None] * d + w[:, None] * normal
+        vel = d + rng.normal(0, noise, (n_stream, 2))
+        pos[:, 0] *= side
+        vel[:, 0] *= side
+        parts.append((pos, vel, np.ones(n_stream, int)))
+    jet = np.column_stack([rng.uniform(-10, 10, 400), rng.uniform(1, 30, 400)])
+    parts.append((jet, np.tile([0.0, -1.0], (400, 1)), np.ones(400, int)))
+    stuck = np.column_stack([rng.uniform(11, 40, 50), rng.uniform(-20, -6, 50)])
+    parts.append((stuck, np.tile([0.7, -0.1], (50, 1)), np.full(50, 2)))
+    pos = np.concatenate([p[0] for p in parts])
+    vel = np.concatenate([p[1] for p in parts])
+    types = np.concatenate([p[2] for p in parts])
+    return SimpleNamespace(pos=pos, vel=vel, mass=np.ones(len(pos)), types=types, step=step)
+
+
+@pytest.mark.parametrize("psi_deg", [30.0, 54.24, 70.0])
+def test_known_angle(psi_deg):
+    rng = np.random.default_rng(int(psi_deg))
+    frames = [_frame(rng, math.radians(psi_deg), step=k) for k in range(8)]
+    r = EjectaAngle(frames, D_TAR, D_JET, blocks=4).run().results
+    # Velocity noise 0.02 U0 per component over ~ 8 x 2 x 200 selected grains: the mean
+    # direction scatters by 0.02/sqrt(3000) rad ~ 0.02 deg; 0.1 deg is 5 sigma.
+    assert r.psi0_deg == pytest.approx(psi_deg, abs=0.1)
+    assert r.psi0_right_deg == pytest.approx(psi_deg, abs=0.15)
+    assert r.psi0_left_deg == pytest.approx(psi_deg, abs=0.15)
+    assert 0 < r.psi0_err_deg < 0.1
+    assert r.samples > 500  # at 70 deg only part of each sheet is below y = -D_jet/4
+
+
+def test_selection_excludes_jet_stuck_and_inward_grains():
+    pos = np.array([[16.0, -10.0], [16.0, -10.0], [5.0, 10.0], [-16.0, -10.0], [16.0, -10.0]])
+    vel = np.array([[0.8, -0.6], [-0.8, -0.6], [0.0, -1.0], [-0.8, -0.6], [0.8, -0.6]])
+    types = np.array([1, 1, 1, 1, 2])
+    s = stream_sums(pos, vel, np.ones(5), types, D_TAR, 0.25 * D_JET)
+    assert s[0, 0] == 1 and s[1, 0] == 1          # one outgoing grain on each side
+    assert s[0, 2] == pytest.approx(0.8) and s[1, 2] == pytest.approx(0.8)
