@@ -7,6 +7,8 @@ cannot be loaded. They share one W = L = 12 packing (about 150 disks, under a se
 from __future__ import annotations
 
 import math
+import shutil
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,11 +28,12 @@ SEED = 12345
 # leaves margin for a tile that relaxes more slowly.
 OVERLAP_BOUND = 1e-3
 
-# |<psi6>| of an amorphous packing is a sum of N/xi^2 independent local orientations
-# (xi ~ 3 d the orientational correlation length), so for N ~ 150 disks its typical value
-# is |psi6_local|/sqrt(16) ~ 0.15 with a tail to ~0.4 (measured over seeds 1..10:
-# 0.05..0.42); for W = 40 it is 0.01..0.11. A crystal gives ~1, so 0.5 still separates
-# the two at this size.
+# |<psi6>| of a small amorphous tile is not ~1/sqrt(N): the flat walls order the one or
+# two disk layers next to them into rows along y, and these rows add coherently. Measured
+# with this protocol (seeds 1..10): W = L = 12 gives 0.24..0.41 (wall layers are ~1/4 of
+# the ~150 disks), W = L = 20 gives 0.15 (seed 12345), W = L = 40 gives 0.01..0.11, and
+# the wall share falls as 1/W. A hexagonal crystal gives > 0.99 through the same
+# function, so 0.5 separates the two at this size.
 PSI6_BOUND = 0.5
 
 
@@ -206,6 +209,8 @@ def test_cache_returns_identical_arrays_without_lammps(cache, monkeypatch):
         raise AssertionError("LAMMPS ran although the packing is cached")
 
     monkeypatch.setattr(pk, "_run_lammps", no_lammps)
+    # The failed run below keeps its run directory: put it under pytest's tmp dir.
+    monkeypatch.setattr(tempfile, "tempdir", str(cache.parent))
     second = pk.make_packing(W, L, PHI, A, 7)
     for name in ("x", "y", "diameter"):
         np.testing.assert_array_equal(getattr(first, name), getattr(second, name))
@@ -246,6 +251,7 @@ def test_lammps_error_becomes_engine_error(tmp_path, monkeypatch):
     assert e.stage == "packing"
     assert "packing.lmp" in e.command
     assert e.run_dir is not None and (Path(e.run_dir) / "packing.lmp").exists()
+    shutil.rmtree(e.run_dir)
 
 
 @pytest.mark.lammps
