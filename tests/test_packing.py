@@ -283,3 +283,15 @@ def test_data_file_round_trips_through_read_data(packing, tmp_path):
     np.testing.assert_array_equal(2 * rad, packing.diameter)
     np.testing.assert_allclose(mass, np.pi * packing.diameter**2 / 4, rtol=1e-12)
     assert box[0][:2] == [-W / 2, 0.0] and box[1][:2] == [W / 2, L]
+
+
+@pytest.mark.lammps
+def test_packing_for_config_uses_jet_settings(cache):
+    _lammps_or_skip()
+    from granjet.config import Config
+
+    cfg = Config().replace(**{"jet.width": 12.0, "jet.tile_length": 12.0, "seed": 5})
+    p = pk.packing_for(cfg)
+    assert (p.width, p.length, p.seed, p.polydispersity) == (12.0, 12.0, 5, 0.2)
+    assert abs(p.packing_fraction - cfg.jet.packing_fraction) < 1e-9
+    assert len(list(cache.glob("*.npz"))) == 1
