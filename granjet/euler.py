@@ -46,16 +46,22 @@ there (no logarithm), and ``w ~ K zeta^2/2``.
 
 Numerics
 --------
-Every quantity is computed from ``w`` through ``t - 1``, ``t - t_A``, ``1 + xi``, ``xi - a^2``
-(``xi = zeta^2``) written so that none is formed by cancellation, which keeps ``z(w)`` and
-``zeta(w)`` accurate to a few ulp from far upstream (``zeta -> i``) to far down the sheet
-(``zeta -> a``), for ``|phi| <= 100``. A physical point is mapped back by Newton's method
-in ``sigma = sqrt(w)``, in which ``z`` is regular and univalent at the stagnation point
-(``z ~ sqrt(2K) sigma``) as well as in the far field (``z ~ -i sigma^2`` upstream),
-starting from the nearest node of a table of ``z`` on a mesh of the strip. Points whose
-Newton iteration ends with a residual (the iterate pinned to the strip's edge) are
-outside the fluid. For very wide plates (``D_tar/D_jet >~ 10``, ``alpha < 1e-4``) the map
-loses digits within ``~alpha`` of the plate edge (far outside ``|x| <= 3``).
+Every quantity is computed from ``w`` through ``t - 1``, ``t + 1``, ``t - t_A``, ``1 + xi``,
+``xi - 1``, ``xi - a^2`` (``xi = zeta^2``), each written so that none is formed by
+cancellation. This keeps ``z(w)``, ``zeta(w)`` and ``p = (1 - |xi|)/2`` accurate to a few
+ulp from far upstream (``zeta -> i``) to far down the sheet (``zeta -> a``), for
+``|phi| <= 100``, also for wide plates where ``a^2 = 1 + 2i alpha`` with ``alpha ~ 1e-13``
+and ``zeta`` itself equals 1 to double precision along most of the plate.
+
+A physical point is mapped back by Newton's method in ``sigma = sqrt(w)``, in which ``z``
+is regular and univalent at the stagnation point (``z ~ sqrt(2K) sigma``) as well as in the
+far field (``z ~ -i sigma^2`` upstream). The start comes from bilinear interpolation of a
+table of ``sigma`` on a 1/32-spaced grid of ``0 <= x <= 4, -3 <= y <= 5`` (built once per
+instance, ~0.4 s), or outside that box from the nearest node of ``z`` on a mesh of the
+strip. Iterates are clamped to the strip; a point whose iteration ends with a residual
+(pinned to the strip's edge) is outside the fluid, and so is a point whose table cell has
+no node in the fluid. Near the plate edge ``zeta - 1 ~ sqrt(w - phi_edge)``, so ``zeta``
+there is only as accurate as ``sqrt`` of the position's rounding.
 """
 
 from __future__ import annotations
@@ -166,6 +172,9 @@ class JetImpact:
         self._ac = self._a.conjugate()
         self._e = self._a * self._a                      # a^2, the sheet in xi = zeta^2
         self._ec = self._e.conjugate()
+        # 1 - a^2 = -2i sin(alpha) a, exact even when alpha ~ 1e-13
+        self._one_m_e = -2j * math.sin(self.alpha) * self._a
+        self._one_m_ec = self._one_m_e.conjugate()
         self._tA = -math.cos(2 * self.alpha)              # cos(2 Psi0)
         self._one_m_tA = 2.0 * math.cos(self.alpha) ** 2  # 1 - t_A without cancellation
         self._K = (4 / math.pi) * math.cos(self.alpha) ** 2  # dz/dzeta at the stagnation point
@@ -193,23 +202,32 @@ class JetImpact:
         z : complex ndarray
             ``x + i y`` in D_jet, same shape.
         """
+        zeta, z, _ = self._map(w)
+        return zeta, z
+
+    def _map(self, w):
+        """``(zeta, z, p)`` at ``w``; ``p = (1 - |zeta|^2)/2`` kept accurate near |zeta| = 1."""
         w = np.asarray(w, dtype=complex)
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             ep = np.expm1(2 * np.pi * w)                  # exp(2 pi w) - 1
             em = -ep / np.exp(2 * np.pi * w)              # exp(-2 pi w) - 1, no cancellation
             tm1 = self._one_m_tA / em                     # t - 1
             tmA = -self._one_m_tA / ep                    # t - t_A
+            # t + 1 vanishes at the plate edge, w = phi_edge: factor that zero out
+            tp1 = 2 * np.expm1(2 * np.pi * (w - self._phi_edge)) / ep
             t = self._tA + tmA
             # sqrt(t - 1) sqrt(t + 1) is the branch analytic in the upper half t-plane
             # (~ t at infinity); force Im >= 0 so rounding never puts t below the cut.
-            tm1 = tm1.real + 1j * (np.abs(tm1.imag) + 0.0)
-            P = np.sqrt(tm1) * np.sqrt(tm1 + 2)
-            tP = t + P
+            rm = np.sqrt(tm1.real + 1j * (np.abs(tm1.imag) + 0.0))
+            rp = np.sqrt(tp1.real + 1j * (np.abs(tp1.imag) + 0.0))
+            tP = t + rm * rp
             xi = -1.0 / tP                                 # the root with |xi| <= 1
-            one_p_xi = (tm1 + P) / tP
-            d1 = xi - self._e
-            d2 = xi - self._ec
-            # (xi - a^2)(xi - conj(a)^2) = -2 (t - t_A) xi: take the small factor from it
+            one_p_xi = rm * (rm + rp) / tP                 # 1 + xi, small far upstream
+            xi_m1 = -rp * (rp + rm) / tP                   # xi - 1, small near the edge
+            # xi - a^2 and xi - conj(a)^2 from xi - 1 (wide plates: a^2 ~ 1 + 2i alpha);
+            # (xi - a^2)(xi - conj(a)^2) = -2 (t - t_A) xi gives the small one near the sheet
+            d1 = xi_m1 + self._one_m_e
+            d2 = xi_m1 + self._one_m_ec
             near1 = np.abs(d1) < np.abs(d2)
             d1 = np.where(near1, -2 * tmA * xi / d2, d1)
             d2 = np.where(near1, d2, -2 * tmA * xi / d1)
@@ -218,11 +236,14 @@ class JetImpact:
             z = ((1 / (1j * np.pi)) * np.log(-one_p_xi / ((1j + zeta) * (1j + zeta)))
                  - (1 / (2 * np.pi * self._a)) * np.log(-d1 / ((self._a + zeta) ** 2))
                  - (1 / (2 * np.pi * self._ac)) * np.log(-d2 / ((self._ac + zeta) ** 2)))
+            # 1 - |xi| = -(2 Re(xi - 1) + |xi - 1|^2) / (1 + |xi|), no cancellation
+            p = -0.5 * (2 * xi_m1.real + np.abs(xi_m1) ** 2) / (1 + np.abs(xi))
             stag = ~np.isfinite(tP) | (w == 0)
         if np.any(stag):
             zeta = np.where(stag, 0j, zeta)
             z = np.where(stag, 0j, z)
-        return zeta, z
+            p = np.where(stag, 0.5, p)
+        return zeta, z, p
 
     def z_of_zeta(self, zeta):
         """Position as a function of the conjugate velocity (right half), closed form.
@@ -272,13 +293,14 @@ class JetImpact:
     def _newton(self, target, sigma):
         """Newton in ``sigma = sqrt(w)`` on ``z(sigma^2) = target`` from ``sigma``.
 
-        Returns ``(zeta, w, ok)`` as flat arrays; ``ok`` is False where the iteration ends
-        with a residual (outside the fluid).
+        Returns ``(zeta, w, ok, p)`` as flat arrays; ``ok`` is False where the iteration
+        ends with a residual (outside the fluid); ``p`` is the pressure.
         """
         sigma = np.array(sigma, dtype=complex)
         res = np.full(target.size, np.inf)
         zeta_f = np.full(target.size, np.nan + 0j)
         w_f = np.full(target.size, np.nan + 0j)
+        p_f = np.full(target.size, np.nan)
         prev = np.full(target.size, np.nan + 0j)
         active = np.flatnonzero(np.isfinite(sigma))
         sqrt2K = math.sqrt(2 * self._K)
@@ -294,11 +316,12 @@ class JetImpact:
             s = np.sqrt(w)
             moved = ~(np.abs(s - prev[active]) <= 1e-14 * (1 + np.abs(s)))
             prev[active] = s
-            zeta, z = self.zeta_z_of_w(w)
+            zeta, z, pp = self._map(w)
             r = z - target[active]
             res[active] = np.abs(r)
             zeta_f[active] = zeta
             w_f[active] = w
+            p_f[active] = pp
             with np.errstate(divide="ignore", invalid="ignore"):
                 dzds = np.where(np.abs(zeta) > 1e-150, 2 * s / zeta, sqrt2K)
                 step = r / dzds
@@ -314,7 +337,8 @@ class JetImpact:
         ok = res <= _INSIDE_TOL * (1 + np.abs(target))
         zeta_f[~ok] = np.nan
         w_f[~ok] = np.nan
-        return zeta_f, w_f, ok
+        p_f[~ok] = np.nan
+        return zeta_f, w_f, ok, p_f
 
     def _table(self):
         """sigma on a regular grid of the right half of the domain of interest.
@@ -329,7 +353,7 @@ class JetImpact:
             ys = np.arange(-3, 5 + h / 2, h)
             Z = (xs[None, :] + 1j * ys[:, None]).ravel()
             _, nearest = self._mesh().query(np.column_stack([Z.real, Z.imag]))
-            _, w, ok = self._newton(Z, self._tree_sigma[nearest])
+            _, w, ok, _ = self._newton(Z, self._tree_sigma[nearest])
             self._tab = (xs[0], ys[0], h, xs.size, ys.size,
                          np.sqrt(w).reshape(ys.size, xs.size))
         return self._tab
@@ -337,7 +361,7 @@ class JetImpact:
     def _invert(self, z0):
         """Solve ``z(w) = z0`` for points of the right half (``Re z0 >= 0``).
 
-        Returns ``(zeta, w, ok)`` as flat arrays; ``ok`` is False outside the fluid.
+        Returns ``(zeta, w, ok, p)`` as flat arrays (see :meth:`_newton`).
         """
         z0 = np.asarray(z0, dtype=complex).ravel()
         x0, y0, h, nx, ny, tab = self._table()
@@ -365,13 +389,13 @@ class JetImpact:
 
     # ------------------------------------------------------------------ fields
     def _zeta_full(self, x, y):
-        """zeta = u_x - i u_y anywhere (mirrored for x < 0), NaN outside; broadcast shape."""
+        """``(zeta, inside, p)`` anywhere (mirrored for x < 0), NaN outside; broadcast shape."""
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
         shape = x.shape
-        zeta, _, ok = self._invert(np.abs(x).ravel() + 1j * y.ravel())
+        zeta, _, ok, p = self._invert(np.abs(x).ravel() + 1j * y.ravel())
         # mirror x -> -x flips u_x, i.e. zeta -> -conj(zeta)
         zeta = np.where(x.ravel() < 0, -zeta.conjugate(), zeta)
-        return zeta.reshape(shape), ok.reshape(shape)
+        return zeta.reshape(shape), ok.reshape(shape), p.reshape(shape)
 
     def velocity(self, x, y):
         """Velocity field.
@@ -386,12 +410,12 @@ class JetImpact:
         ux, uy : ndarray
             Velocity components in U0, broadcast shape, NaN outside the fluid.
         """
-        zeta, _ = self._zeta_full(x, y)
+        zeta, _, _ = self._zeta_full(x, y)
         return zeta.real, -zeta.imag
 
     def speed(self, x, y):
         """Speed ``|u|`` in U0 at ``(x, y)`` (D_jet); broadcast shape, NaN outside."""
-        zeta, _ = self._zeta_full(x, y)
+        zeta, _, _ = self._zeta_full(x, y)
         return np.abs(zeta)
 
     def pressure(self, x, y):
@@ -399,19 +423,16 @@ class JetImpact:
 
         Gauge: ``p = 0`` on the free surfaces; ``p = 1/2`` at the stagnation point.
         """
-        zeta, _ = self._zeta_full(x, y)
-        return 0.5 * (1 - np.abs(zeta) ** 2)
+        return self._zeta_full(x, y)[2]
 
     def speed_pressure(self, x, y):
         """``(speed, pressure)`` from one inversion of the map (see :meth:`speed`)."""
-        zeta, _ = self._zeta_full(x, y)
-        s = np.abs(zeta)
-        return s, 0.5 * (1 - s * s)
+        zeta, _, p = self._zeta_full(x, y)
+        return np.abs(zeta), p
 
     def inside(self, x, y):
         """True where ``(x, y)`` (D_jet) is in the fluid (closed: free surfaces count)."""
-        _, ok = self._zeta_full(x, y)
-        return ok
+        return self._zeta_full(x, y)[1]
 
     def potential(self, x, y):
         """Complex potential ``w`` (D_jet U0) of the right half, mirrored for ``x < 0``.
@@ -420,7 +441,7 @@ class JetImpact:
         each half; NaN outside the fluid.
         """
         x, y = np.broadcast_arrays(np.asarray(x, float), np.asarray(y, float))
-        _, w, _ = self._invert(np.abs(x).ravel() + 1j * y.ravel())
+        _, w, _, _ = self._invert(np.abs(x).ravel() + 1j * y.ravel())
         return w.reshape(x.shape)
 
     def centerline(self, y):

@@ -111,14 +111,28 @@ def test_plate_force_is_momentum_flux(jet):
     # 600 Gauss-Legendre nodes on smooth integrands: error at rounding level
     assert abs(jet.plate_force() - expected) < 1e-12
     # the same through the field: p on the plate, x = (R/2)(1 - tau^2) to smooth the
-    # sqrt(R/2 - x) behaviour at the edge; 200 nodes, error ~1e-9 from the alpha-wide
-    # layer at the edge of wide plates
+    # sqrt(R/2 - x) behaviour at the edge; 200 nodes leave ~1e-14 (measured), the bound
+    # allows for the 1e-13 Newton tolerance amplified near the edge
     g, gw = np.polynomial.legendre.leggauss(200)
     tau = 0.5 * (g + 1)
     x = 0.5 * jet.target_ratio * (1 - tau ** 2)
     p = jet.plate_pressure(x)
     force = 2 * np.sum(0.5 * gw * p * jet.target_ratio * tau)
-    assert abs(force - expected) < 1e-6
+    assert abs(force - expected) < 1e-10
+
+
+def test_wide_plate_sheet_runs_along_the_plate():
+    # ratio 20: alpha = 2e-13, where the map must not be built from zeta - a^2 differences
+    jet = JetImpact(20)
+    f = jet.free_surfaces(upstream=6, downstream=3, n=2001)
+    on = (f.outer_x > 6) & (f.outer_x < 9)
+    assert on.sum() > 100
+    # a uniform sheet 1/2 thick along the plate: the stagnation region's disturbance
+    # decays like exp(-pi x), 2e-8 at x = 6 (measured 1.9e-8)
+    np.testing.assert_allclose(f.outer_y[on], 0.5, atol=1e-7)
+    np.testing.assert_allclose(jet.speed(f.outer_x[on], f.outer_y[on]), 1, atol=1e-12)
+    assert np.all(f.inner_y <= 1e-12) and np.all(np.diff(f.inner_x) > 0)
+    assert abs(jet.plate_force() - 1) < 1e-12   # 1 - cos Psi0 with cos Psi0 = 2e-13
 
 
 def test_far_upstream_half_width_and_speed(jet):
