@@ -205,6 +205,8 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
     frames : int
         Number of frames summed.
     grid : Grid
+        On a folded grid each bin stands for itself and its mirror image, so densities
+        and stresses are divided by twice the bin area.
     rho_jet : float
         Mass per area of the incoming jet; stresses and temperatures are in
         rho_jet U0^2.
@@ -230,7 +232,8 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
         pressure of :func:`centre_pressure_bins`.
     """
     s = {name: sums[_I[name]] for name in SUMS}
-    norm = grid.area * max(int(frames), 1)
+    # A folded bin holds the grains of itself and of its mirror image: twice its area.
+    norm = grid.area * max(int(frames), 1) * (2 if grid.folded else 1)
     if valid is None:
         valid = s["count"] >= min_samples
     valid = valid & (s["mass"] > 0)

@@ -212,3 +212,21 @@ def test_coarse_grain_blocks_add_up_and_results_raise_until_run():
     r2 = CoarseGrain(frames, (0, 4, 0, 4), bin_size=2.0, fold=False, blocks=2,
                      min_samples=1).run(start=2, step=2).results
     assert r2.steps == [2, 4, 6, 8]
+
+
+def test_folded_and_unfolded_densities_agree():
+    # A mirror-symmetric lattice: every folded bin holds itself and its mirror image,
+    # and must report the same density, packing and pressure as the unfolded bins.
+    full = Grid.covering((-6, 6, 0, 6), H)
+    half = Grid.covering((-6, 6, 0, 6), H, fold=True)
+    pos = _lattice(full, per_side=3)
+    n = len(pos)
+    virial = np.tile([-0.3, -0.5, 0.0], (n, 1))
+    vel = np.column_stack([0.2 * pos[:, 0], -np.ones(n)])
+    args = (vel, np.full(n, 0.7), np.full(n, 0.4), virial)
+    a = derive(bin_sums(full, pos, *args), 1, full)
+    b = derive(bin_sums(half, pos, *args), 1, half)
+    right = slice(full.shape[1] // 2, None)
+    # Identical sums over mirror pairs: round-off only.
+    for name in ("number_density", "packing_fraction", "density", "pressure", "ux", "uy"):
+        np.testing.assert_allclose(b[name], a[name][:, right], rtol=1e-12, err_msg=name)
