@@ -115,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--engine", choices=("lammps", "liggghts"), help="overrides run.engine")
     r.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis at the end")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace a finished or stopped run already in --out")
     r.set_defaults(func=_cmd_run)
 
     a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")

@@ -1,0 +1,183 @@
+"""Input decks, rendered from the templates in ``inputs/`` (Jinja2, StrictUndefined).
+
+Rendering is a pure function of the config (and, for the feed, of where the next tile of
+packing goes): no engine is touched here. This module also holds the numbers both
+engines share: the contact law chosen from the rigidity, the time step, and the feed
+geometry.
+
+Units: LAMMPS ``lj`` with the mean grain diameter d = 1, the jet speed U0 = 1 and the
+grain material's areal density 1, so a disk of radius r has mass pi r^2 and the time unit
+is d/U0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from functools import lru_cache
+
+import jinja2
+
+from . import __version__
+from .config import INPUTS, Config
+
+#: mass per area of the grain material (a disk of radius r weighs pi r^2 of it)
+GRAIN_DENSITY = 1.0
+#: the jet speed; the jet moves in -y
+U0 = 1.0
+
+
+@lru_cache(maxsize=None)
+def _environment() -> jinja2.Environment:
+    return jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(INPUTS)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+
+
+def render(template: str, **variables) -> str:
+    """Render ``inputs/<template>`` with ``variables``; a missing variable is an error."""
+    return _environment().get_template(template).render(version=__version__, **variables)
+
+
+@dataclass(frozen=True)
+class Contact:
+    """The contact law and time step granjet derives from the config.
+
+    The normal stiffness is set by the rigidity: a head-on collision of the heaviest
+    grain with the target at U0 (no damping, the worst case) reaches an overlap
+    ``delta = U0 sqrt(m_max / kn)``, so ``kn = m_max U0^2 / max_overlap^2``. The time
+    step resolves the shortest binary collision (two of the lightest grains,
+    ``t_c = pi sqrt(m_eff / kn)``) with ``steps_per_collision`` steps.
+    """
+
+    kn: float
+    kt: float
+    restitution: float
+    friction: float
+    xgammat: float
+    dt: float
+    collision_time: float
+    skin: float
+    mass_min: float
+    mass_max: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def contact(cfg: Config) -> Contact:
+    a = cfg.jet.polydispersity
+    r_min, r_max = 0.5 * (1.0 - a), 0.5 * (1.0 + a)
+    m_min = GRAIN_DENSITY * math.pi * r_min**2
+    m_max = GRAIN_DENSITY * math.pi * r_max**2
+    kn = m_max * U0**2 / cfg.grains.max_overlap**2
+    t_c = math.pi * math.sqrt(0.5 * m_min / kn)
+    return Contact(
+        kn=kn,
+        kt=2.0 / 7.0 * kn,  # the usual ratio for elastic spheres; friction limits it anyway
+        restitution=cfg.grains.restitution,
+        friction=cfg.grains.friction,
+        xgammat=0.5,
+        dt=t_c / cfg.grains.steps_per_collision,
+        collision_time=t_c,
+        skin=0.3,
+        mass_min=m_min,
+        mass_max=m_max,
+    )
+
+
+@dataclass(frozen=True)
+class Feed:
+    """Where the tiles of packing go so the jet enters steadily at U0.
+
+    The jet is a stack of copies of one periodic tile of length L moving rigidly at -U0
+    above the impact region. Tile k's bottom edge starts at ``y0_k`` and moves down at
+    U0, so its position at any step follows from the step count alone; every rank of an
+    MPI run, and a resumed run, therefore agrees on it without asking the engine. A new
+    tile is put on top of the last one as soon as it fits under the box top.
+    """
+
+    tile_length: float
+    box_top: float
+    first_bottom: float
+    dt: float
+
+    def top(self, start_bottom: float, start_step: int, step: int) -> float:
+        """Top edge at ``step`` of a tile whose bottom was at ``start_bottom`` at ``start_step``."""
+        return start_bottom + self.tile_length - U0 * self.dt * (step - start_step)
+
+    def fits(self, bottom: float) -> bool:
+        """Whether a tile with this bottom edge fits in the box (grains poke out by < 0.6 d)."""
+        return bottom + self.tile_length + 0.6 <= self.box_top
+
+
+def feed(cfg: Config) -> Feed:
+    xlo, xhi, ylo, yhi = box(cfg)
+    return Feed(tile_length=cfg.tile_length, box_top=yhi, first_bottom=cfg.domain.gap,
+                dt=contact(cfg).dt)
+
+
+def box(cfg: Config) -> tuple[float, float, float, float]:
+    """The simulation box, with room for one more tile above the configured column."""
+    xlo, xhi, ylo, yhi = cfg.box
+    return (xlo, xhi, ylo, yhi + cfg.tile_length + 1.0)
+
+
+def steps(cfg: Config) -> dict[str, int]:
+    """Step counts of the run: its end, the start of the averaging window, the cadences."""
+    dt = contact(cfg).dt
+    unit = cfg.time_unit
+
+    def n(duration):
+        return max(1, int(round(duration * unit / dt)))
+
+    log_every = n(cfg.output.log_interval)
+    dump_every = n(cfg.output.dump_interval)
+    dump_every = max(log_every, dump_every // log_every * log_every)
+    avg_start = int(round(cfg.time.transient * unit / dt)) // dump_every * dump_every
+    end = avg_start + n(cfg.time.average) // dump_every * dump_every
+    checkpoint_every = max(log_every, n(cfg.output.checkpoint_interval) // log_every * log_every)
+    return dict(end=end, avg_start=avg_start, dump_every=dump_every, log_every=log_every,
+                checkpoint_every=checkpoint_every)
+
+
+def lammps_variables(cfg: Config) -> dict:
+    """Everything the LAMMPS templates need, computed once from the config."""
+    c = contact(cfg)
+    xlo, xhi, ylo, yhi = box(cfg)
+    s = steps(cfg)
+    return dict(
+        seed=cfg.seed, kind=cfg.target.kind, jet_width=cfg.jet.width,
+        target_half=0.5 * cfg.target_width, target_thickness=cfg.target.thickness,
+        xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi,
+        kn=c.kn, kt=c.kt, restitution=c.restitution, friction=c.friction,
+        xgammat=c.xgammat, dt=c.dt, skin=c.skin, grain_density=GRAIN_DENSITY, u0=U0,
+        dump_every=s["dump_every"], avg_start=s["avg_start"],
+        flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
+        config_toml=cfg.to_toml(),
+    )
+
+
+def lammps_deck(cfg: Config, restart: str | None = None) -> str:
+    """The LAMMPS set-up deck: box (or restart), contact law, target, fixes, dumps."""
+    return render("lammps/jet.lmp.j2", restart=restart, **lammps_variables(cfg))
+
+
+def stick_every(cfg: Config) -> int:
+    """Steps between stick-target updates: a few per collision, so no touch is missed."""
+    return max(1, int(cfg.grains.steps_per_collision // 3))
+
+
+def lammps_stick() -> str:
+    """LAMMPS commands that stop, for good, the grains touching a stick target."""
+    return render("lammps/stick.lmp.j2")
+
+
+def lammps_feed(tile_data: str, bottom: float) -> str:
+    """LAMMPS commands that add one tile of packing with its bottom edge at ``bottom``."""
+    return render("lammps/feed.lmp.j2", tile_data=tile_data, bottom=bottom,
+                  grain_density=GRAIN_DENSITY, u0=U0)

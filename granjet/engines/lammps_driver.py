@@ -1,0 +1,302 @@
+"""Drive a prepared run directory through the ``lammps`` Python module.
+
+The same code runs serially in the ``granjet`` process and under MPI, one copy per rank
+(``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``). Every rank issues the
+same LAMMPS commands; every decision (when to add a tile of jet, when to checkpoint)
+follows from the step count alone, so the ranks never disagree. Only rank 0 writes
+granjet's own files (ledger, state, progress).
+
+The run directory is prepared by :func:`granjet.run.prepare`: ``config.toml``,
+``run.json`` (steps, cadences, tile mass), ``tile.data`` (the packing) and ``in.jet.lmp``
+(the set-up deck). The driver adds ``log.lammps``, ``ledger.csv`` (one row per chunk),
+``dumps/``, ``checkpoints/`` with ``state.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import config as config_mod
+from .. import decks
+from ..errors import EngineError, GranjetError
+from .lammps_lib import open_lammps
+
+LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
+                  "in_target", "wall_overlap", "pair_overlap", "wall_seconds", "atom_steps")
+
+
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write JSON through a temporary file and a rename, so no reader sees half a file."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "w") as fh:
+        json.dump(data, fh, indent=2, sort_keys=True)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
+    """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none."""
+    from scipy.spatial import cKDTree
+
+    if len(x) < 2:
+        return 0.0
+    pts = np.column_stack([x, y])
+    pairs = cKDTree(pts).query_pairs(r=2.0 * float(radius.max()), output_type="ndarray")
+    if len(pairs) == 0:
+        return 0.0
+    i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.hypot(*(pts[i] - pts[j]).T) - radius[i] - radius[j]
+    return max(0.0, float(-gap.min()))
+
+
+class LammpsDriver:
+    """Runs the jet of one run directory from its start or its last checkpoint."""
+
+    def __init__(self, run_dir: str | Path, resume: bool = False, progress: bool = True):
+        self.run_dir = Path(run_dir).resolve()
+        self.cfg = config_mod.load(self.run_dir / "config.toml")
+        self.meta = json.loads((self.run_dir / "run.json").read_text())
+        self.feed = decks.feed(self.cfg)
+        self.resume = resume
+        self.show_progress = progress
+        self.lmp = None
+        self.rank = 0
+
+    # -- LAMMPS calls -----------------------------------------------------------------
+    def command(self, cmd: str, stage: str = "run") -> None:
+        try:
+            self.lmp.command(cmd)
+        except Exception as exc:  # the lammps module raises a bare Exception
+            raise EngineError(stage, cmd, str(exc), run_dir=self.run_dir) from None
+
+    def commands(self, text: str, stage: str) -> None:
+        for line in text.splitlines():
+            if line.strip() and not line.lstrip().startswith("#"):
+                self.command(line, stage)
+
+    def scalar(self, compute_id: str) -> float:
+        return float(self.lmp.extract_compute(compute_id, 0, 0))
+
+    # -- set-up -----------------------------------------------------------------------
+    def _open(self, state: dict | None) -> None:
+        self.lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
+        self.rank = int(self.lmp.extract_setting("world_rank"))
+        log = self.run_dir / "log.lammps"
+        self.command(f"log {log}{' append' if state else ''}", "setup")
+        if state:
+            deck = decks.lammps_deck(self.cfg, restart=state["restart"])
+        else:
+            deck = (self.run_dir / "in.jet.lmp").read_text()
+        self.commands(deck, "setup")
+
+    def _load_state(self) -> dict | None:
+        path = self.run_dir / "checkpoints" / "state.json"
+        if not self.resume:
+            return None
+        if not path.exists():
+            raise GranjetError(f"--resume {self.run_dir}: no checkpoint yet "
+                               f"({path} is missing); start the run again without --resume")
+        try:
+            state = json.loads(path.read_text())
+        except (json.JSONDecodeError, OSError) as exc:
+            raise GranjetError(f"checkpoint state {path}: unreadable ({exc})") from None
+        if not (self.run_dir / "checkpoints" / state["restart"]).exists():
+            raise GranjetError(f"checkpoint {state['restart']} named by {path} is missing")
+        return state
+
+    def _truncate_after(self, step: int) -> None:
+        """Forget what a killed run wrote after its last checkpoint (rank 0 only)."""
+        ledger = self.run_dir / "ledger.csv"
+        if ledger.exists():
+            lines = ledger.read_text().splitlines(keepends=True)
+            keep = [lines[0]] + [ln for ln in lines[1:] if ln.split(",")[0].isdigit()
+                                 and int(ln.split(",")[0]) <= step]
+            tmp = ledger.with_suffix(".tmp")
+            tmp.write_text("".join(keep))
+            os.replace(tmp, ledger)
+        for dump in (self.run_dir / "dumps").glob("dump.*.txt"):
+            if int(dump.name.split(".")[1]) > step:
+                dump.unlink()
+
+    # -- the feed ---------------------------------------------------------------------
+    def _add_tiles(self, step: int, state: dict) -> bool:
+        """Put new tiles on top of the jet while they fit; True if any was added."""
+        added = False
+        while True:
+            bottom = self.feed.top(state["tile_bottom"], state["tile_step"], step)
+            if state["tiles"] == 0:
+                bottom = self.feed.first_bottom
+            if not self.feed.fits(bottom):
+                return added
+            self.commands(decks.lammps_feed("tile.data", bottom), "feed")
+            state["tiles"] += 1
+            state["tile_bottom"], state["tile_step"] = bottom, step
+            state["inserted_mass"] += self.meta["tile_mass"]
+            added = True
+
+    # -- the loop ---------------------------------------------------------------------
+    def run(self) -> dict:
+        # LAMMPS opens the deck's dump and data paths relative to the working directory
+        cwd = os.getcwd()
+        os.chdir(self.run_dir)
+        try:
+            return self._run()
+        finally:
+            os.chdir(cwd)
+
+    def _run(self) -> dict:
+        state = self._load_state()
+        self._open(state)
+        s = self.meta["steps"]
+        ckdir = self.run_dir / "checkpoints"
+        if self.rank == 0:
+            ckdir.mkdir(exist_ok=True)
+            (self.run_dir / "dumps").mkdir(exist_ok=True)
+        if state is None:
+            state = dict(step=0, tiles=0, tile_bottom=0.0, tile_step=0, inserted_mass=0.0,
+                         wall_seconds=0.0, atom_steps=0.0, restart=None)
+            if self.rank == 0:
+                (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
+            self._add_tiles(0, state)
+        elif self.rank == 0:
+            self._truncate_after(state["step"])
+        stick = self.cfg.target.kind == "stick"
+        if stick:
+            (self.run_dir / "stick.lmp").write_text(decks.lammps_stick()) if self.rank == 0 else None
+            every = decks.stick_every(self.cfg)
+        bar = self._progress(state["step"], s["end"])
+        step, pre = state["step"], "yes"
+        self._stop = False
+        previous = signal.signal(signal.SIGINT, self._on_sigint) if self._main_thread() else None
+        try:
+            while step < s["end"]:
+                n = min(s["log_every"], s["end"] - step)
+                cmd = f"run {n} pre {pre} post no"
+                if stick:
+                    cmd += f' every {every} "include stick.lmp"'
+                natoms = self.lmp.get_natoms()
+                t0 = time.perf_counter()
+                self.command(cmd)
+                dt_wall = time.perf_counter() - t0
+                step += n
+                state["step"] = step
+                state["wall_seconds"] += dt_wall
+                state["atom_steps"] += 0.5 * (natoms + self.lmp.get_natoms()) * n
+                pre = "yes" if self._add_tiles(step, state) else "no"
+                if self.scalar("nstray") > 0:
+                    self.command("delete_atoms variable stray compress no", "feed")
+                    pre = "yes"
+                self._log(step, state)
+                if bar is not None:
+                    bar.update(n)
+                    bar.set_postfix_str(
+                        f"t={step * self.meta['dt'] / self.meta['time_unit']:.2f} D_tar/U0, "
+                        f"{natoms} grains, {natoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
+                stop = self._agreed_stop()
+                if step % s["checkpoint_every"] == 0 or step == s["end"] or stop:
+                    self._checkpoint(state)
+                    pre = "yes"
+                if stop:
+                    raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            if bar is not None:
+                bar.close()
+                bar = None
+            if self.rank == 0:
+                print(f"\ngranjet: interrupted at step {step}, checkpoint written; resume with: "
+                      f"granjet run --resume {self.run_dir}", file=sys.stderr)
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+            if previous is not None:
+                signal.signal(signal.SIGINT, previous)
+        self.lmp.close()
+        return state
+
+    @staticmethod
+    def _main_thread() -> bool:
+        import threading
+
+        return threading.current_thread() is threading.main_thread()
+
+    def _on_sigint(self, signum, frame) -> None:
+        # A LAMMPS run cannot be interrupted safely mid-chunk: note the request and stop,
+        # with a checkpoint, once the chunk is done.
+        self._stop = True
+
+    def _agreed_stop(self) -> bool:
+        """Whether any rank was asked to stop (all ranks must checkpoint together)."""
+        if int(self.lmp.extract_setting("world_size")) == 1:
+            return self._stop
+        from mpi4py import MPI
+
+        return bool(MPI.COMM_WORLD.allreduce(int(self._stop), op=MPI.MAX))
+
+    def _progress(self, start: int, end: int):
+        if self.rank != 0 or not self.show_progress:
+            return None
+        from tqdm import tqdm
+
+        return tqdm(total=end, initial=start, unit="step", unit_scale=True, dynamic_ncols=True,
+                    desc=f"{self.cfg.target.kind} jet", file=sys.stderr, mininterval=1.0)
+
+    def _log(self, step: int, state: dict) -> None:
+        # gather_atoms_concat is collective: every rank calls it, rank 0 uses it
+        n = self.lmp.get_natoms()
+        x = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("x", 1, 3)).reshape(n, 3)
+        r = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("radius", 1, 1))
+        mass, above = self.scalar("mass"), self.scalar("mabove")
+        nin, wall = self.scalar("nin"), self.scalar("wallov")
+        if self.rank != 0:
+            return
+        row = (step, step * self.meta["dt"] / self.meta["time_unit"], n, mass, above,
+               state["inserted_mass"], int(nin), max(0.0, wall),
+               max_pair_overlap(x[:, 0], x[:, 1], r), state["wall_seconds"],
+               state["atom_steps"])
+        with open(self.run_dir / "ledger.csv", "a") as fh:
+            fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row) + "\n")
+
+    def _checkpoint(self, state: dict) -> None:
+        step = state["step"]
+        name = f"restart.{step}.bin"
+        self.command(f"write_restart checkpoints/{name}", "checkpoint")
+        if self.rank == 0:
+            old = state.get("restart")
+            state["restart"], state["checkpoint_step"] = name, step
+            write_json_atomic(self.run_dir / "checkpoints" / "state.json", state)
+            if old and old != name:
+                (self.run_dir / "checkpoints" / old).unlink(missing_ok=True)
+        else:
+            state["restart"], state["checkpoint_step"] = name, step
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point for ``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="granjet.engines.lammps_driver")
+    p.add_argument("run_dir")
+    p.add_argument("--resume", action="store_true")
+    p.add_argument("--no-progress", action="store_true")
+    args = p.parse_args(argv)
+    try:
+        LammpsDriver(args.run_dir, resume=args.resume, progress=not args.no_progress).run()
+    except GranjetError as exc:
+        print(f"granjet: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

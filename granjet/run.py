@@ -1,0 +1,247 @@
+"""``granjet run``: from a config to a finished, summarised run directory.
+
+This module is engine-agnostic: it prepares the run directory (resolved config, packing,
+rendered decks, ``run.json``), hands it to an engine driver (serial in this process, or
+under MPI as a subprocess running the same driver on every rank), and summarises the
+ledger the driver wrote (mass flux in and out, overlaps, throughput) into
+``summary.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import config as config_mod
+from . import decks, provenance
+from .engines.lammps_driver import LEDGER_COLUMNS, write_json_atomic
+from .errors import ConfigError, EngineError, GranjetError, InputFileError
+
+
+def _progress_print(msg: str) -> None:
+    print(f"granjet: {msg}", file=sys.stderr, flush=True)
+
+
+def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> Path:
+    """Create ``run_dir`` with everything the engine needs, or refuse if it holds a run.
+
+    Writes ``config.toml``, ``run.json``, ``tile.data`` and the rendered deck. The
+    directory is assembled under a temporary name and renamed at the end, so a failure
+    never leaves a half-prepared run behind.
+    """
+    from .packing import make_packing, write_lammps_data
+
+    run_dir = Path(run_dir)
+    if run_dir.exists():
+        if (run_dir / "config.toml").exists() or (run_dir / "run.json").exists():
+            if not overwrite:
+                raise InputFileError(
+                    f"--out {run_dir}: already holds a run; continue it with "
+                    f"`granjet run --resume {run_dir}`, or pass --overwrite, or pick another --out")
+        elif any(run_dir.iterdir()):
+            raise InputFileError(f"--out {run_dir}: exists and is not empty (and holds no "
+                                 "granjet run); pick another --out")
+    parent = run_dir.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = parent / f".{run_dir.name}.preparing.{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        packing = make_packing(cfg.jet.width, cfg.tile_length, cfg.jet.packing_fraction,
+                               cfg.jet.polydispersity, cfg.seed, progress=_progress_print)
+        write_lammps_data(packing, tmp / "tile.data")
+        contact = decks.contact(cfg)
+        tile_mass = float(np.sum(decks.GRAIN_DENSITY * np.pi * (0.5 * packing.diameter) ** 2))
+        meta = dict(
+            engine=cfg.run.engine, status="prepared", dt=contact.dt,
+            time_unit=cfg.time_unit, steps=decks.steps(cfg),
+            avg_start_step=decks.steps(cfg)["avg_start"], end_step=decks.steps(cfg)["end"],
+            dump_every=decks.steps(cfg)["dump_every"],
+            grain_density=decks.GRAIN_DENSITY, u0=decks.U0,
+            packing=packing.stats(), packing_fraction=packing.packing_fraction,
+            jet_density=decks.GRAIN_DENSITY * packing.packing_fraction,
+            jet_width=cfg.jet.width, target_width=cfg.target_width,
+            target_thickness=cfg.target.thickness, box=list(decks.box(cfg)),
+            flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
+            tile_mass=tile_mass, tile_length=cfg.tile_length, contact=contact.to_dict(),
+            provenance=provenance.record(cfg),
+        )
+        (tmp / "config.toml").write_text(cfg.to_toml())
+        (tmp / "in.jet.lmp").write_text(decks.lammps_deck(cfg))
+        write_json_atomic(tmp / "run.json", meta)
+        if run_dir.exists():
+            shutil.rmtree(run_dir)
+        os.replace(tmp, run_dir)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return run_dir
+
+
+def _engine_run(run_dir: Path, ranks: int, resume: bool, engine: str) -> None:
+    if engine != "lammps":
+        raise ConfigError(f"run.engine = {engine!r}: only 'lammps' is available so far")
+    if ranks == 1:
+        from .engines.lammps_driver import LammpsDriver
+
+        LammpsDriver(run_dir, resume=resume).run()
+        return
+    from .engines.lammps_lib import mpiexec
+
+    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "granjet.engines.lammps_driver",
+           str(run_dir)] + (["--resume"] if resume else [])
+    proc = subprocess.run(cmd)
+    if proc.returncode == 130:
+        raise KeyboardInterrupt
+    if proc.returncode != 0:
+        raise EngineError("run", " ".join(cmd), "the MPI driver failed (its message is above; "
+                          f"LAMMPS's log is {run_dir / 'log.lammps'})", run_dir=run_dir,
+                          returncode=proc.returncode)
+
+
+def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:
+    """The driver's per-chunk ledger as columns."""
+    path = Path(run_dir) / "ledger.csv"
+    try:
+        data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
+    except (OSError, ValueError) as exc:
+        raise InputFileError(f"ledger {path}: unreadable ({exc})") from None
+    if data.size == 0 or data.dtype.names != LEDGER_COLUMNS:
+        raise InputFileError(f"ledger {path}: empty or not a granjet ledger")
+    return {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+
+
+def simulation_summary(run_dir: Path) -> dict:
+    """Headline numbers of the simulation, from the ledger and run.json.
+
+    Mass flux in is the mass that crossed the flux line (inserted mass minus the mass
+    still above the line), flux out the mass that left the box (inserted minus present);
+    each is the slope of a straight-line fit over the averaging window, in units of
+    rho_jet U0 D_jet (so 1 means the jet's nominal flux).
+    """
+    run_dir = Path(run_dir)
+    meta = json.loads((run_dir / "run.json").read_text())
+    led = read_ledger(run_dir)
+    window = led["step"] >= meta["avg_start_step"]
+    t = led["step"] * meta["dt"]
+    m_in = led["inserted_mass"] - led["mass_above"]
+    m_out = led["inserted_mass"] - led["mass"]
+    nominal = meta["jet_density"] * decks.U0 * meta["jet_width"]
+    flux = {}
+    if window.sum() >= 3:
+        flux_in = np.polyfit(t[window], m_in[window], 1)[0]
+        flux_out = np.polyfit(t[window], m_out[window], 1)[0]
+        flux = dict(flux_in=flux_in / nominal, flux_out=flux_out / nominal,
+                    flux_balance=flux_out / flux_in)
+    wall = float(led["wall_seconds"][-1])
+    steady = window if window.any() else slice(None)
+    return dict(
+        steps=int(led["step"][-1]), simulated_time=float(led["time"][-1]),
+        grains_max=int(led["atoms"].max()), grains_steady_mean=float(led["atoms"][steady].mean()),
+        grains_inserted=int(round(led["inserted_mass"][-1] / meta["tile_mass"]
+                                  * meta["packing"]["n"])),
+        max_pair_overlap=float(led["pair_overlap"].max()),
+        max_wall_overlap=float(led["wall_overlap"].max()),
+        max_pair_overlap_steady=float(led["pair_overlap"][steady].max()),
+        max_overlap_bound=meta["provenance"]["config"]["grains"]["max_overlap"],
+        grains_inside_target_max=int(led["in_target"].max()),
+        engine_seconds=wall, atom_steps=float(led["atom_steps"][-1]),
+        atom_steps_per_second=float(led["atom_steps"][-1]) / wall if wall > 0 else float("nan"),
+        packing=meta["packing"], **flux,
+    )
+
+
+def write_summary(run_dir: Path, extra: dict) -> dict:
+    """Merge ``extra`` into ``summary.json`` (atomically), keeping what others wrote."""
+    path = Path(run_dir) / "summary.json"
+    summary = json.loads(path.read_text()) if path.exists() else {}
+    summary.update(extra)
+    write_json_atomic(path, summary)
+    return summary
+
+
+def run(config: str | Path | config_mod.Config | None = None, out: str | Path | None = None,
+        ranks: int | None = None, engine: str | None = None, resume: str | Path | None = None,
+        overwrite: bool = False, analyze: bool = True) -> Path:
+    """Simulate a jet end to end and return its run directory.
+
+    Parameters
+    ----------
+    config : path, Config or None
+        The config; None runs the built-in default (``inputs/examples/default.toml``).
+    out : path, optional
+        Run directory (default ``runs/<config name>``).
+    ranks, engine : optional
+        Override ``run.ranks`` and ``run.engine``.
+    resume : path, optional
+        Continue the run in this directory from its last checkpoint instead.
+    """
+    if resume is not None:
+        run_dir = Path(resume)
+        if not (run_dir / "run.json").exists():
+            raise InputFileError(f"--resume {run_dir}: not a granjet run directory "
+                                 "(no run.json)")
+        cfg = config_mod.load(run_dir / "config.toml")
+    else:
+        if isinstance(config, config_mod.Config):
+            cfg, name = config, "run"
+        else:
+            cfg = config_mod.load(config)
+            name = Path(config).stem if config else "default"
+        changes = {}
+        if ranks is not None:
+            changes["run.ranks"] = ranks
+        if engine is not None:
+            changes["run.engine"] = engine
+        cfg = cfg.replace(**changes) if changes else cfg
+        run_dir = Path(out) if out else Path("runs") / name
+        prepare(cfg, run_dir, overwrite=overwrite)
+    run_dir = run_dir.resolve()
+    ranks = ranks or cfg.run.ranks
+    meta_path = run_dir / "run.json"
+    meta = json.loads(meta_path.read_text())
+    meta.update(status="running", ranks=ranks)
+    write_json_atomic(meta_path, meta)
+    started = time.perf_counter()
+    _engine_run(run_dir, ranks, resume is not None, cfg.run.engine)
+    meta.update(status="complete", ranks=ranks)
+    write_json_atomic(meta_path, meta)
+    sim = simulation_summary(run_dir)
+    sim["wall_seconds_this_invocation"] = time.perf_counter() - started
+    sim["ranks"] = ranks
+    from .engines.lammps_lib import lammps_version
+
+    write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, lammps_version())))
+    if analyze:
+        from .analysis import analyze as run_analysis
+
+        run_analysis(run_dir)
+    return run_dir
+
+
+def run_cli(args) -> int:
+    """``granjet run``: print where things went and the headline numbers."""
+    run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
+                  resume=args.resume, overwrite=getattr(args, "overwrite", False),
+                  analyze=not args.no_analyze)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    sim = summary["simulation"]
+    print(f"run directory: {run_dir}")
+    print(f"  grains: {sim['grains_inserted']} inserted, {sim['grains_max']} at most at once")
+    if "flux_balance" in sim:
+        print(f"  mass flux out/in (steady): {sim['flux_balance']:.4f}")
+    print(f"  largest overlap: {sim['max_pair_overlap']:.2e} d between grains, "
+          f"{sim['max_wall_overlap']:.2e} d with the target (bound {sim['max_overlap_bound']:g} d)")
+    print(f"  engine: {sim['engine_seconds']:.1f} s, "
+          f"{sim['atom_steps_per_second'] / 1e6:.1f} M atom-steps/s on {sim['ranks']} rank(s)")
+    if not args.no_analyze:
+        from .analysis import print_headline
+
+        print_headline(summary)
+    return 0
