@@ -221,6 +221,7 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
     if analyze:
         from .analysis import analyze as run_analysis
 
+        _progress_print("analysing the dumps")
         run_analysis(run_dir)
     return run_dir
 
@@ -241,7 +242,11 @@ def run_cli(args) -> int:
     print(f"  engine: {sim['engine_seconds']:.1f} s, "
           f"{sim['atom_steps_per_second'] / 1e6:.1f} M atom-steps/s on {sim['ranks']} rank(s)")
     if not args.no_analyze:
-        from .analysis import print_headline
+        from .analysis import print_numbers
 
-        print_headline(summary)
+        analysis = summary["analysis"]
+        print_numbers(analysis)
+        print(f"  fields: {analysis.get('fields_file', run_dir / 'fields.h5')}")
+        for fig in analysis.get("figures", []):
+            print(f"  figure: {fig}")
     return 0

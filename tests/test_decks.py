@@ -1,0 +1,65 @@
+"""Rendered decks: golden files, and the numbers derived from the config."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import pytest
+
+from granjet import config, decks
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+
+
+def _check_golden(name: str, text: str) -> None:
+    path = GOLDEN / name
+    if os.environ.get("GRANJET_REGOLD"):
+        path.write_text(text)
+    assert path.exists(), f"{path} missing: regenerate with GRANJET_REGOLD=1 pytest {__file__}"
+    assert text == path.read_text(), f"{name} changed: if intended, regenerate with GRANJET_REGOLD=1"
+
+
+@pytest.mark.parametrize("kind", ["slip", "stick"])
+def test_lammps_deck_golden(kind):
+    cfg = config.load().replace(**{"target.kind": kind})
+    _check_golden(f"lammps_jet_{kind}.lmp", decks.lammps_deck(cfg))
+
+
+def test_lammps_feed_and_stick_golden():
+    _check_golden("lammps_feed.lmp", decks.lammps_feed("tile.data", 12.5))
+    _check_golden("lammps_stick.lmp", decks.lammps_stick())
+
+
+def test_missing_template_variable_is_an_error():
+    import jinja2
+
+    with pytest.raises(jinja2.UndefinedError):
+        decks.render("lammps/feed.lmp.j2", tile_data="t.data")
+
+
+def test_rigidity_sets_stiffness_and_time_step():
+    cfg = config.load()
+    c = decks.contact(cfg)
+    m_max = math.pi * 0.6**2
+    # a head-on undamped wall collision of the heaviest grain at U0 reaches exactly the bound
+    assert math.isclose(math.sqrt(m_max / c.kn), cfg.grains.max_overlap, rel_tol=1e-12)
+    stiffer = decks.contact(cfg.replace(**{"grains.max_overlap": cfg.grains.max_overlap / 2}))
+    assert math.isclose(stiffer.kn, 4 * c.kn, rel_tol=1e-12)
+    assert math.isclose(stiffer.dt, c.dt / 2, rel_tol=1e-12)  # dt ~ 1/sqrt(kn)
+
+
+def test_step_counts_align():
+    s = decks.steps(config.load())
+    assert s["avg_start"] % s["dump_every"] == 0 and s["end"] % s["dump_every"] == 0
+    assert s["dump_every"] % s["log_every"] == 0 and s["checkpoint_every"] % s["log_every"] == 0
+    assert s["end"] > s["avg_start"] > 0
+
+
+def test_feed_tiles_stack_seamlessly():
+    f = decks.feed(config.load())
+    # a tile put at its predecessor's top, n steps later, is still flush with it
+    top = f.top(start_bottom=3.0, start_step=100, step=100 + 5000)
+    assert math.isclose(top, 3.0 + f.tile_length - 5000 * f.dt, rel_tol=1e-14)
+    assert f.fits(f.box_top - f.tile_length - 0.6) and not f.fits(f.box_top - f.tile_length)

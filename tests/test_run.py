@@ -1,0 +1,83 @@
+"""A real LAMMPS run of a small jet (D_jet = 12 d), end to end, checked against physics.
+
+One run is shared by the tests of this module (it takes about 20 s on one core).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granjet import config, run
+from granjet.dumps import list_dumps, read_frame
+from granjet.errors import InputFileError
+
+pytestmark = [pytest.mark.lammps]
+
+SMALL = config.EXAMPLES / "small.toml"
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory, lammps_available):
+    out = tmp_path_factory.mktemp("runs") / "small"
+    run_dir = run.run(SMALL, out=out)
+    return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+def _frames(run_dir):
+    return [path for _, path in list_dumps(run_dir / "dumps")]
+
+
+def test_run_directory_holds_everything(small_run):
+    run_dir, summary = small_run
+    for name in ("config.toml", "run.json", "in.jet.lmp", "log.lammps", "ledger.csv",
+                 "tile.data", "summary.json", "fields.h5", "checkpoints/state.json"):
+        assert (run_dir / name).exists(), name
+    assert config.load(run_dir / "config.toml") == config.load(SMALL)
+    assert summary["seed"] == 7 and "lammps" in summary["versions"]
+    assert json.loads((run_dir / "run.json").read_text())["status"] == "complete"
+
+
+def test_steady_mass_flux_balance(small_run):
+    sim = small_run[1]["simulation"]
+    # in = out in steady state. The window is 3 D_tar/U0 = 36 d/U0, about 350 units of
+    # mass through the jet; the box's content fluctuates by ~10 grains (8 units) as
+    # grains leave one by one, so the measured ratio scatters by ~2-3 %: allow 5 %.
+    assert abs(sim["flux_balance"] - 1.0) < 0.05
+    # and the inflow is the jet's nominal flux rho_jet U0 D_jet (continuous rigid feed):
+    # the flux line sits in the rigid feed, so only grain granularity (<1 %) remains
+    assert abs(sim["flux_in"] - 1.0) < 0.02
+
+
+def test_overlaps_stay_under_the_rigidity_bound(small_run):
+    sim = small_run[1]["simulation"]
+    assert sim["max_pair_overlap"] < sim["max_overlap_bound"]
+    assert sim["max_wall_overlap"] < sim["max_overlap_bound"]
+
+
+def test_no_grain_passes_through_the_target(small_run):
+    run_dir, summary = small_run
+    assert summary["simulation"]["grains_inside_target_max"] == 0
+    meta = json.loads((run_dir / "run.json").read_text())
+    half, thick = 0.5 * meta["target_width"], meta["target_thickness"]
+    for path in _frames(run_dir):
+        frame = read_frame(path)
+        x, y = frame.pos[:, 0], frame.pos[:, 1]
+        assert not np.any((np.abs(x) < half) & (y < 0) & (y > -thick)), path
+
+
+def test_grains_leave_sideways_at_a_finite_angle(small_run):
+    a = small_run[1]["analysis"]
+    # the paper's D_jet = 200 d jet leaves at 51 deg; a 12-d jet is coarse, so only the
+    # issue's physical bracket is asserted: neither along the axis nor along the plate
+    assert 30.0 < a["psi0_deg"] < 80.0
+    assert math.isfinite(a["psi0_err_deg"])
+
+
+def test_refuses_to_overwrite_a_run(small_run):
+    run_dir, _ = small_run
+    with pytest.raises(InputFileError, match="already holds a run"):
+        run.run(SMALL, out=run_dir)
