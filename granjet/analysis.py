@@ -34,7 +34,7 @@ from . import compare
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
 from .ejecta import EjectaAngle
-from .errors import InputFileError
+from .errors import GranjetError, InputFileError
 from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from .h5io import read_fields, write_fields
 from .provenance import record
@@ -311,7 +311,7 @@ def _last_frame(run_dir: Path, dt: float, complete_frames: bool):
     raise InputFileError(f"dump directory {run_dir / 'dumps'}: no readable dump")
 
 
-def report(run_dir, complete_frames: bool = False) -> list[Path]:
+def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
     """All figures of an analysed run, from fields.h5 and the last dump.
 
     Parameters
@@ -320,6 +320,8 @@ def report(run_dir, complete_frames: bool = False) -> list[Path]:
         An analysed run directory (holds fields.h5).
     complete_frames : bool
         If the last dump is broken, use the latest readable one.
+    only : sequence of str, optional
+        Make only these figures (names from :data:`FIGURES`).
 
     Returns
     -------
@@ -328,6 +330,11 @@ def report(run_dir, complete_frames: bool = False) -> list[Path]:
     """
     from . import plots
 
+    wanted = set(FIGURES if only is None else only)
+    unknown = wanted - set(FIGURES)
+    if unknown:
+        raise GranjetError(f"unknown figure(s) {', '.join(sorted(unknown))}; "
+                           f"choose from {', '.join(FIGURES)}")
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
     x, y, f, attrs = read_fields(run_dir / "fields.h5")
@@ -340,42 +347,67 @@ def report(run_dir, complete_frames: bool = False) -> list[Path]:
     geo = dict(target_ratio=ratio, thickness_ratio=thick)
     paths = []
 
-    frame = _last_frame(run_dir, float(info["dt"]), complete_frames)
-    paths.append(plots.snapshot(
-        frame.pos, frame.vel, frame.radius, frame.types, out_dir / "snapshot.png",
-        jet_width=D_jet, title=f"step {frame.step}, t = "
-        f"{frame.time / float(info.get('time_unit', D_tar)):.2f} D_tar/U0",
-        provenance=prov, **geo))
-    paths.append(plots.field_map(
-        xs, ys, f["temperature"], out_dir / "temperature.png", log=True, cmap="magma",
-        label="T_G / (rho_jet U0^2)", title="granular temperature", provenance=prov,
-        half=half, **geo))
-    paths.append(plots.field_map(
-        xs, ys, f["divergence"], out_dir / "divergence.png", symmetric=True, cmap="RdBu_r",
-        label="D_tar div<u> / U0", title="divergence", provenance=prov, half=half, **geo))
-    paths.append(plots.field_map(
-        xs, ys, f["vorticity"], out_dir / "vorticity.png", log=True, cmap="viridis",
-        label="D_tar |curl<u>| / U0", title="vorticity", provenance=prov, half=half, **geo))
+    if "snapshot" in wanted:
+        frame = _last_frame(run_dir, float(info["dt"]), complete_frames)
+        t = frame.time / float(info.get("time_unit", D_tar))
+        paths.append(plots.snapshot(
+            frame.pos, frame.vel, frame.radius, frame.types, out_dir / "snapshot.png",
+            jet_width=D_jet, title=f"step {frame.step}, t = {t:.2f} D_tar/U0",
+            provenance=prov, **geo))
+    maps = (("temperature", "T_G / (rho_jet U0^2)", "granular temperature",
+             dict(log=True, cmap="magma")),
+            ("divergence", "D_tar div<u> / U0", "divergence",
+             dict(symmetric=True, cmap="RdBu_r")),
+            ("vorticity", "D_tar |curl<u>| / U0", "vorticity", dict(log=True, cmap="viridis")))
+    for name, label, title, style in maps:
+        if name in wanted:
+            paths.append(plots.field_map(xs, ys, f[name], out_dir / f"{name}.png", label=label,
+                                         title=title, provenance=prov, half=half, **style,
+                                         **geo))
 
     jet = _jet_impact(ratio)
     surfaces = compare.euler_free_surfaces(jet)
     grid = _grid_from_centres(x, y, half)
+    # fields.h5 holds the DEM fields and the Euler ones (euler_*) side by side
     prof = compare.centerline(f, f, grid, D_jet)
     for key, levels, label, name in (
             ("speed", plots.SPEED_LEVELS, "|u| / U0", "speed_contours"),
             ("p_over_pmax", plots.PRESSURE_LEVELS, "p / p_max", "pressure_contours")):
-        paths.append(plots.contours(
-            xs, ys, f[key], f[f"euler_{key}"], out_dir / f"{name}.png", levels=levels,
-            label=label, title=label, provenance=prov, half=half, free_surface=surfaces,
-            profile={"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"]},
-            **geo))
-    dem_lines = compare.dem_free_surface(f["packing_fraction"], grid,
-                                         float(info["packing_fraction"]), D_jet, D_tar,
-                                         float(info["target_thickness"]))
-    paths.append(plots.free_surface(
-        dem_lines, surfaces, out_dir / "free_surface.png", title="free surface",
-        provenance=prov, half=half, **geo))
+        if name in wanted:
+            paths.append(plots.contours(
+                xs, ys, f[key], f[f"euler_{key}"], out_dir / f"{name}.png", levels=levels,
+                label=label, title=label, provenance=prov, half=half, free_surface=surfaces,
+                profile={"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"]},
+                **geo))
+    if "free_surface" in wanted:
+        dem_lines = compare.dem_free_surface(f["packing_fraction"], grid,
+                                             float(info["packing_fraction"]), D_jet, D_tar,
+                                             float(info["target_thickness"]))
+        paths.append(plots.free_surface(
+            dem_lines, surfaces, out_dir / "free_surface.png", title="free surface",
+            provenance=prov, half=half, **geo))
     return paths
+
+
+def load_analysis(run_dir) -> tuple[dict, dict]:
+    """(run.json, summary.json["analysis"]) of an analysed run.
+
+    Raises
+    ------
+    InputFileError
+        If the run has not been analysed.
+    """
+    run_dir = Path(run_dir)
+    info = load_run_info(run_dir)
+    path = run_dir / "summary.json"
+    try:
+        analysis = json.loads(path.read_text()).get("analysis")
+    except (FileNotFoundError, json.JSONDecodeError, AttributeError):
+        analysis = None
+    if not isinstance(analysis, dict):
+        raise InputFileError(f"summary file {path}: no analysis (run `granjet analyze "
+                             f"{run_dir}` first)")
+    return info, analysis
 
 
 def _grid_from_centres(x, y, folded) -> Grid:

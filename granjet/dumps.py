@@ -21,6 +21,7 @@ Every failure to read a frame (missing, truncated, malformed, non-finite) raises
 
 from __future__ import annotations
 
+import io
 import math
 import re
 import warnings
@@ -211,11 +212,12 @@ def _read_numpy(path: Path, dt: float) -> dict:
     xlo, xhi = map(float, head[5].split()[:2])
     ylo, yhi = map(float, head[6].split()[:2])
     names = head[8].split()[2:]
-    values = np.array(head[9].split(), dtype=float)
-    if values.size != n * len(names):
-        raise ValueError(f"expected {n} atoms x {len(names)} columns = {n * len(names)} "
-                         f"values, found {values.size}")
-    table = values.reshape(n, len(names))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "no data": checked just below
+        table = np.loadtxt(io.StringIO(head[9]), ndmin=2) if n else np.zeros((0, len(names)))
+    if table.shape != (n, len(names)):
+        raise ValueError(f"expected {n} atoms x {len(names)} columns, found "
+                         f"{table.shape[0]} x {table.shape[1]}")
     order = np.argsort(table[:, names.index("id")], kind="stable") if "id" in names else None
     data = {key: table[order, names.index(key)] for key in COLUMNS if key in names}
     data["step"] = step

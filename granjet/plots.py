@@ -164,8 +164,9 @@ def contours(x, y, dem, euler, path, *, levels, label, title, provenance, profil
     for fx, fy in free_surface or []:
         ax.plot(fx, fy, color="0.6", lw=0.8)
     _target(ax, target_ratio, thickness_ratio, half=half)
-    ax.set_xlim(x[0], x[-1])
-    ax.set_ylim(y[0], y[-1])
+    h = x[1] - x[0] if len(x) > 1 else 1.0
+    ax.set_xlim(x[0] - h / 2, x[-1] + h / 2)
+    ax.set_ylim(y[0] - h / 2, y[-1] + h / 2)
     ax.set_aspect("equal")
     ax.set_xlabel("x / D_jet")
     ax.set_ylabel("y / D_jet")

@@ -252,3 +252,20 @@ def test_centre_pressure_bins_define_p_max():
     f = derive(sums, 1, grid)
     assert f["p_max"] == pytest.approx(2.0)
     assert np.nanmax(f["p_over_pmax"]) == pytest.approx(1.0) and n > 0
+
+
+def test_postprocess_scripts(analysed, tmp_path):
+    import subprocess
+    import sys
+
+    run_dir, _ = analysed
+    root = Path(__file__).resolve().parent.parent / "postprocess"
+    for script, args in (("fig4_contours.py", [run_dir]),
+                         ("psi0_vs_target_ratio.py", [run_dir, run_dir]),
+                         ("fig2b_temperature_vs_grain_size.py", [run_dir])):
+        out = subprocess.run([sys.executable, str(root / script), *map(str, args)],
+                             cwd=tmp_path, capture_output=True, text=True, timeout=120)
+        assert out.returncode == 0, out.stderr
+        for line in out.stdout.split():
+            path = Path(line) if Path(line).is_absolute() else tmp_path / line
+            assert path.read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,27 @@
+"""Paper Fig. 2b: T_G in the warm region above the target and at its hottest spot
+against the relative grain size D_grain/D_tar, one point per analysed run.
+
+Usage: python postprocess/fig2b_temperature_vs_grain_size.py RUN_DIR [RUN_DIR ...]
+Writes fig2b_temperature_vs_grain_size.png in the current directory.
+"""
+
+import sys
+
+from granjet import plots
+from granjet.analysis import load_analysis
+from granjet.provenance import versions
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2:
+        sys.exit(__doc__)
+    runs = [load_analysis(d) for d in sys.argv[1:]]
+    size = [1.0 / info["target_width"] for info, _ in runs]  # D_grain/D_tar, d = 1
+    keys = ("temperature_warm", "temperature_hot")
+    print(plots.series(
+        size, [[a[k] for _, a in runs] for k in keys], [[a[f"{k}_err"] for _, a in runs]
+                                                        for k in keys],
+        "fig2b_temperature_vs_grain_size.png", xlabel="D_grain / D_tar",
+        ylabel="T_G / (rho_jet U0^2)", title="granular temperature vs grain size",
+        labels=["warm region above the target", "hottest spot (target edge)"],
+        provenance=plots.provenance_line(f"{len(runs)} runs", "-", versions()),
+        logx=True, logy=True))
