@@ -1,0 +1,232 @@
+"""LIGGGHTS as the second engine: rendered decks (golden files), the contact-law match,
+and a real small run checked through physical invariants.
+
+Tests that run the binary carry ``@pytest.mark.liggghts`` and the ``liggghts_bin``
+fixture, which skips with the reason when /usr/bin/liggghts is missing (CI installs it,
+so nothing is skipped there). Refresh the golden files with
+``GRANJET_UPDATE_GOLDEN=1 .venv/bin/pytest tests/test_liggghts.py``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from granjet import config as config_mod
+from granjet import decks
+from granjet.engines import liggghts as lg
+from granjet.errors import EngineError
+
+GOLDEN = Path(__file__).parent / "data" / "golden"
+
+#: a fixed config for the golden decks (the small example, spelled out so that edits to
+#: inputs/examples do not move the golden files)
+SMALL = dict(seed=7, jet=dict(width=12.0), time=dict(transient=3.0, average=3.0),
+             output=dict(dump_interval=0.1))
+
+
+def small_config(**changes) -> config_mod.Config:
+    cfg = config_mod.from_dict(json.loads(json.dumps(SMALL)))
+    return cfg.replace(**changes) if changes else cfg
+
+
+def fake_meta(cfg: config_mod.Config, tile_mass: float = 118.08) -> dict:
+    """The parts of run.json the deck needs, without making a packing."""
+    s = decks.steps(cfg)
+    return dict(steps=s, avg_start_step=s["avg_start"], dt=decks.contact(cfg).dt,
+                time_unit=cfg.time_unit, tile_mass=tile_mass,
+                flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width)
+
+
+def check_golden(name: str, text: str) -> None:
+    """Compare with tests/data/golden/<name> (granjet's version string masked)."""
+    from granjet import __version__
+
+    text = text.replace(f"granjet {__version__}", "granjet <version>")
+    path = GOLDEN / name
+    if os.environ.get("GRANJET_UPDATE_GOLDEN"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    assert path.exists(), f"golden file {path} missing; run with GRANJET_UPDATE_GOLDEN=1"
+    assert text == path.read_text(), \
+        f"rendered text differs from {path}; if intended, refresh with GRANJET_UPDATE_GOLDEN=1"
+
+
+@pytest.fixture(scope="session")
+def liggghts_bin():
+    path = shutil.which("liggghts") or ("/usr/bin/liggghts" if os.path.exists("/usr/bin/liggghts")
+                                        else None)
+    if path is None:
+        pytest.skip("LIGGGHTS binary missing (/usr/bin/liggghts): apt-get install -y liggghts")
+    return path
+
+
+# -- rendering (no binary needed) ---------------------------------------------------------
+
+def test_golden_slip_deck():
+    cfg = small_config()
+    check_golden("liggghts_small_slip.liggghts", lg.liggghts_deck(cfg, fake_meta(cfg)))
+
+
+def test_golden_stick_deck():
+    cfg = small_config(**{"target.kind": "stick"})
+    check_golden("liggghts_small_stick.liggghts", lg.liggghts_deck(cfg, fake_meta(cfg)))
+    check_golden("liggghts_stick_include.liggghts", lg.liggghts_stick())
+
+
+def test_golden_plate():
+    check_golden("liggghts_plate.stl", lg.plate_stl(6.0, 4.0))
+
+
+def test_resume_deck_reads_the_restart_and_skips_the_past():
+    cfg = small_config()
+    meta = fake_meta(cfg)
+    start = lg.schedule(cfg, meta).checkpoints[0]
+    deck = lg.liggghts_deck(cfg, meta, start=start, restart="checkpoints/restart.1.bin")
+    assert "read_restart    checkpoints/restart.1.bin" in deck
+    assert "create_box" not in deck
+    feeds = next(ln for ln in deck.splitlines() if ln.startswith("variable        feedstep"))
+    assert all(int(v) > start for v in feeds.split()[3:])
+
+
+def test_contact_matches_lammps_at_the_reference_mass():
+    cfg = small_config()
+    c, lc = decks.contact(cfg), lg.liggghts_contact(cfg)
+    ln_e = math.log(c.restitution)
+    for gamman, m_eff in ((lc.gamman_pair, 0.5 * lc.mass_mean), (lc.gamman_wall, lc.mass_mean)):
+        # LAMMPS coeff_restitution damping: 2 beta sqrt(m_eff kn)
+        lammps = -2.0 * ln_e * math.sqrt(m_eff * c.kn) / math.sqrt(math.pi**2 + ln_e**2)
+        assert m_eff * gamman == pytest.approx(lammps, rel=1e-12)
+    assert lc.gammat_pair == pytest.approx(c.xgammat * lc.gamman_pair)
+    lo, hi = lg.restitution_spread(cfg)["pair"]
+    # polydispersity 0.2: pair masses differ by 2.25x, so e spreads by a few percent
+    assert lo < c.restitution < hi and hi - lo < 0.06
+
+
+def test_schedule_feeds_a_steady_jet():
+    cfg = small_config()
+    meta = fake_meta(cfg)
+    sched = lg.schedule(cfg, meta)
+    s = meta["steps"]
+    total = sum(len(b) for b in sched.feeds.values()) * cfg.tile_length
+    # the column fed must cover the initial column plus U0 * run time, to within a tile
+    column = decks.box(cfg)[3] - cfg.domain.gap
+    assert total == pytest.approx(column + s["end"] * meta["dt"], abs=2 * cfg.tile_length)
+    assert sched.checkpoints[-1] == s["end"]
+    assert all(st % s["log_every"] == 0 for st in sched.feeds)
+
+
+def test_fix_dump_header(tmp_path):
+    raw = ("ITEM: TIMESTEP\n10\nITEM: NUMBER OF ATOMS\n1\nITEM: BOX BOUNDS ff ff pp\n-21 21\n"
+           "-15 44\n-10 10\nITEM: ATOMS " + " ".join(lg._RAW_COLUMNS) + " \n"
+           "1 1 0.5 0.785398 1 2 0 -1 0 -0.5 -0.25 0.1 \n")
+    path = tmp_path / "dump.10.txt"
+    path.write_text(raw)
+    assert lg.fix_dump_header(path)
+    text = path.read_text()
+    assert "ITEM: ATOMS id type radius mass x y vx vy omegaz sxx syy sxy\n" in text
+    assert " \n" not in text and "-2.1000000000000000e+01 2.1000000000000000e+01\n" in text
+    assert not lg.fix_dump_header(path)  # idempotent
+
+
+def test_last_error_picks_liggghts_message():
+    out = "Setting up run\nERROR: first (a.cpp:1)\nstuff\nERROR: Illegal fix (b.cpp:2)\n"
+    assert lg.last_error(out) == "ERROR: Illegal fix (b.cpp:2)"
+    assert lg.last_error("all fine\n") is None
+
+
+# -- the binary ---------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory, liggghts_bin):
+    """A real small jet (D_jet = 12 d, 3 + 3 D_tar/U0): about 15 s of LIGGGHTS."""
+    from granjet.run import prepare
+
+    run_dir = tmp_path_factory.mktemp("lg") / "small"
+    prepare(small_config(**{"run.engine": "liggghts"}), run_dir)
+    lg.run_liggghts(run_dir, progress=False)
+    return run_dir
+
+
+@pytest.mark.liggghts
+def test_small_run_ledger_and_flux(small_run):
+    from granjet.run import read_ledger, simulation_summary
+
+    led = read_ledger(small_run)
+    meta = json.loads((small_run / "run.json").read_text())
+    assert led["step"][-1] == meta["end_step"]
+    # no grain ever gets inside the target (the mesh holds them off)
+    assert led["in_target"].max() == 0
+    # overlaps stay within the rigidity bound (max_overlap = 0.005 d; the head-on bound
+    # is for the heaviest grain at U0, so the wall overlap must stay below it)
+    assert led["wall_overlap"].max() < 0.005
+    summary = simulation_summary(small_run)
+    # Steady state: mass out = mass in. Both are straight-line fits over a window of
+    # 3 D_tar/U0 in which the outflow still fluctuates with the splash of discrete
+    # grains (LAMMPS gives 1.006 on this jet); 5% covers it.
+    assert summary["flux_balance"] == pytest.approx(1.0, abs=0.05)
+    assert summary["flux_in"] == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.liggghts
+def test_small_run_dumps_and_physics(small_run):
+    from granjet.dumps import list_dumps, read_frame
+
+    meta = json.loads((small_run / "run.json").read_text())
+    frames = list_dumps(small_run / "dumps")
+    s = meta["steps"]
+    assert [st for st, _ in frames] == list(range(s["avg_start"], s["end"] + 1, s["dump_every"]))
+    half = 0.5 * meta["target_width"]
+    sideways, trace = 0, 0.0
+    for step, path in frames[::5]:
+        fr = read_frame(path, dt=meta["dt"])  # MDAnalysis's DumpReader
+        alt = read_frame(path, dt=meta["dt"], reader="numpy")
+        np.testing.assert_allclose(fr.pos, alt.pos, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(fr.mass, np.pi * fr.radius**2, rtol=1e-6)  # areal density 1
+        x, y = fr.pos.T
+        # no grain centre inside the target block
+        assert not np.any((np.abs(x) < half) & (y < 0) & (y > -meta["target_thickness"]))
+        # grains leave sideways: beyond the target edge they move outwards
+        out = np.abs(x) > half + 2.0
+        sideways += out.sum()
+        assert np.mean(np.sign(x[out]) * fr.vel[out, 0] > 0) > 0.9
+        # the feed above the flux line moves rigidly at -U0
+        feed = y > meta["flux_line"] + 1.0
+        np.testing.assert_allclose(fr.vel[feed, 1], -1.0, atol=1e-9)
+        # contact stresses near the stagnation point: compressive (trace < 0) on average;
+        # contacts are short collisions, so a single frame may hold none there
+        stag = (np.abs(x) < half / 2) & (y > 0) & (y < 3)
+        trace += fr.virial[stag, :2].sum()
+    assert sideways > 100
+    assert trace < 0
+
+
+@pytest.mark.liggghts
+def test_engine_error_carries_liggghts_message(tmp_path, liggghts_bin, monkeypatch):
+    from granjet.run import prepare
+
+    run_dir = tmp_path / "broken"
+    prepare(small_config(**{"run.engine": "liggghts"}), run_dir)
+    original = lg.write_inputs
+
+    def broken(*args, **kwargs):
+        deck = original(*args, **kwargs)
+        deck.write_text(deck.read_text().replace(
+            "pair_style      gran model hooke/stiffness", "pair_style      gran model hookey"))
+        return deck
+
+    monkeypatch.setattr(lg, "write_inputs", broken)
+    with pytest.raises(EngineError) as info:
+        lg.run_liggghts(run_dir, progress=False)
+    err = info.value
+    assert err.engine_message.startswith("ERROR")
+    assert "hookey" in err.engine_message or "model" in err.engine_message.lower()
+    assert err.returncode not in (0, None)
+    assert err.run_dir == str(run_dir.resolve())
+    assert "liggghts" in err.command
