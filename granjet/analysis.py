@@ -249,7 +249,8 @@ _DEFINITIONS = {
     "psi0": "direction of the mean velocity of mobile grains beyond the target edge and "
             "below its surface by D_jet/4, moving away from the axis",
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
-                           "1.5 D_jet of the target to the Euler free streamlines",
+                           "1.5 D_jet of the target (and more than one bin from it, where "
+                           "the contour traces the wall) to the Euler free streamlines",
     "errors": "_err: std over blocks / sqrt(blocks - 1)",
 }
 
