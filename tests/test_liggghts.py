@@ -230,3 +230,50 @@ def test_engine_error_carries_liggghts_message(tmp_path, liggghts_bin, monkeypat
     assert err.returncode not in (0, None)
     assert err.run_dir == str(run_dir.resolve())
     assert "liggghts" in err.command
+
+
+def test_mpi_is_refused_with_the_reason(tmp_path):
+    from granjet.errors import GranjetError
+
+    run_dir = tmp_path / "r"
+    run_dir.mkdir()
+    cfg = small_config(**{"run.engine": "liggghts"})
+    (run_dir / "config.toml").write_text(cfg.to_toml())
+    (run_dir / "run.json").write_text(json.dumps(fake_meta(cfg)))
+    with pytest.raises(GranjetError, match="FixContactHistoryMesh"):
+        lg.run_liggghts(run_dir, ranks=2, progress=False)
+
+
+@pytest.mark.liggghts
+def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
+    """Kill LIGGGHTS after the first checkpoint, resume: the ledger equals the
+    uninterrupted run's (the restart carries positions, velocities and contact history)."""
+    import signal
+
+    from granjet.run import read_ledger
+
+    run_dir = tmp_path / "res"
+    shutil.copytree(small_run, run_dir, ignore=shutil.ignore_patterns(
+        "dumps", "checkpoints", "ledger.csv", "*.liggghts", "log.liggghts", "liggghts.out"))
+    sched = lg.schedule(small_config(), json.loads((run_dir / "run.json").read_text()))
+    kill_after = sched.checkpoints[0] + 5 * sched.log_every
+    original = lg._read_lines
+
+    def killer(master, proc, on_line, out):
+        def wrapped(line):
+            on_line(line)
+            if line.startswith("GRANJET ledger") and int(line.split()[2]) >= kill_after:
+                os.killpg(proc.pid, signal.SIGKILL)
+        original(master, proc, wrapped, out)
+
+    monkeypatch.setattr(lg, "_read_lines", killer)
+    with pytest.raises(EngineError):
+        lg.run_liggghts(run_dir, progress=False)
+    monkeypatch.setattr(lg, "_read_lines", original)
+    lg.run_liggghts(run_dir, resume=True, progress=False)
+    ref, led = read_ledger(small_run), read_ledger(run_dir)
+    np.testing.assert_array_equal(led["step"], ref["step"])
+    for key in ("atoms", "mass", "mass_above", "inserted_mass", "in_target"):
+        np.testing.assert_array_equal(led[key], ref[key], err_msg=key)
+    assert sorted(p.name for p in (run_dir / "dumps").iterdir()) == \
+        sorted(p.name for p in (small_run / "dumps").iterdir())

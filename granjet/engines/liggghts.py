@@ -363,14 +363,15 @@ _RAW_HEADER = "ITEM: ATOMS " + " ".join(_RAW_COLUMNS)
 _HEADER = "ITEM: ATOMS " + " ".join(DUMP_COLUMNS)
 
 
-def fix_dump_header(path: Path) -> bool:
+def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
     """Make a LIGGGHTS dump frame byte-compatible with LAMMPS's, in place.
 
     LIGGGHTS 3.8's dump_modify has no ``colname``, so the header says ``c_sa[1] c_sa[2]
     c_sa[4]`` where LAMMPS's says ``sxx syy sxy`` (the values are the same: both are
     ``compute stress/atom`` pair parts, -1/2 r_ij (x) F_ij per grain, negative in
     compression); it also writes the box bounds with %g and ends every atom line with a
-    space. Returns whether the file changed.
+    space. ``zero_stuck_spin``: write omegaz = 0 for grains stuck to a stick target
+    (type 2), which this LIGGGHTS cannot set in the run. Returns whether the file changed.
     """
     with open(path) as f:
         head = [f.readline() for _ in range(9)]
@@ -384,12 +385,24 @@ def fix_dump_header(path: Path) -> bool:
     tmp = path.with_name(f".{path.name}.tmp")
     with open(tmp, "w") as f:
         f.write("".join(head))
-        f.write(rest.replace(" \n", "\n"))
+        if zero_stuck_spin:
+            lines = rest.split("\n")
+            for i, line in enumerate(lines):
+                parts = line.split()
+                if len(parts) == len(DUMP_COLUMNS) and parts[1] == str(TYPE_STUCK):
+                    parts[8] = "0"
+                    lines[i] = " ".join(parts)
+                else:
+                    lines[i] = line.rstrip(" ")
+            f.write("\n".join(lines))
+        else:
+            f.write(rest.replace(" \n", "\n"))
     os.replace(tmp, path)
     return True
 
 
-def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None) -> int:
+def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
+                 stick: bool = False) -> int:
     """Fix the headers of finished frames and drop frames before the averaging window.
 
     ``upto``: only frames at steps <= upto (the frame being written is left alone).
@@ -406,7 +419,7 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None) -> int:
         if step < avg_start:
             path.unlink()
             continue
-        fix_dump_header(path)
+        fix_dump_header(path, zero_stuck_spin=stick)
         kept += 1
     return kept
 
@@ -572,6 +585,15 @@ class LiggghtsRun:
         return args
 
     def run(self) -> dict:
+        if self.ranks > 1:
+            # Seen with Debian's LIGGGHTS 3.8 + OpenMPI: `read_dump ... add yes` (the feed)
+            # segfaults in FixContactHistoryMesh::unpack_exchange when it migrates the new
+            # grains to their ranks (the mesh target's contact history). Serial runs are fine.
+            raise GranjetError(
+                f"run.ranks = {self.ranks} with run.engine = 'liggghts': not supported; "
+                "LIGGGHTS 3.8 crashes (segfault in FixContactHistoryMesh::unpack_exchange) "
+                "when the feed adds grains under MPI with a mesh target. Run LIGGGHTS with "
+                "ranks = 1, or use run.engine = 'lammps' for MPI")
         state = self._load_state()
         ckdir = self.run_dir / "checkpoints"
         ckdir.mkdir(exist_ok=True)
@@ -585,6 +607,8 @@ class LiggghtsRun:
         else:
             start, restart = state["step"], f"checkpoints/{state['restart']}"
             self._truncate_after(start)
+            if start >= s["end"]:
+                return state  # the run had finished
         deck = write_inputs(self.run_dir, self.cfg, self.meta, start=start, restart=restart)
         argv = self.argv(deck)
         command = " ".join(shlex.quote(a) for a in argv)
@@ -635,7 +659,8 @@ class LiggghtsRun:
                 write_json_atomic(ckdir / "state.json", state)
                 if old and old != name:
                     (ckdir / old).unlink(missing_ok=True)
-                finish_dumps(self.run_dir, self.meta["avg_start_step"], upto=step)
+                finish_dumps(self.run_dir, self.meta["avg_start_step"], upto=step,
+                             stick=self.cfg.target.kind == "stick")
                 return
             if line.startswith("GRANJET done"):
                 done["flag"] = True
@@ -662,7 +687,8 @@ class LiggghtsRun:
             ledger_fh.close()
             if bar is not None:
                 bar.close()
-        finish_dumps(self.run_dir, self.meta["avg_start_step"])
+        finish_dumps(self.run_dir, self.meta["avg_start_step"],
+                     stick=self.cfg.target.kind == "stick")
         if rc != 0 or not done["flag"]:
             message = last_error("\n".join(self._out_tail)) or self._log_error()
             if message is None:
