@@ -166,6 +166,11 @@ def test_small_run_ledger_and_flux(small_run):
     # overlaps stay within the rigidity bound (max_overlap = 0.005 d; the head-on bound
     # is for the heaviest grain at U0, so the wall overlap must stay below it)
     assert led["wall_overlap"].max() < 0.005
+    # pair overlaps: filled from the frames in the window, NaN before it
+    window = led["step"] >= meta["avg_start_step"]
+    assert np.all(np.isfinite(led["pair_overlap"][window]))
+    assert np.all(np.isnan(led["pair_overlap"][~window]))
+    assert led["pair_overlap"][window].max() < 0.005
     summary = simulation_summary(small_run)
     # Steady state: mass out = mass in. Both are straight-line fits over a window of
     # 3 D_tar/U0 in which the outflow still fluctuates with the splash of discrete

@@ -45,8 +45,21 @@ below):
   matched at m_eff = m_ref;
 * the box's periodic z spans ``[-ZHALF, ZHALF]`` (LIGGGHTS's mesh neighbour lists need
   a z-thickness above r_max + cutoff/2), so the dump header's z bounds differ;
-* ``pair_overlap`` in the ledger is NaN: LIGGGHTS's in-deck variables cannot compute it
-  cheaply; :func:`pair_overlap_from_dumps` fills it from the dump frames afterwards.
+* ``pair_overlap`` in the ledger: LIGGGHTS's in-deck variables cannot compute it cheaply;
+  it is NaN before the averaging window and filled from the dump frames (every row with a
+  frame) after the run (:func:`fill_pair_overlap`);
+* above the flux line forces are zeroed with ``fix setforce ... region`` (LAMMPS: a
+  dynamic group, which this LIGGGHTS lacks); stray grains there are deleted between
+  chunks with ``group ... variable`` + ``delete_atoms group`` (same rule as LAMMPS);
+* the ledger row of a chunk is printed before that step's stray removal and feed (after
+  ``read_dump`` no compute is current); granjet adds the fed tiles (known exactly) and
+  subtracts the removed strays from the atom count;
+* stick target: touching grains become type 2 (``group touch variable``), get zero
+  velocity and ``fix freeze``; this ``set`` cannot zero omega, so the dumps get
+  omegaz = 0 for type-2 grains afterwards;
+* MPI: not available. ``read_dump ... add yes`` segfaults under OpenMPI in
+  ``FixContactHistoryMesh::unpack_exchange`` (mesh target's contact history) when it
+  migrates the new grains; ranks > 1 raise a GranjetError saying so.
 """
 
 from __future__ import annotations
@@ -435,6 +448,30 @@ def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
     return out
 
 
+def fill_pair_overlap(run_dir: Path) -> int:
+    """Fill the ledger's pair_overlap column from the dump frames (rows with a frame).
+
+    The deck cannot compute the largest grain-grain overlap cheaply, so the ledger is
+    written with NaN there; rows at steps with a dump frame (the averaging window) get the
+    value from the frame afterwards. Returns the number of rows filled.
+    """
+    ledger = Path(run_dir) / "ledger.csv"
+    overlaps = pair_overlap_from_dumps(run_dir)
+    lines = ledger.read_text().splitlines()
+    col = LEDGER_COLUMNS.index("pair_overlap")
+    filled = 0
+    for i, line in enumerate(lines[1:], start=1):
+        parts = line.split(",")
+        if parts[0].isdigit() and int(parts[0]) in overlaps:
+            parts[col] = f"{overlaps[int(parts[0])]:.10g}"
+            lines[i] = ",".join(parts)
+            filled += 1
+    tmp = ledger.with_suffix(".tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, ledger)
+    return filled
+
+
 # -- running ------------------------------------------------------------------------------
 
 _LEDGER = re.compile(r"^GRANJET ledger (\S+) (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
@@ -689,6 +726,8 @@ class LiggghtsRun:
                 bar.close()
         finish_dumps(self.run_dir, self.meta["avg_start_step"],
                      stick=self.cfg.target.kind == "stick")
+        if rc == 0 and done["flag"]:
+            fill_pair_overlap(self.run_dir)
         if rc != 0 or not done["flag"]:
             message = last_error("\n".join(self._out_tail)) or self._log_error()
             if message is None:
