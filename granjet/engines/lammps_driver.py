@@ -92,7 +92,7 @@ class LammpsDriver:
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
         if state:
-            deck = decks.lammps_deck(self.cfg, restart=state["restart"])
+            deck = decks.lammps_deck(self.cfg, restart=f"checkpoints/{state['restart']}")
         else:
             deck = (self.run_dir / "in.jet.lmp").read_text()
         self.commands(deck, "setup")
