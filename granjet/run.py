@@ -22,7 +22,7 @@ import numpy as np
 from . import config as config_mod
 from . import decks, provenance
 from .engines.lammps_driver import LEDGER_COLUMNS, write_json_atomic
-from .errors import ConfigError, EngineError, GranjetError, InputFileError
+from .errors import EngineError, InputFileError
 
 
 def _progress_print(msg: str) -> None:
@@ -85,8 +85,11 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
 
 
 def _engine_run(run_dir: Path, ranks: int, resume: bool, engine: str) -> None:
-    if engine != "lammps":
-        raise ConfigError(f"run.engine = {engine!r}: only 'lammps' is available so far")
+    if engine == "liggghts":
+        from .engines.liggghts import run_liggghts
+
+        run_liggghts(run_dir, ranks=ranks, resume=resume)
+        return
     if ranks == 1:
         from .engines.lammps_driver import LammpsDriver
 
@@ -146,9 +149,10 @@ def simulation_summary(run_dir: Path) -> dict:
         grains_max=int(led["atoms"].max()), grains_steady_mean=float(led["atoms"][steady].mean()),
         grains_inserted=int(round(led["inserted_mass"][-1] / meta["tile_mass"]
                                   * meta["packing"]["n"])),
-        max_pair_overlap=float(led["pair_overlap"].max()),
+        # LIGGGHTS fills pair overlaps from the dumps, so rows before the window are NaN
+        max_pair_overlap=float(np.nanmax(led["pair_overlap"])),
         max_wall_overlap=float(led["wall_overlap"].max()),
-        max_pair_overlap_steady=float(led["pair_overlap"][steady].max()),
+        max_pair_overlap_steady=float(np.nanmax(led["pair_overlap"][steady])),
         max_overlap_bound=meta["provenance"]["config"]["grains"]["max_overlap"],
         grains_inside_target_max=int(led["in_target"].max()),
         engine_seconds=wall, atom_steps=float(led["atom_steps"][-1]),
@@ -215,9 +219,11 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
     sim = simulation_summary(run_dir)
     sim["wall_seconds_this_invocation"] = time.perf_counter() - started
     sim["ranks"] = ranks
-    from .engines.lammps_lib import lammps_version
-
-    write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, lammps_version())))
+    if cfg.run.engine == "liggghts":
+        from .engines.liggghts import liggghts_version as engine_version
+    else:
+        from .engines.lammps_lib import lammps_version as engine_version
+    write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, engine_version())))
     if analyze:
         from .analysis import analyze as run_analysis
 

@@ -135,3 +135,33 @@ def test_two_mpi_ranks_agree_with_serial(small_run, tmp_path):
     assert abs(mpi["simulation"]["flux_balance"] - 1.0) < 0.05
     assert mpi["simulation"]["grains_inside_target_max"] == 0
     assert _consistent(mpi["analysis"], small_run[1]["analysis"], "psi0", slack=2.0)
+
+
+@pytest.mark.liggghts
+def test_liggghts_agrees_with_lammps_on_the_same_jet(small_run, tmp_path, liggghts_available):
+    """The same config on LIGGGHTS: Psi0, centre-line speed and mass flux as with LAMMPS."""
+    import h5py
+
+    out = run.run(SMALL, out=tmp_path / "liggghts", engine="liggghts")
+    lig = json.loads((out / "summary.json").read_text())
+    lmp = small_run[1]
+    assert lig["config"]["run"]["engine"] == "liggghts"
+    assert "LIGGGHTS" in lig["versions"]["engine"]
+    # 2 deg of slack as above; the engines also differ in grain inertia (spheres vs disks)
+    assert _consistent(lig["analysis"], lmp["analysis"], "psi0", slack=2.0)
+    # each flux balance scatters by ~2-3 % (see test_steady_mass_flux_balance)
+    assert abs(lig["simulation"]["flux_balance"] - lmp["simulation"]["flux_balance"]) < 0.06
+
+    def centreline(run_dir):
+        with h5py.File(run_dir / "fields.h5") as f:
+            y, speed = f["y"][:], f["speed"][:, 0]
+            blocks = np.hypot(f["sums_px"][:, :, 0], f["sums_py"][:, :, 0]) / f["sums_mass"][:, :, 0]
+        err = blocks.std(axis=0) / np.sqrt(len(blocks) - 1)
+        keep = (y > 0) & (y < 1.5 * 12.0)
+        return speed[keep], err[keep]
+
+    a, ea = centreline(out)
+    b, eb = centreline(small_run[0])
+    # block errors from 4 blocks are rough, so 4 sigma of the combined spread plus 0.03 U0 for the
+    # bins next to the stagnation point where the two contact laws differ most
+    assert np.all(np.abs(a - b) <= 4 * np.hypot(ea, eb) + 0.03)
