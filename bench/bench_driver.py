@@ -25,14 +25,18 @@ from granjet.engines.lammps_driver import LammpsDriver
 
 
 def main() -> None:
-    cfg = config.load().replace(**{"time.transient": 0.4, "time.average": 0.4})
+    cfg = config.load().replace(**{"time.transient": 0.2, "time.average": 0.2,
+                                   "output.dump_interval": 0.05})
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-"))
     run_dir = run.prepare(cfg, tmp / "driver")
     meta = json.loads((run_dir / "run.json").read_text())
     steps = meta["steps"]["end"]
     feed = decks.feed(cfg)
-    assert feed.top(feed.first_bottom + cfg.tile_length * 2, 0, steps) + 0.6 > \
-        feed.box_top - cfg.tile_length, "bench too long: a tile would be added"
+    bottoms = [feed.first_bottom]
+    while feed.fits(bottoms[-1] + cfg.tile_length):
+        bottoms.append(bottoms[-1] + cfg.tile_length)
+    if feed.fits(feed.top(bottoms[-1], 0, steps)):
+        raise SystemExit("bench too long: the driver would add a tile that plain lmp cannot")
 
     # the same deck with the initial tiles and one run, for plain lmp
     plain = tmp / "plain"
@@ -40,10 +44,8 @@ def main() -> None:
     (plain / "dumps").mkdir()
     (plain / "tile.data").write_text((run_dir / "tile.data").read_text())
     text = (run_dir / "in.jet.lmp").read_text()
-    bottom = feed.first_bottom
-    while feed.fits(bottom):
+    for bottom in bottoms:
         text += decks.lammps_feed("tile.data", bottom)
-        bottom += cfg.tile_length
     text += f"run {steps}\n"
     (plain / "in.lmp").write_text(text)
     lmp = Path(sys.prefix) / "bin" / "lmp"

@@ -26,20 +26,11 @@ import numpy as np
 from .. import config as config_mod
 from .. import decks
 from ..errors import EngineError, GranjetError
+from .checkpoint import load_state, truncate_after, write_json_atomic
 from .lammps_lib import open_lammps
 
 LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
                   "in_target", "wall_overlap", "pair_overlap", "wall_seconds", "atom_steps")
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON through a temporary file and a rename, so no reader sees half a file."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
@@ -98,33 +89,7 @@ class LammpsDriver:
         self.commands(deck, "setup")
 
     def _load_state(self) -> dict | None:
-        path = self.run_dir / "checkpoints" / "state.json"
-        if not self.resume:
-            return None
-        if not path.exists():
-            raise GranjetError(f"--resume {self.run_dir}: no checkpoint yet "
-                               f"({path} is missing); start the run again without --resume")
-        try:
-            state = json.loads(path.read_text())
-        except (json.JSONDecodeError, OSError) as exc:
-            raise GranjetError(f"checkpoint state {path}: unreadable ({exc})") from None
-        if not (self.run_dir / "checkpoints" / state["restart"]).exists():
-            raise GranjetError(f"checkpoint {state['restart']} named by {path} is missing")
-        return state
-
-    def _truncate_after(self, step: int) -> None:
-        """Forget what a killed run wrote after its last checkpoint (rank 0 only)."""
-        ledger = self.run_dir / "ledger.csv"
-        if ledger.exists():
-            lines = ledger.read_text().splitlines(keepends=True)
-            keep = [lines[0]] + [ln for ln in lines[1:] if ln.split(",")[0].isdigit()
-                                 and int(ln.split(",")[0]) <= step]
-            tmp = ledger.with_suffix(".tmp")
-            tmp.write_text("".join(keep))
-            os.replace(tmp, ledger)
-        for dump in (self.run_dir / "dumps").glob("dump.*.txt"):
-            if int(dump.name.split(".")[1]) > step:
-                dump.unlink()
+        return load_state(self.run_dir, "lammps") if self.resume else None
 
     # -- the feed ---------------------------------------------------------------------
     def _add_tiles(self, step: int, state: dict) -> bool:
@@ -161,13 +126,13 @@ class LammpsDriver:
             ckdir.mkdir(exist_ok=True)
             (self.run_dir / "dumps").mkdir(exist_ok=True)
         if state is None:
-            state = dict(step=0, tiles=0, tile_bottom=0.0, tile_step=0, inserted_mass=0.0,
+            state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0, inserted_mass=0.0,
                          wall_seconds=0.0, atom_steps=0.0, restart=None)
             if self.rank == 0:
                 (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
             self._add_tiles(0, state)
         elif self.rank == 0:
-            self._truncate_after(state["step"])
+            truncate_after(self.run_dir, state["step"])
         stick = self.cfg.target.kind == "stick"
         if stick:
             (self.run_dir / "stick.lmp").write_text(decks.lammps_stick()) if self.rank == 0 else None

@@ -81,7 +81,8 @@ import numpy as np
 from .. import config as config_mod
 from .. import decks
 from ..errors import ConfigError, EngineError, GranjetError, InputFileError
-from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap, write_json_atomic
+from .checkpoint import load_state, truncate_after, write_json_atomic
+from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap
 
 #: the LIGGGHTS binary (Debian's package)
 LIGGGHTS = "/usr/bin/liggghts"
@@ -565,35 +566,7 @@ class LiggghtsRun:
 
     # -- state ----------------------------------------------------------------------------
     def _load_state(self) -> dict | None:
-        if not self.resume:
-            return None
-        path = self.run_dir / "checkpoints" / "state.json"
-        if not path.exists():
-            raise GranjetError(f"--resume {self.run_dir}: no checkpoint yet "
-                               f"({path} is missing); start the run again without --resume")
-        try:
-            state = json.loads(path.read_text())
-        except (json.JSONDecodeError, OSError) as exc:
-            raise GranjetError(f"checkpoint state {path}: unreadable ({exc})") from None
-        if state.get("engine") != "liggghts":
-            raise GranjetError(f"checkpoint {path} was written by {state.get('engine', 'LAMMPS')}, "
-                               "not LIGGGHTS; resume it with the engine that wrote it")
-        if not (self.run_dir / "checkpoints" / state["restart"]).exists():
-            raise GranjetError(f"checkpoint {state['restart']} named by {path} is missing")
-        return state
-
-    def _truncate_after(self, step: int) -> None:
-        ledger = self.run_dir / "ledger.csv"
-        if ledger.exists():
-            lines = ledger.read_text().splitlines(keepends=True)
-            keep = [lines[0]] + [ln for ln in lines[1:] if ln.split(",")[0].isdigit()
-                                 and int(ln.split(",")[0]) <= step]
-            tmp = ledger.with_suffix(".tmp")
-            tmp.write_text("".join(keep))
-            os.replace(tmp, ledger)
-        for dump in (self.run_dir / "dumps").glob("dump.*.txt"):
-            if int(dump.name.split(".")[1]) > step:
-                dump.unlink()
+        return load_state(self.run_dir, "liggghts") if self.resume else None
 
     def _fed(self, step: int) -> tuple[int, float, float]:
         """Grains, mass and mass above the flux line of the tiles fed at ``step``."""
@@ -643,7 +616,7 @@ class LiggghtsRun:
                          restart=None)
         else:
             start, restart = state["step"], f"checkpoints/{state['restart']}"
-            self._truncate_after(start)
+            truncate_after(self.run_dir, start)
             if start >= s["end"]:
                 return state  # the run had finished
         deck = write_inputs(self.run_dir, self.cfg, self.meta, start=start, restart=restart)
