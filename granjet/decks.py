@@ -110,14 +110,27 @@ class Feed:
         """Top edge at ``step`` of a tile whose bottom was at ``start_bottom`` at ``start_step``."""
         return start_bottom + self.tile_length - U0 * self.dt * (step - start_step)
 
+    def due(self, last: tuple[float, int] | None, step: int) -> list[float]:
+        """Bottom edges of the tiles to add at ``step``, lowest first.
+
+        ``last`` is the last tile added, as (its bottom edge, the step it was added at),
+        or None before the first tile, which goes at ``first_bottom``.
+        """
+        bottoms = []
+        while True:
+            bottom = self.first_bottom if last is None else self.top(*last, step)
+            if not self.fits(bottom):
+                return bottoms
+            bottoms.append(bottom)
+            last = (bottom, step)
+
     def fits(self, bottom: float) -> bool:
         """Whether a tile with this bottom edge fits in the box (grains poke out by < 0.6 d)."""
         return bottom + self.tile_length + 0.6 <= self.box_top
 
 
 def feed(cfg: Config) -> Feed:
-    xlo, xhi, ylo, yhi = box(cfg)
-    return Feed(tile_length=cfg.tile_length, box_top=yhi, first_bottom=cfg.domain.gap,
+    return Feed(tile_length=cfg.tile_length, box_top=box(cfg)[3], first_bottom=cfg.domain.gap,
                 dt=contact(cfg).dt)
 
 

@@ -63,3 +63,17 @@ def test_feed_tiles_stack_seamlessly():
     top = f.top(start_bottom=3.0, start_step=100, step=100 + 5000)
     assert math.isclose(top, 3.0 + f.tile_length - 5000 * f.dt, rel_tol=1e-14)
     assert f.fits(f.box_top - f.tile_length - 0.6) and not f.fits(f.box_top - f.tile_length)
+
+
+def test_feed_due_fills_the_column_then_waits():
+    f = decks.feed(config.load())
+    first = f.due(None, 0)
+    assert first[0] == f.first_bottom
+    assert all(b2 - b1 == f.tile_length for b1, b2 in zip(first, first[1:]))
+    assert f.due((first[-1], 0), 0) == []  # the column is full
+    # once the last tile's top has come down to box_top - L - 0.6 d, exactly one more is due
+    drop = (first[-1] + f.tile_length) - (f.box_top - f.tile_length - 0.6)
+    assert drop > 0
+    later = int(drop / f.dt) + 2
+    assert f.due((first[-1], 0), later - 4) == []
+    assert len(f.due((first[-1], 0), later)) == 1

@@ -60,6 +60,7 @@ class LammpsDriver:
         self.show_progress = progress
         self.lmp = None
         self.rank = 0
+        self._stop = False  # set by SIGINT: checkpoint and stop after the current chunk
 
     # -- LAMMPS calls -----------------------------------------------------------------
     def command(self, cmd: str, stage: str = "run") -> None:
@@ -94,18 +95,14 @@ class LammpsDriver:
     # -- the feed ---------------------------------------------------------------------
     def _add_tiles(self, step: int, state: dict) -> bool:
         """Put new tiles on top of the jet while they fit; True if any was added."""
-        added = False
-        while True:
-            bottom = self.feed.top(state["tile_bottom"], state["tile_step"], step)
-            if state["tiles"] == 0:
-                bottom = self.feed.first_bottom
-            if not self.feed.fits(bottom):
-                return added
+        last = (state["tile_bottom"], state["tile_step"]) if state["tiles"] else None
+        bottoms = self.feed.due(last, step)
+        for bottom in bottoms:
             self.commands(decks.lammps_feed("tile.data", bottom), "feed")
             state["tiles"] += 1
             state["tile_bottom"], state["tile_step"] = bottom, step
             state["inserted_mass"] += self.meta["tile_mass"]
-            added = True
+        return bool(bottoms)
 
     # -- the loop ---------------------------------------------------------------------
     def run(self) -> dict:
@@ -126,8 +123,8 @@ class LammpsDriver:
             ckdir.mkdir(exist_ok=True)
             (self.run_dir / "dumps").mkdir(exist_ok=True)
         if state is None:
-            state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0, inserted_mass=0.0,
-                         wall_seconds=0.0, atom_steps=0.0, restart=None)
+            state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0,
+                         inserted_mass=0.0, wall_seconds=0.0, atom_steps=0.0, restart=None)
             if self.rank == 0:
                 (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
             self._add_tiles(0, state)
@@ -135,11 +132,11 @@ class LammpsDriver:
             truncate_after(self.run_dir, state["step"])
         stick = self.cfg.target.kind == "stick"
         if stick:
-            (self.run_dir / "stick.lmp").write_text(decks.lammps_stick()) if self.rank == 0 else None
+            if self.rank == 0:
+                (self.run_dir / "stick.lmp").write_text(decks.lammps_stick())
             every = decks.stick_every(self.cfg)
         bar = self._progress(state["step"], s["end"])
         step, pre = state["step"], "yes"
-        self._stop = False
         previous = signal.signal(signal.SIGINT, self._on_sigint) if self._main_thread() else None
         try:
             while step < s["end"]:
@@ -234,14 +231,13 @@ class LammpsDriver:
         step = state["step"]
         name = f"restart.{step}.bin"
         self.command(f"write_restart checkpoints/{name}", "checkpoint")
+        old = state.get("restart")
+        state["restart"], state["checkpoint_step"] = name, step
         if self.rank == 0:
-            old = state.get("restart")
-            state["restart"], state["checkpoint_step"] = name, step
+            # the new restart is named in state.json before the old one goes
             write_json_atomic(self.run_dir / "checkpoints" / "state.json", state)
             if old and old != name:
                 (self.run_dir / "checkpoints" / old).unlink(missing_ok=True)
-        else:
-            state["restart"], state["checkpoint_step"] = name, step
 
 
 def main(argv: list[str] | None = None) -> int:

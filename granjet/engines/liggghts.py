@@ -206,17 +206,14 @@ def schedule(cfg: config_mod.Config, meta: dict) -> Schedule:
     feed = decks.feed(cfg)
     end, log_every, ck = s["end"], s["log_every"], s["checkpoint_every"]
     feeds: dict[int, list[float]] = {}
-    tiles, tile_bottom, tile_step = 0, 0.0, 0
+    last = None
 
     def add(step):
-        nonlocal tiles, tile_bottom, tile_step
-        while True:
-            bottom = feed.first_bottom if tiles == 0 else feed.top(tile_bottom, tile_step, step)
-            if not feed.fits(bottom):
-                return
-            feeds.setdefault(step, []).append(bottom)
-            tiles += 1
-            tile_bottom, tile_step = bottom, step
+        nonlocal last
+        bottoms = feed.due(last, step)
+        if bottoms:
+            feeds[step] = bottoms
+            last = (bottoms[-1], step)
 
     add(0)
     checkpoints = []
