@@ -59,12 +59,14 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
                                cfg.jet.polydispersity, cfg.seed, progress=_progress_print)
         write_lammps_data(packing, tmp / "tile.data")
         contact = decks.contact(cfg)
+        steps = decks.steps(cfg)
         tile_mass = float(np.sum(decks.GRAIN_DENSITY * np.pi * (0.5 * packing.diameter) ** 2))
         meta = dict(
             engine=cfg.run.engine, status="prepared", dt=contact.dt,
-            time_unit=cfg.time_unit, steps=decks.steps(cfg),
-            avg_start_step=decks.steps(cfg)["avg_start"], end_step=decks.steps(cfg)["end"],
-            dump_every=decks.steps(cfg)["dump_every"],
+            time_unit=cfg.time_unit, steps=steps,
+            # the analysis reads these three by name (the run-directory contract)
+            avg_start_step=steps["avg_start"], end_step=steps["end"],
+            dump_every=steps["dump_every"],
             grain_density=decks.GRAIN_DENSITY, u0=decks.U0,
             packing=packing.stats(), packing_fraction=packing.packing_fraction,
             jet_density=decks.GRAIN_DENSITY * packing.packing_fraction,

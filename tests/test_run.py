@@ -155,7 +155,9 @@ def test_liggghts_agrees_with_lammps_on_the_same_jet(small_run, tmp_path, ligggh
     def centreline(run_dir):
         with h5py.File(run_dir / "fields.h5") as f:
             y, speed = f["y"][:], f["speed"][:, 0]
-            blocks = np.hypot(f["sums_px"][:, :, 0], f["sums_py"][:, :, 0]) / f["sums_mass"][:, :, 0]
+            with np.errstate(invalid="ignore", divide="ignore"):  # empty bins above the jet
+                blocks = (np.hypot(f["sums_px"][:, :, 0], f["sums_py"][:, :, 0])
+                          / f["sums_mass"][:, :, 0])
         err = blocks.std(axis=0) / np.sqrt(len(blocks) - 1)
         keep = (y > 0) & (y < 1.5 * 12.0)
         return speed[keep], err[keep]
