@@ -6,6 +6,7 @@ import math
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from granjet import config, decks
@@ -77,3 +78,18 @@ def test_feed_due_fills_the_column_then_waits():
     later = int(drop / f.dt) + 2
     assert f.due((first[-1], 0), later - 4) == []
     assert len(f.due((first[-1], 0), later)) == 1
+
+
+def test_ledger_numbers_from_arrays():
+    from granjet.engines.lammps_driver import ledger_numbers
+
+    x = np.array([0.0, 0.0, 3.0, 9.0, 0.5])
+    y = np.array([0.4, 20.0, -1.0, -1.0, 0.45])
+    r = np.full(5, 0.5)
+    m = np.pi * r**2
+    g = ledger_numbers(x, y, r, m, flux_line=10.0, target_half=5.0, target_thickness=4.0)
+    assert g["mass"] == pytest.approx(m.sum())
+    assert g["mass_above"] == pytest.approx(m[1])
+    assert g["in_target"] == 1  # only the grain at (3, -1); (9, -1) is beside the target
+    assert g["wall_overlap"] == pytest.approx(0.1)  # 0.5 - 0.4
+    assert g["pair_overlap"] == pytest.approx(1.0 - np.hypot(0.5, 0.05))

@@ -48,6 +48,23 @@ def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
     return max(0.0, float(-gap.min()))
 
 
+def ledger_numbers(x, y, radius, mass, flux_line, target_half, target_thickness) -> dict:
+    """What a ledger row says about the grains, from their gathered arrays.
+
+    Computed in numpy rather than by LAMMPS computes: a compute asked twice at the same
+    step returns its cached value, which would miss grains deleted since (strays).
+    """
+    over_target = np.abs(x) < target_half
+    return dict(
+        mass=float(mass.sum()),
+        mass_above=float(mass[y > flux_line].sum()),
+        in_target=int(np.count_nonzero(over_target & (y < 0.0) & (y > -target_thickness))),
+        wall_overlap=float(max(0.0, np.max(radius - y, where=over_target & (y > 0.0),
+                                           initial=0.0))),
+        pair_overlap=max_pair_overlap(x, y, radius),
+    )
+
+
 class LammpsDriver:
     """Runs the jet of one run directory from its start or its last checkpoint."""
 
@@ -216,14 +233,14 @@ class LammpsDriver:
         n = self.lmp.get_natoms()
         x = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("x", 1, 3)).reshape(n, 3)
         r = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("radius", 1, 1))
-        mass, above = self.scalar("mass"), self.scalar("mabove")
-        nin, wall = self.scalar("nin"), self.scalar("wallov")
+        m = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("rmass", 1, 1))
         if self.rank != 0:
             return
-        row = (step, step * self.meta["dt"] / self.meta["time_unit"], n, mass, above,
-               state["inserted_mass"], int(nin), max(0.0, wall),
-               max_pair_overlap(x[:, 0], x[:, 1], r), state["wall_seconds"],
-               state["atom_steps"])
+        g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta["flux_line"],
+                           0.5 * self.meta["target_width"], self.meta["target_thickness"])
+        row = (step, step * self.meta["dt"] / self.meta["time_unit"], n, g["mass"],
+               g["mass_above"], state["inserted_mass"], g["in_target"], g["wall_overlap"],
+               g["pair_overlap"], state["wall_seconds"], state["atom_steps"])
         with open(self.run_dir / "ledger.csv", "a") as fh:
             fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row) + "\n")
 
