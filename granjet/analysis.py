@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import compare
+from .atomic import write_json_atomic
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
 from .ejecta import EjectaAngle
@@ -285,15 +284,7 @@ def update_summary(path, analysis: dict) -> Path:
         if not isinstance(data, dict):
             raise InputFileError(f"summary file {path}: must hold a JSON object")
     data["analysis"] = analysis
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_json_atomic(path, data)
     return path
 
 

@@ -26,6 +26,15 @@ class InputFileError(GranjetError):
     """A file granjet must read is missing, unreadable, truncated or malformed."""
 
 
+class OutputError(GranjetError):
+    """An output file cannot be written (a full disk, a read-only directory).
+
+    The message names the file; the previous version of it, if any, is kept.
+    """
+
+    exit_code = 4
+
+
 class EngineError(GranjetError):
     """A DEM engine failed.
 

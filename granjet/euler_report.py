@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .atomic import atomic_file
 from .euler import JetImpact
 from .provenance import versions
 
@@ -90,13 +89,8 @@ def _draw(jet: JetImpact, path: Path) -> None:
                  f"F = {jet.plate_force():.6f} rho U0^2 D_jet  (granjet {__version__})")
 
     # atomic: a reader never sees a half-written PNG
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=120)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+        with atomic_file(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=120)
     finally:
         plt.close(fig)

@@ -19,13 +19,12 @@ never leaves a half-written fields.h5.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from .atomic import atomic_file
 from .errors import InputFileError
 
 FORMAT_VERSION = 1
@@ -58,9 +57,7 @@ def write_fields(path, x, y, fields: dict, *, block_sums: dict | None = None,
     path = Path(path)
     x, y = np.asarray(x, float), np.asarray(y, float)
     shape = (len(y), len(x))
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_file(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["granjet_fields_format"] = FORMAT_VERSION
             for name, value in (attrs or {}).items():
@@ -96,10 +93,6 @@ def write_fields(path, x, y, fields: dict, *, block_sums: dict | None = None,
                     ds = f.create_dataset("frames_per_block",
                                           data=np.asarray(frames_per_block, np.int64))
                     ds.dims[0].attach_scale(sb)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

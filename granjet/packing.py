@@ -29,6 +29,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from .atomic import atomic_file, write_text_atomic
 from .config import INPUTS
 from .errors import ConfigError, EngineError
 
@@ -332,18 +333,11 @@ def _cache_key(width, length, packing_fraction, polydispersity, seed) -> str:
 
 def _save(packing: Packing, path: Path, meta: dict) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp.npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, x=packing.x, y=packing.y, diameter=packing.diameter,
+    with atomic_file(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, x=packing.x, y=packing.y, diameter=packing.diameter,
                  width=packing.width, length=packing.length,
                  polydispersity=packing.polydispersity, seed=packing.seed,
                  meta=json.dumps(meta))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _load(path: Path, width, length, polydispersity, seed) -> Packing:
@@ -593,12 +587,4 @@ def write_lammps_data(packing: Packing, path, density=1.0) -> None:
              f"0 {p.length:.17g} ylo yhi", "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
     lines += [f"{i + 1} 1 {p.diameter[i]:.17g} {density:.17g} {p.x[i]:.17g} {p.y[i]:.17g} 0"
               for i in range(p.n)]
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write("\n".join(lines) + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_text_atomic(path, "\n".join(lines) + "\n")

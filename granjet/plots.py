@@ -7,8 +7,6 @@ and returns its path. Lengths on the axes are in D_jet.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -18,6 +16,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
+
+from .atomic import atomic_file  # noqa: E402
 
 SPEED_LEVELS = (0.3, 0.6, 0.9)
 PRESSURE_LEVELS = (0.2, 0.5, 0.8)
@@ -33,14 +33,9 @@ def _save(fig, path, provenance: str) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.text(0.005, 0.005, provenance, fontsize=6, color="0.4", ha="left", va="bottom")
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=130)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        with atomic_file(path) as tmp:
+            fig.savefig(tmp, format="png", dpi=130)
     finally:
         plt.close(fig)
     return path

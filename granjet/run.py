@@ -21,7 +21,7 @@ import numpy as np
 
 from . import config as config_mod
 from . import decks, provenance
-from .engines.checkpoint import write_json_atomic
+from .atomic import write_json_atomic
 from .engines.lammps_driver import LEDGER_COLUMNS
 from .errors import EngineError, InputFileError
 

@@ -3,20 +3,10 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
+from ..atomic import write_text_atomic
 from ..errors import GranjetError
-
-
-def write_json_atomic(path: Path, data: dict) -> None:
-    """Write JSON through a temporary file and a rename, so no reader sees half a file."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "w") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
 
 
 def load_state(run_dir: Path, engine: str) -> dict:
@@ -45,9 +35,7 @@ def truncate_after(run_dir: Path, step: int) -> None:
         lines = ledger.read_text().splitlines(keepends=True)
         keep = [lines[0]] + [ln for ln in lines[1:] if ln.split(",")[0].isdigit()
                              and int(ln.split(",")[0]) <= step]
-        tmp = ledger.with_suffix(".tmp")
-        tmp.write_text("".join(keep))
-        os.replace(tmp, ledger)
+        write_text_atomic(ledger, "".join(keep))
     for dump in (run_dir / "dumps").glob("dump.*.txt"):
         if int(dump.name.split(".")[1]) > step:
             dump.unlink()

@@ -26,7 +26,8 @@ import numpy as np
 from .. import config as config_mod
 from .. import decks
 from ..errors import EngineError, GranjetError
-from .checkpoint import load_state, truncate_after, write_json_atomic
+from ..atomic import write_json_atomic
+from .checkpoint import load_state, truncate_after
 from .lammps_lib import open_lammps
 
 LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",

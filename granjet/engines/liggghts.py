@@ -81,7 +81,8 @@ import numpy as np
 from .. import config as config_mod
 from .. import decks
 from ..errors import ConfigError, EngineError, GranjetError, InputFileError
-from .checkpoint import load_state, truncate_after, write_json_atomic
+from ..atomic import atomic_file, write_json_atomic, write_text_atomic
+from .checkpoint import load_state, truncate_after
 from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap
 
 #: the LIGGGHTS binary (Debian's package)
@@ -258,8 +259,7 @@ def write_feed_dump(path: Path, tile: dict, sched: Schedule, box, after: int = -
     """One dump snapshot per feed step later than ``after``, grains shifted into place."""
     xlo, xhi, ylo, yhi = box
     n = len(tile["x"])
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
+    with atomic_file(path) as tmp, open(tmp, "w") as f:
         for step in sorted(sched.feeds):
             if step <= after:
                 continue
@@ -275,7 +275,6 @@ def write_feed_dump(path: Path, tile: dict, sched: Schedule, box, after: int = -
             table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, np.zeros(m),
                                      np.full(m, -decks.U0), r])
             np.savetxt(f, table, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.17g"])
-    os.replace(tmp, path)
 
 
 def plate_stl(half_width: float, thickness: float, zhalf: float = ZHALF) -> str:
@@ -393,8 +392,7 @@ def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
         lo, hi = head[i].split()[:2]
         head[i] = f"{float(lo):.16e} {float(hi):.16e}\n"
     head[8] = _HEADER + "\n"
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w") as f:
+    with atomic_file(path) as tmp, open(tmp, "w") as f:
         f.write("".join(head))
         if zero_stuck_spin:
             lines = rest.split("\n")
@@ -408,7 +406,6 @@ def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
             f.write("\n".join(lines))
         else:
             f.write(rest.replace(" \n", "\n"))
-    os.replace(tmp, path)
     return True
 
 
@@ -464,9 +461,7 @@ def fill_pair_overlap(run_dir: Path) -> int:
             parts[col] = f"{overlaps[int(parts[0])]:.10g}"
             lines[i] = ",".join(parts)
             filled += 1
-    tmp = ledger.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    os.replace(tmp, ledger)
+    write_text_atomic(ledger, "\n".join(lines) + "\n")
     return filled
 
 
