@@ -11,10 +11,11 @@ import argparse
 import json
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
-from .errors import GranjetError
+from .errors import ConfigError, GranjetError
 
 
 def _ratio(text: str) -> float:
@@ -44,6 +45,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but errors are one line (plus the usage) and exit with 2."""
 
     def error(self, message):
+        # "argument --np: --np = 'abc': ..." -> "--np = 'abc': ..." (our types name the option)
+        message = re.sub(r"^argument (\S+?)(/\S+)?: (?=\1 = )", "", message)
         self.print_usage(sys.stderr)
         self.exit(2, f"{self.prog}: error: {message}\n")
 
@@ -75,6 +78,15 @@ def _cmd_config(args) -> int:
 def _cmd_run(args) -> int:
     from .run import run_cli
 
+    if args.resume is not None:
+        given = [name for name, value in (("CONFIG", args.config), ("--out", args.out),
+                                          ("--engine", args.engine),
+                                          ("--overwrite", args.overwrite)) if value]
+        if given:
+            raise ConfigError(
+                f"--resume {args.resume}: must not be combined with {', '.join(given)}; a "
+                "resumed run keeps its own config.toml, engine and directory (only --np "
+                "and --no-analyze apply)")
     return run_cli(args)
 
 

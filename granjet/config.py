@@ -273,8 +273,38 @@ def _check_consistency(cfg: Config) -> None:
     frames = cfg.time.average / cfg.output.dump_interval
     if frames < cfg.analysis.blocks:
         raise ConfigError(
-            f"analysis.blocks = {cfg.analysis.blocks}: the averaging window holds only "
-            f"{int(frames)} frames; need at least one frame per block")
+            f"analysis.blocks = {cfg.analysis.blocks}: must be at most the number of frames "
+            f"in the averaging window, time.average / output.dump_interval = {int(frames)}; "
+            "need at least one frame per block")
+    depth = cfg.domain.below * cfg.jet.width
+    if cfg.target.thickness >= depth:
+        raise ConfigError(
+            f"target.thickness = {cfg.target.thickness:g}: must be less than the depth of the "
+            f"domain below the target, domain.below x jet.width = {depth:g} d, or the target "
+            "pokes out of the box bottom; thin the target or increase domain.below")
+    length = cfg.time.transient + cfg.time.average
+    if cfg.output.checkpoint_interval > length:
+        raise ConfigError(
+            f"output.checkpoint_interval = {cfg.output.checkpoint_interval:g}: must be at most "
+            f"the run length, time.transient + time.average = {length:g}")
+    if cfg.output.checkpoint_interval < cfg.output.log_interval:
+        raise ConfigError(
+            f"output.checkpoint_interval = {cfg.output.checkpoint_interval:g}: must be at "
+            f"least output.log_interval = {cfg.output.log_interval:g} (checkpoints are taken "
+            "between ledger updates)")
+    from .decks import contact  # decks imports this module: import it only when needed
+
+    step = contact(cfg).dt / cfg.time_unit
+    if cfg.output.log_interval < step:
+        raise ConfigError(
+            f"output.log_interval = {cfg.output.log_interval:g}: must be at least one time "
+            f"step, {step:.3g} D_tar/U0 (the time step follows from grains.max_overlap and "
+            "grains.steps_per_collision)")
+    if cfg.run.engine == "liggghts" and cfg.run.ranks > 1:
+        raise ConfigError(
+            f"run.ranks = {cfg.run.ranks}: must be 1 with run.engine = 'liggghts' (LIGGGHTS "
+            "3.8 crashes under MPI when the feed adds grains); use ranks = 1 or "
+            "run.engine = 'lammps'")
 
 
 def load(path: str | Path | None = None) -> Config:
@@ -283,6 +313,9 @@ def load(path: str | Path | None = None) -> Config:
     try:
         text = path.read_text()
     except FileNotFoundError:
+        if path.is_symlink():
+            raise InputFileError(f"config file {path}: not found (a dangling symbolic link "
+                                 f"to {path.readlink()})") from None
         raise InputFileError(f"config file {path}: not found") from None
     except IsADirectoryError:
         raise InputFileError(f"config file {path}: is a directory, expected a TOML file") from None
