@@ -56,18 +56,34 @@ def load_run_info(run_dir) -> dict:
     InputFileError
         If run.json is missing, not JSON, or lacks a key.
     """
-    path = Path(run_dir) / "run.json"
-    try:
-        info = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError(f"run file {path}: not found (is {run_dir} a run directory?)") \
-            from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"run file {path}: not valid JSON ({exc})") from None
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise InputFileError(f"run directory {run_dir}: not found")
+    path = run_dir / "run.json"
+    if not path.exists():
+        raise InputFileError(f"run directory {run_dir}: not a granjet run directory "
+                             "(no run.json)")
+    info = _read_json(path, "run file")
+    if not isinstance(info, dict):
+        raise InputFileError(f"run file {path}: must hold a JSON object")
     missing = [k for k in RUN_KEYS if k not in info]
     if missing:
         raise InputFileError(f"run file {path}: missing key(s) {', '.join(missing)}")
     return info
+
+
+def _read_json(path: Path, what: str):
+    """The JSON in ``path``; InputFileError naming the file if it cannot be read."""
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputFileError(f"{what} {path}: not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{what} {path}: not valid JSON, truncated or corrupt "
+                             f"({exc})") from None
+    except OSError as exc:
+        raise InputFileError(f"{what} {path}: cannot be read ({exc.strerror or exc})") \
+            from None
 
 
 def _jet_impact(target_ratio):
@@ -149,8 +165,8 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
         For a missing or broken input; a broken dump names its file and step.
     """
     run_dir = Path(run_dir)
-    cfg = load_config(run_dir / "config.toml")
     info = load_run_info(run_dir)
+    cfg = load_config(run_dir / "config.toml")
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     series = DumpSeries(run_dir / "dumps", dt=float(info["dt"]),
@@ -161,7 +177,15 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
                      min_samples=an.min_samples, rho_jet=float(info["jet_density"]),
                      target_width=D_tar)
     ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
-    run_together([cg, ej])
+    try:
+        run_together([cg, ej])
+    except GranjetError:
+        if series.dropped and len(series.dropped) == len(series):
+            step, why = next(iter(series.dropped.items()))
+            raise InputFileError(
+                f"dump directory {run_dir / 'dumps'}: all {len(series)} frames in the window "
+                f"are broken; the first, at step {step}: {why}") from None
+        raise
     r = cg.results
     grid, fields = r.grid, r.fields
 
@@ -277,10 +301,7 @@ def update_summary(path, analysis: dict) -> Path:
     path = Path(path)
     data = {}
     if path.exists():
-        try:
-            data = json.loads(path.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputFileError(f"summary file {path}: not valid JSON ({exc})") from None
+        data = _read_json(path, "summary file")
         if not isinstance(data, dict):
             raise InputFileError(f"summary file {path}: must hold a JSON object")
     data["analysis"] = analysis
@@ -392,10 +413,8 @@ def load_analysis(run_dir) -> tuple[dict, dict]:
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
     path = run_dir / "summary.json"
-    try:
-        analysis = json.loads(path.read_text()).get("analysis")
-    except (FileNotFoundError, json.JSONDecodeError, AttributeError):
-        analysis = None
+    summary = _read_json(path, "summary file") if path.exists() else {}
+    analysis = summary.get("analysis") if isinstance(summary, dict) else None
     if not isinstance(analysis, dict):
         raise InputFileError(f"summary file {path}: no analysis (run `granjet analyze "
                              f"{run_dir}` first)")
@@ -421,6 +440,9 @@ def print_numbers(a: dict) -> None:
     """The headline numbers of an analysis dict, one per line."""
     print(f"frames used          : {a['frames_used']} of {a['frames_in_window']} in the "
           f"window (dropped {a['frames_dropped']})")
+    if a.get("frames_dropped"):
+        print(f"dropped              : {a['frames_dropped']} broken frame(s): steps "
+              + ", ".join(str(s) for s in a.get("dropped_steps", [])))
     print(f"ejecta angle Psi0    : DEM {_fmt(a['psi0_deg'], a['psi0_err_deg'], '.2f')} deg, "
           f"Euler {_fmt(a['psi0_euler_deg'], None, '.2f')} deg")
     print(f"T_G/(rho U0^2)       : warm {_fmt(a['temperature_warm'], a['temperature_warm_err'])}"
@@ -450,6 +472,7 @@ def analyze_cli(args) -> int:
 def report_cli(args) -> int:
     """``granjet report RUN_DIR``."""
     run_dir = Path(args.run_dir)
+    load_run_info(run_dir)
     _, _, _, attrs = read_fields(run_dir / "fields.h5")
     if isinstance(attrs.get("analysis"), dict):
         print_numbers(attrs["analysis"])
