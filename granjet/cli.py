@@ -79,14 +79,12 @@ def _cmd_run(args) -> int:
     from .run import run_cli
 
     if args.resume is not None:
-        given = [name for name, value in (("CONFIG", args.config), ("--out", args.out),
-                                          ("--engine", args.engine),
+        given = [name for name, value in (("CONFIG", args.config), ("--engine", args.engine),
                                           ("--overwrite", args.overwrite)) if value]
         if given:
             raise ConfigError(
                 f"--resume {args.resume}: must not be combined with {', '.join(given)}; a "
-                "resumed run keeps its own config.toml, engine and directory (only --np "
-                "and --no-analyze apply)")
+                "resumed run keeps its own config.toml and engine")
     return run_cli(args)
 
 
