@@ -414,7 +414,9 @@ def load_analysis(run_dir) -> tuple[dict, dict]:
     info = load_run_info(run_dir)
     path = run_dir / "summary.json"
     summary = _read_json(path, "summary file") if path.exists() else {}
-    analysis = summary.get("analysis") if isinstance(summary, dict) else None
+    if not isinstance(summary, dict):
+        raise InputFileError(f"summary file {path}: must hold a JSON object")
+    analysis = summary.get("analysis")
     if not isinstance(analysis, dict):
         raise InputFileError(f"summary file {path}: no analysis (run `granjet analyze "
                              f"{run_dir}` first)")

@@ -214,7 +214,10 @@ def _read_numpy(path: Path, dt: float) -> dict:
     names = head[8].split()[2:]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # "no data": checked just below
-        table = np.loadtxt(io.StringIO(head[9]), ndmin=2) if n else np.zeros((0, len(names)))
+        try:
+            table = np.loadtxt(io.StringIO(head[9]), ndmin=2) if n else np.zeros((0, len(names)))
+        except ValueError as exc:  # keep numpy's reason, not its advice ("use `usecols`")
+            raise ValueError(f"atom lines: {str(exc).split(';')[0]}") from None
     if table.shape != (n, len(names)):
         raise ValueError(f"expected {n} atoms x {len(names)} columns, found "
                          f"{table.shape[0]} x {table.shape[1]}")
@@ -261,6 +264,8 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "mdanalysis",
                              + ", ".join(READERS))
     if not path.is_file():
         raise InputFileError(f"{where}: not found")
+    if path.stat().st_size == 0:
+        raise InputFileError(f"{where}: empty (0 bytes)")
     try:
         data = _read_mdanalysis(path, dt) if reader == "mdanalysis" else _read_numpy(path, dt)
     except EOFError:

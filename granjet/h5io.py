@@ -127,17 +127,28 @@ def read_fields(path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     try:
         with h5py.File(path, "r") as f:
             if "granjet_fields_format" not in f.attrs:
-                raise InputFileError(f"fields file {path}: not a granjet fields.h5")
+                raise InputFileError(f"fields file {path}: not a granjet fields.h5 (no "
+                                     "granjet_fields_format attribute)")
+            missing = [n for n in ("x", "y") if not isinstance(f.get(n), h5py.Dataset)]
+            if missing:
+                raise InputFileError(f"fields file {path}: no dataset {', '.join(missing)}; "
+                                     "truncated or not written by granjet")
             x, y = f["x"][()], f["y"][()]
             fields = {}
             for name, ds in f.items():
-                if name in ("x", "y") or ds.shape != (len(y), len(x)):
+                if name in ("x", "y") or not isinstance(ds, h5py.Dataset) \
+                        or ds.shape != (len(y), len(x)):
                     continue
                 arr = ds[()]
                 fields[name] = arr.astype(bool) if arr.dtype == np.int8 else arr
             attrs = {k: _decode(v) for k, v in f.attrs.items()}
     except OSError as exc:
-        raise InputFileError(f"fields file {path}: cannot be read ({exc})") from None
+        raise InputFileError(f"fields file {path}: cannot be read: truncated, corrupt or not "
+                             f"HDF5 ({exc})") from None
+    except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+        # h5py raises these for damaged objects inside a file that opens
+        raise InputFileError(f"fields file {path}: corrupt ({type(exc).__name__}: {exc})") \
+            from None
     return x, y, fields, attrs
 
 
