@@ -26,7 +26,8 @@ from granjet.engines.lammps_driver import LammpsDriver
 
 def main() -> None:
     cfg = config.load().replace(**{"time.transient": 0.2, "time.average": 0.2,
-                                   "output.dump_interval": 0.05})
+                                   "output.dump_interval": 0.05,
+                                   "output.checkpoint_interval": 0.2})
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-"))
     run_dir = run.prepare(cfg, tmp / "driver")
     meta = json.loads((run_dir / "run.json").read_text())

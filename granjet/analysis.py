@@ -22,14 +22,13 @@ Regions behind the headline numbers (all on the bin grid, lengths in d):
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 
 from . import compare
-from .atomic import write_json_atomic
+from .files import read_json, write_json_atomic
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
 from .ejecta import EjectaAngle
@@ -63,27 +62,11 @@ def load_run_info(run_dir) -> dict:
     if not path.exists():
         raise InputFileError(f"run directory {run_dir}: not a granjet run directory "
                              "(no run.json)")
-    info = _read_json(path, "run file")
-    if not isinstance(info, dict):
-        raise InputFileError(f"run file {path}: must hold a JSON object")
+    info = read_json(path, "run file")
     missing = [k for k in RUN_KEYS if k not in info]
     if missing:
         raise InputFileError(f"run file {path}: missing key(s) {', '.join(missing)}")
     return info
-
-
-def _read_json(path: Path, what: str):
-    """The JSON in ``path``; InputFileError naming the file if it cannot be read."""
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputFileError(f"{what} {path}: not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputFileError(f"{what} {path}: not valid JSON, truncated or corrupt "
-                             f"({exc})") from None
-    except OSError as exc:
-        raise InputFileError(f"{what} {path}: cannot be read ({exc.strerror or exc})") \
-            from None
 
 
 def _jet_impact(target_ratio):
@@ -301,9 +284,7 @@ def update_summary(path, analysis: dict) -> Path:
     path = Path(path)
     data = {}
     if path.exists():
-        data = _read_json(path, "summary file")
-        if not isinstance(data, dict):
-            raise InputFileError(f"summary file {path}: must hold a JSON object")
+        data = read_json(path, "summary file")
     data["analysis"] = analysis
     write_json_atomic(path, data)
     return path
@@ -413,9 +394,7 @@ def load_analysis(run_dir) -> tuple[dict, dict]:
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
     path = run_dir / "summary.json"
-    summary = _read_json(path, "summary file") if path.exists() else {}
-    if not isinstance(summary, dict):
-        raise InputFileError(f"summary file {path}: must hold a JSON object")
+    summary = read_json(path, "summary file") if path.exists() else {}
     analysis = summary.get("analysis")
     if not isinstance(analysis, dict):
         raise InputFileError(f"summary file {path}: no analysis (run `granjet analyze "

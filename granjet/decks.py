@@ -175,9 +175,17 @@ def lammps_variables(cfg: Config) -> dict:
     )
 
 
-def lammps_deck(cfg: Config, restart: str | None = None) -> str:
-    """The LAMMPS set-up deck: box (or restart), contact law, target, fixes, dumps."""
-    return render("lammps/jet.lmp.j2", restart=restart, **lammps_variables(cfg))
+def lammps_deck(cfg: Config, restart: str | None = None, restart_step: int = 0) -> str:
+    """The LAMMPS set-up deck: box (or restart), contact law, target, fixes, dumps.
+
+    A deck that resumes from ``restart`` (written at ``restart_step``) dumps only after
+    that step: the frame at the checkpoint step is on disk already, and LAMMPS would
+    otherwise write it again at the set-up, from forces summed in another order.
+    """
+    variables = lammps_variables(cfg)
+    if restart:
+        variables["dump_after"] = max(variables["avg_start"], restart_step + 1)
+    return render("lammps/jet.lmp.j2", restart=restart, **variables)
 
 
 def stick_every(cfg: Config) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .atomic import atomic_file
+from .files import atomic_file
 from .euler import JetImpact
 from .provenance import versions
 

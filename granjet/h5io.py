@@ -24,7 +24,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from .atomic import atomic_file
+from .files import atomic_file
 from .errors import InputFileError
 
 FORMAT_VERSION = 1

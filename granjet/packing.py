@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
-from .atomic import atomic_file, write_text_atomic
+from .files import atomic_file, write_text_atomic
 from .config import INPUTS
 from .errors import ConfigError, EngineError
 

@@ -17,7 +17,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
-from .atomic import atomic_file  # noqa: E402
+from .files import atomic_file  # noqa: E402
 
 SPEED_LEVELS = (0.3, 0.6, 0.9)
 PRESSURE_LEVELS = (0.2, 0.5, 0.8)

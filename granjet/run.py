@@ -9,7 +9,6 @@ ledger the driver wrote (mass flux in and out, overlaps, throughput) into
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -21,7 +20,8 @@ import numpy as np
 
 from . import config as config_mod
 from . import decks, provenance
-from .atomic import write_json_atomic
+from .files import read_json, write_json_atomic
+from .engines.checkpoint import has_checkpoint
 from .engines.lammps_driver import LEDGER_COLUMNS
 from .errors import EngineError, InputFileError
 
@@ -40,6 +40,8 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     from .packing import make_packing, write_lammps_data
 
     run_dir = Path(run_dir)
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputFileError(f"--out {run_dir}: is a file, not a directory; pick another --out")
     if run_dir.exists():
         if (run_dir / "config.toml").exists() or (run_dir / "run.json").exists():
             if not overwrite:
@@ -51,6 +53,7 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
                                  "granjet run); pick another --out")
     parent = run_dir.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_preparations(parent, run_dir.name)
     tmp = parent / f".{run_dir.name}.preparing.{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
@@ -87,6 +90,20 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     return run_dir
 
 
+def _remove_stale_preparations(parent: Path, name: str) -> None:
+    """Remove what a ``prepare`` killed before its final rename left behind."""
+    for old in parent.glob(f".{name}.preparing.*"):
+        pid = old.name.rsplit(".", 1)[-1]
+        if not pid.isdigit():
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(old, ignore_errors=True)
+        except PermissionError:
+            pass  # another user's live process
+
+
 def _engine_run(run_dir: Path, ranks: int, resume: bool, engine: str) -> None:
     if engine == "liggghts":
         from .engines.liggghts import run_liggghts
@@ -116,11 +133,20 @@ def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:
     path = Path(run_dir) / "ledger.csv"
     try:
         data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    except (OSError, ValueError) as exc:
-        raise InputFileError(f"ledger {path}: unreadable ({exc})") from None
+    except (OSError, ValueError, IndexError) as exc:  # IndexError: a zero-byte file
+        reason = " ".join(str(exc).split()) or "empty file"
+        raise InputFileError(f"ledger {path}: unreadable ({reason})") from None
     if data.size == 0 or data.dtype.names != LEDGER_COLUMNS:
         raise InputFileError(f"ledger {path}: empty or not a granjet ledger")
-    return {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+    columns = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+    for name, values in columns.items():
+        # LIGGGHTS leaves pair_overlap empty (NaN) before the averaging window
+        bad = ~np.isfinite(values) if name != "pair_overlap" else np.isinf(values)
+        if bad.any():
+            row = int(np.argmax(bad)) + 2
+            raise InputFileError(f"ledger {path}: line {row}: column {name} is not a finite "
+                                 "number (the file is corrupt)")
+    return columns
 
 
 def simulation_summary(run_dir: Path) -> dict:
@@ -132,7 +158,7 @@ def simulation_summary(run_dir: Path) -> dict:
     rho_jet U0 D_jet (so 1 means the jet's nominal flux).
     """
     run_dir = Path(run_dir)
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = read_json(run_dir / "run.json", "run file")
     led = read_ledger(run_dir)
     window = led["step"] >= meta["avg_start_step"]
     t = led["step"] * meta["dt"]
@@ -167,7 +193,7 @@ def simulation_summary(run_dir: Path) -> dict:
 def write_summary(run_dir: Path, extra: dict) -> dict:
     """Merge ``extra`` into ``summary.json`` (atomically), keeping what others wrote."""
     path = Path(run_dir) / "summary.json"
-    summary = json.loads(path.read_text()) if path.exists() else {}
+    summary = read_json(path, "summary file") if path.exists() else {}
     summary.update(extra)
     write_json_atomic(path, summary)
     return summary
@@ -195,6 +221,11 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
             raise InputFileError(f"--resume {run_dir}: not a granjet run directory "
                                  "(no run.json)")
         cfg = config_mod.load(run_dir / "config.toml")
+        if out is not None and Path(out).resolve() != run_dir.resolve():
+            raise InputFileError(f"--out {out}: --resume continues the run in {run_dir}; "
+                                 "it cannot move it elsewhere (leave out --out)")
+        for tmp in run_dir.rglob(".*.tmp"):  # half-written files of a killed run
+            tmp.unlink()
     else:
         if isinstance(config, config_mod.Config):
             cfg, name = config, "run"
@@ -209,30 +240,66 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         cfg = cfg.replace(**changes) if changes else cfg
         run_dir = Path(out) if out else Path("runs") / name
         prepare(cfg, run_dir, overwrite=overwrite)
+    started = time.perf_counter()
     run_dir = run_dir.resolve()
     ranks = ranks or cfg.run.ranks
     meta_path = run_dir / "run.json"
-    meta = json.loads(meta_path.read_text())
-    meta.update(status="running", ranks=ranks)
-    write_json_atomic(meta_path, meta)
-    started = time.perf_counter()
-    _engine_run(run_dir, ranks, resume is not None, cfg.run.engine)
-    meta.update(status="complete", ranks=ranks)
-    write_json_atomic(meta_path, meta)
-    sim = simulation_summary(run_dir)
-    sim["wall_seconds_this_invocation"] = time.perf_counter() - started
-    sim["ranks"] = ranks
-    if cfg.run.engine == "liggghts":
-        from .engines.liggghts import liggghts_version as engine_version
-    else:
-        from .engines.lammps_lib import lammps_version as engine_version
-    write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, engine_version())))
-    if analyze:
+    meta = read_json(meta_path, "run file")
+    summary_path = run_dir / "summary.json"
+    summary = read_json(summary_path, "summary file") if summary_path.exists() else {}
+    simulated = meta.get("status") == "complete"
+    if not simulated:
+        # a run killed before its first checkpoint starts again from step 0, in place
+        fresh = resume is None or not has_checkpoint(run_dir)
+        if resume is not None and fresh:
+            _progress_print(f"{run_dir}: no checkpoint yet, starting again from step 0")
+        warn_if_disk_short(run_dir, meta)
+        meta.update(status="running", ranks=ranks)
+        write_json_atomic(meta_path, meta)
+        _engine_run(run_dir, ranks, not fresh, cfg.run.engine)
+        meta.update(status="complete", ranks=ranks)
+        write_json_atomic(meta_path, meta)
+    if not simulated or "simulation" not in summary:
+        sim = simulation_summary(run_dir)
+        sim["wall_seconds_this_invocation"] = time.perf_counter() - started
+        sim["ranks"] = meta.get("ranks", ranks)
+        if cfg.run.engine == "liggghts":
+            from .engines.liggghts import liggghts_version as engine_version
+        else:
+            from .engines.lammps_lib import lammps_version as engine_version
+        summary = write_summary(
+            run_dir, dict(simulation=sim, **provenance.record(cfg, engine_version())))
+    if analyze and (not simulated or "analysis" not in summary):
         from .analysis import analyze as run_analysis
 
         _progress_print("analysing the dumps")
         run_analysis(run_dir)
+    elif simulated:
+        _progress_print(f"{run_dir}: the run was already complete"
+                        + (" and analysed" if "analysis" in summary else ""))
     return run_dir
+
+
+# bytes per grain per dump frame (measured: 98 B for the dump columns of jet.lmp.j2)
+DUMP_BYTES_PER_GRAIN = 110
+
+
+def estimated_output_bytes(meta: dict) -> float:
+    """A generous estimate of what a run writes: its dump frames, at half the box packed."""
+    xlo, xhi, ylo, yhi = meta["box"]
+    grains = 0.5 * (xhi - xlo) * (yhi - ylo) * meta["packing_fraction"] / (np.pi / 4)
+    frames = (meta["end_step"] - meta["avg_start_step"]) // meta["dump_every"] + 1
+    return frames * grains * DUMP_BYTES_PER_GRAIN
+
+
+def warn_if_disk_short(run_dir: Path, meta: dict) -> None:
+    """Say so before starting if the run's dumps may not fit on the disk."""
+    need = estimated_output_bytes(meta)
+    free = shutil.disk_usage(run_dir).free
+    if need > free:
+        _progress_print(f"warning: this run may write about {need / 2**20:.0f} MiB of dumps "
+                        f"and {run_dir} has {free / 2**20:.0f} MiB free; if the disk fills, the "
+                        "run stops and keeps its last checkpoint")
 
 
 def run_cli(args) -> int:
@@ -240,7 +307,7 @@ def run_cli(args) -> int:
     run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
                   resume=args.resume, overwrite=getattr(args, "overwrite", False),
                   analyze=not args.no_analyze)
-    summary = json.loads((run_dir / "summary.json").read_text())
+    summary = read_json(run_dir / "summary.json", "summary file")
     sim = summary["simulation"]
     print(f"run directory: {run_dir}")
     print(f"  grains: {sim['grains_inserted']} inserted, {sim['grains_max']} at most at once")

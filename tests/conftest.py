@@ -28,3 +28,16 @@ def lammps_available():
 def liggghts_available():
     if shutil.which("liggghts") is None:
         pytest.skip("liggghts is not installed (apt-get install -y liggghts; ./setup.sh does it)")
+
+
+@pytest.fixture(scope="session")
+def small_run(tmp_path_factory, lammps_available):
+    """One uninterrupted, analysed run of the small jet, shared by the run and reliability
+    tests (about 20 s on one core): (run directory, summary dict)."""
+    import json
+
+    from granjet import config, run
+
+    out = tmp_path_factory.mktemp("runs") / "small"
+    run_dir = run.run(config.EXAMPLES / "small.toml", out=out)
+    return run_dir, json.loads((run_dir / "summary.json").read_text())

@@ -19,7 +19,7 @@ import pytest
 
 from granjet import run
 from granjet.analysis import analyze, load_analysis, load_run_info, report, update_summary
-from granjet.atomic import write_json_atomic
+from granjet.files import write_json_atomic
 from granjet.dumps import dump_path, read_frame
 from granjet.errors import InputFileError, OutputError
 from granjet.h5io import read_fields, write_fields
@@ -182,13 +182,13 @@ def test_broken_summary_json_is_named_and_kept(analysed, tmp_path, how, message)
 
 
 def test_simulation_summary_with_a_truncated_run_json(analysed, tmp_path):
-    # granjet/run.py reads run.json through its read_json
+    # granjet/run.py reads run.json through granjet.files.read_json
     run_dir = _bare_run(tmp_path, analysed)
     _break_json(run_dir / "run.json", "truncated")
     with pytest.raises(InputFileError) as err:
         run.simulation_summary(run_dir)
-    assert str(err.value).startswith(f"run file {run_dir / 'run.json'}: not valid JSON "
-                                     "(Unterminated string starting at")
+    assert str(err.value).startswith(f"run file {run_dir / 'run.json'}: not valid JSON, "
+                                     "truncated or corrupt (Unterminated string starting at")
 
 
 def _ledger(path, how):
@@ -222,16 +222,8 @@ def test_broken_ledger_is_named(tmp_path, how, message):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-@pytest.mark.parametrize("how", [
-    pytest.param("zero_bytes", marks=pytest.mark.xfail(
-        strict=True, raises=IndexError,
-        reason="granjet/run.py read_ledger: genfromtxt raises IndexError on a zero-byte file")),
-    pytest.param("junk_value", marks=pytest.mark.xfail(
-        strict=True, reason="granjet/run.py read_ledger: a non-numeric value is read as NaN")),
-    pytest.param("truncated", marks=pytest.mark.xfail(
-        strict=True, reason="granjet/run.py read_ledger: numpy's message spans two lines")),
-])
-def test_ledger_errors_still_needed_in_run_py(tmp_path, how):
+@pytest.mark.parametrize("how", ["zero_bytes", "junk_value", "truncated"])
+def test_broken_ledger_is_named_on_one_line(tmp_path, how):
     _ledger(tmp_path / "ledger.csv", how)
     with pytest.raises(InputFileError) as err:
         run.read_ledger(tmp_path)

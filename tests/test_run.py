@@ -1,6 +1,7 @@
 """A real LAMMPS run of a small jet (D_jet = 12 d), end to end, checked against physics.
 
-One run is shared by the tests of this module (it takes about 20 s on one core).
+The run is the session fixture ``small_run`` (tests/conftest.py), shared with
+tests/test_reliability.py.
 """
 
 from __future__ import annotations
@@ -18,13 +19,6 @@ from granjet.errors import InputFileError
 pytestmark = [pytest.mark.lammps]
 
 SMALL = config.EXAMPLES / "small.toml"
-
-
-@pytest.fixture(scope="module")
-def small_run(tmp_path_factory, lammps_available):
-    out = tmp_path_factory.mktemp("runs") / "small"
-    run_dir = run.run(SMALL, out=out)
-    return run_dir, json.loads((run_dir / "summary.json").read_text())
 
 
 def _frames(run_dir):
@@ -87,44 +81,6 @@ def _consistent(a, b, name, slack):
     """Two runs agree on ``name`` within 3 combined block errors plus ``slack``."""
     err = math.hypot(a[f"{name}_err_deg"], b[f"{name}_err_deg"])
     return abs(a[f"{name}_deg"] - b[f"{name}_deg"]) <= 3 * err + slack
-
-
-def test_interrupted_run_resumes_to_an_equivalent_result(small_run, tmp_path, monkeypatch):
-    """Stop a run as Ctrl-C would, resume it, and compare with the uninterrupted run.
-
-    "Equivalent" means statistically equal: a restart is not bitwise exact (LAMMPS
-    rebuilds neighbour lists in another order), so the steady flux balance and Psi0 must
-    agree within their errors, and the resumed ledger must be continuous.
-    """
-    from granjet.engines import lammps_driver
-
-    calls = {"n": 0}
-    original = lammps_driver.LammpsDriver._log
-
-    def log_then_interrupt(self, step, state):
-        original(self, step, state)
-        calls["n"] += 1
-        if calls["n"] == 25:
-            self._stop = True  # what the SIGINT handler does
-
-    monkeypatch.setattr(lammps_driver.LammpsDriver, "_log", log_then_interrupt)
-    out = tmp_path / "interrupted"
-    with pytest.raises(KeyboardInterrupt):
-        run.run(SMALL, out=out)
-    state = json.loads((out / "checkpoints" / "state.json").read_text())
-    assert state["step"] > 0 and (out / "checkpoints" / state["restart"]).exists()
-    monkeypatch.setattr(lammps_driver.LammpsDriver, "_log", original)
-
-    run.run(resume=out)
-    steps = run.read_ledger(out)["step"]
-    meta = json.loads((out / "run.json").read_text())
-    assert steps[-1] == meta["end_step"]
-    assert np.all(np.diff(steps) > 0)  # no chunk logged twice, none lost
-    resumed = json.loads((out / "summary.json").read_text())
-    reference = small_run[1]
-    assert abs(resumed["simulation"]["flux_balance"] - 1.0) < 0.05
-    # 2 deg of slack: Psi0 of a 12 d jet over 3 D_tar/U0 wanders by about that between seeds
-    assert _consistent(resumed["analysis"], reference["analysis"], "psi0", slack=2.0)
 
 
 @pytest.mark.mpi

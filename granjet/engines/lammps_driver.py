@@ -25,9 +25,9 @@ import numpy as np
 
 from .. import config as config_mod
 from .. import decks
-from ..errors import EngineError, GranjetError
-from ..atomic import write_json_atomic
-from .checkpoint import load_state, truncate_after
+from ..errors import EngineError, GranjetError, InputFileError
+from ..files import write_json_atomic
+from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_lib import open_lammps
 
 LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
@@ -79,6 +79,7 @@ class LammpsDriver:
         self.lmp = None
         self.rank = 0
         self._stop = False  # set by SIGINT: checkpoint and stop after the current chunk
+        self._saved: dict | None = None  # the state of the last checkpoint written
 
     # -- LAMMPS calls -----------------------------------------------------------------
     def command(self, cmd: str, stage: str = "run") -> None:
@@ -102,13 +103,25 @@ class LammpsDriver:
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
         if state:
-            deck = decks.lammps_deck(self.cfg, restart=f"checkpoints/{state['restart']}")
+            deck = decks.lammps_deck(self.cfg, restart=f"checkpoints/{state['restart']}",
+                                     restart_step=state["step"])
         else:
             deck = (self.run_dir / "in.jet.lmp").read_text()
-        self.commands(deck, "setup")
+        try:
+            self.commands(deck, "setup")
+        except EngineError as exc:
+            if exc.command.startswith("read_restart"):
+                raise InputFileError(
+                    f"checkpoint {self.run_dir / 'checkpoints' / state['restart']}: LAMMPS "
+                    f"cannot read it ({exc.engine_message.strip()}); the run cannot resume "
+                    "from it: start it over with --overwrite") from None
+            raise
 
     def _load_state(self) -> dict | None:
-        return load_state(self.run_dir, "lammps") if self.resume else None
+        if not self.resume:
+            return None
+        self._saved = load_state(self.run_dir, "lammps")
+        return dict(self._saved)
 
     # -- the feed ---------------------------------------------------------------------
     def _add_tiles(self, step: int, state: dict) -> bool:
@@ -144,6 +157,7 @@ class LammpsDriver:
             state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0,
                          inserted_mass=0.0, wall_seconds=0.0, atom_steps=0.0, restart=None)
             if self.rank == 0:
+                truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
                 (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
             self._add_tiles(0, state)
         elif self.rank == 0:
@@ -154,12 +168,16 @@ class LammpsDriver:
                 (self.run_dir / "stick.lmp").write_text(decks.lammps_stick())
             every = decks.stick_every(self.cfg)
         bar = self._progress(state["step"], s["end"])
-        step, pre = state["step"], "yes"
+        step = state["step"]
         previous = signal.signal(signal.SIGINT, self._on_sigint) if self._main_thread() else None
         try:
             while step < s["end"]:
                 n = min(s["log_every"], s["end"] - step)
-                cmd = f"run {n} pre {pre} post no"
+                # Every chunk starts with a full set-up (pre yes: atoms sorted, neighbour
+                # lists built, forces computed afresh). It costs one force evaluation per
+                # ~2000 steps, and it makes a serial run resumed from any checkpoint bitwise
+                # identical to one never stopped: the resumed run starts the same way.
+                cmd = f"run {n} pre yes post no"
                 if stick:
                     cmd += f' every {every} "include stick.lmp"'
                 natoms = self.lmp.get_natoms()
@@ -170,10 +188,9 @@ class LammpsDriver:
                 state["step"] = step
                 state["wall_seconds"] += dt_wall
                 state["atom_steps"] += 0.5 * (natoms + self.lmp.get_natoms()) * n
-                pre = "yes" if self._add_tiles(step, state) else "no"
+                self._add_tiles(step, state)
                 if self.scalar("nstray") > 0:
                     self.command("delete_atoms variable stray compress no", "feed")
-                    pre = "yes"
                 self._log(step, state)
                 if bar is not None:
                     bar.update(n)
@@ -183,9 +200,13 @@ class LammpsDriver:
                 stop = self._agreed_stop()
                 if step % s["checkpoint_every"] == 0 or step == s["end"] or stop:
                     self._checkpoint(state)
-                    pre = "yes"
                 if stop:
                     raise KeyboardInterrupt
+        except (GranjetError, OSError) as exc:
+            full = full_disk_error(self.run_dir, exc, self._saved)
+            if full is None:
+                raise
+            raise full from None
         except KeyboardInterrupt:
             if bar is not None:
                 bar.close()
@@ -248,14 +269,24 @@ class LammpsDriver:
     def _checkpoint(self, state: dict) -> None:
         step = state["step"]
         name = f"restart.{step}.bin"
-        self.command(f"write_restart checkpoints/{name}", "checkpoint")
+        try:
+            self.command(f"write_restart checkpoints/{name}", "checkpoint")
+        except EngineError:
+            if self.rank == 0:  # a half-written restart is no checkpoint
+                (self.run_dir / "checkpoints" / name).unlink(missing_ok=True)
+            raise
         old = state.get("restart")
         state["restart"], state["checkpoint_step"] = name, step
         if self.rank == 0:
             # the new restart is named in state.json before the old one goes
-            write_json_atomic(self.run_dir / "checkpoints" / "state.json", state)
+            try:
+                write_json_atomic(self.run_dir / "checkpoints" / "state.json", state)
+            except GranjetError:  # state.json still names the old restart: keep only it
+                (self.run_dir / "checkpoints" / name).unlink(missing_ok=True)
+                raise
             if old and old != name:
                 (self.run_dir / "checkpoints" / old).unlink(missing_ok=True)
+        self._saved = dict(state)
 
 
 def main(argv: list[str] | None = None) -> int:

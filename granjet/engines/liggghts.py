@@ -81,8 +81,8 @@ import numpy as np
 from .. import config as config_mod
 from .. import decks
 from ..errors import ConfigError, EngineError, GranjetError, InputFileError
-from ..atomic import atomic_file, write_json_atomic, write_text_atomic
-from .checkpoint import load_state, truncate_after
+from ..files import atomic_file, write_json_atomic, write_text_atomic
+from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap
 
 #: the LIGGGHTS binary (Debian's package)
@@ -603,6 +603,7 @@ class LiggghtsRun:
         s = self.meta["steps"]
         if state is None:
             start, restart = 0, None
+            truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
             (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
             state = dict(engine="liggghts", step=0, wall_seconds=0.0, atom_steps=0.0,
                          restart=None)
@@ -698,7 +699,9 @@ class LiggghtsRun:
             if message is None:
                 message = ("LIGGGHTS stopped without an ERROR line; last output: "
                            + " | ".join(ln for ln in self._out_tail[-3:] if ln.strip()))
-            raise EngineError("run", command, message, run_dir=self.run_dir, returncode=rc)
+            error = EngineError("run", command, message, run_dir=self.run_dir, returncode=rc)
+            full = full_disk_error(self.run_dir, error, state if state.get("restart") else None)
+            raise full or error
         return state
 
     def _log_error(self) -> str | None:

@@ -1,4 +1,6 @@
-"""Atomic file writes: a reader (or a crash) never sees half a file.
+"""granjet's own files: atomic writes, and reads that name the broken file.
+
+A reader (or a crash) never sees half a file.
 
 Every output granjet writes (summary.json, fields.h5, figures, checkpoint state, the
 ledger when it is rewritten) goes through :func:`atomic_file`: the content is written
@@ -19,7 +21,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import OutputError
+from .errors import InputFileError, OutputError
 
 
 def output_error(path, exc: OSError) -> OutputError:
@@ -68,3 +70,22 @@ def write_text_atomic(path, text: str) -> None:
 def write_json_atomic(path, data: dict) -> None:
     """Write ``data`` as indented JSON, atomically."""
     write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+def read_json(path, what: str) -> dict:
+    """The JSON object in ``path``; an InputFileError naming ``what`` and the file if it
+    is missing, unreadable, truncated, corrupt or not an object."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputFileError(f"{what} {path}: not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputFileError(f"{what} {path}: not valid JSON, truncated or corrupt "
+                             f"({exc})") from None
+    except OSError as exc:
+        raise InputFileError(f"{what} {path}: cannot be read ({exc.strerror or exc})") \
+            from None
+    if not isinstance(data, dict):
+        raise InputFileError(f"{what} {path}: must hold a JSON object")
+    return data
