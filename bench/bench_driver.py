@@ -1,6 +1,6 @@
 """granjet's LAMMPS driver against plain ``lmp -in`` on the same deck and steps.
 
-The driver runs a jet in chunks (``run N pre no post no``), reads a ledger row after
+The driver runs a jet in chunks (``run N pre yes post no``), reads a ledger row after
 each chunk (gathered positions for the overlap check, reduced computes) and keeps the
 feed going; plain ``lmp -in`` runs the same set-up deck, the same initial tiles and the
 same number of steps in one ``run``. The run is short enough that no new tile is due, so

@@ -41,3 +41,15 @@ def small_run(tmp_path_factory, lammps_available):
     out = tmp_path_factory.mktemp("runs") / "small"
     run_dir = run.run(config.EXAMPLES / "small.toml", out=out)
     return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+@pytest.fixture(scope="session")
+def small_mpi_run(tmp_path_factory, lammps_available):
+    """The small jet of ``small_run`` on 2 MPI ranks: (run directory, summary dict)."""
+    import json
+
+    from granjet import config, run
+
+    out = tmp_path_factory.mktemp("runs") / "small-mpi"
+    run_dir = run.run(config.EXAMPLES / "small.toml", out=out, ranks=2)
+    return run_dir, json.loads((run_dir / "summary.json").read_text())

@@ -6,8 +6,8 @@ inputs/examples/small.toml. "Equivalent" is the strongest thing that holds in se
 with a full set-up (``run N pre yes``), so a run resumed from any checkpoint starts its
 next chunk exactly as the uninterrupted run did. The tests therefore ask for byte-equal
 dump frames, equal ledgers (but for wall-clock time) and equal science numbers in
-summary.json and fields.h5 (but for timings and paths). Under MPI a resumed run is
-only statistically equal (see README, "Reproducibility").
+summary.json and fields.h5 (but for timings and paths). The same holds under MPI for
+the same number of ranks (seen here); across rank counts results agree statistically.
 """
 
 from __future__ import annotations
@@ -133,21 +133,25 @@ def test_sigkill_at_random_moments_then_resume(small_run, tmp_path):
     assert_same_run(out, small_run, why)
 
 
-@pytest.fixture(scope="module")
-def interrupted(tmp_path_factory, lammps_available):
-    """A run stopped by Ctrl-C (SIGINT to its process group) mid-way through its engine
-    phase, past its first checkpoint: (run directory, exit code, output)."""
-    base = tmp_path_factory.mktemp("interrupted")
-    out, log = base / "run", base / "run.log"
-    proc = launch(["run", SMALL, "--out", out], log)
+def interrupt(out, log, *extra, rows=50):
+    """Start ``granjet run SMALL --out OUT``, Ctrl-C it (SIGINT to its process group, as a
+    terminal does) once the ledger has ``rows`` rows; return its exit code and output."""
+    proc = launch(["run", SMALL, "--out", out, *extra], log)
     ledger, deadline = out / "ledger.csv", time.monotonic() + 300
-    # 50 rows: past the first checkpoint (every 40 rows), not on a checkpoint step
-    while not (ledger.exists() and len(ledger.read_text().splitlines()) > 50):
+    while not (ledger.exists() and len(ledger.read_text().splitlines()) > rows):
         assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)
-    rc = proc.wait(timeout=120)
-    return out, rc, log.read_text()
+    return proc.wait(timeout=120), log.read_text()
+
+
+@pytest.fixture(scope="module")
+def interrupted(tmp_path_factory, lammps_available):
+    """A run stopped by Ctrl-C mid-way through its engine phase, past its first
+    checkpoint (every 40 rows), not on a checkpoint step: (run directory, rc, output)."""
+    base = tmp_path_factory.mktemp("interrupted")
+    rc, text = interrupt(base / "run", base / "run.log", rows=50)
+    return base / "run", rc, text
 
 
 def test_ctrl_c_checkpoints_and_says_how_to_resume(interrupted):
@@ -189,6 +193,18 @@ def test_resume_after_ctrl_c_is_identical_to_never_stopping(interrupted, small_r
     out = interrupted[0]
     run.run(resume=out)
     assert_same_run(out, small_run, "(resumed after Ctrl-C)")
+
+
+@pytest.mark.mpi
+def test_mpi_resume_after_ctrl_c_is_identical_to_never_stopping(small_mpi_run, tmp_path):
+    """With the same number of ranks, MPI runs repeat bitwise here too (seen with the
+    wheel's MPICH on 2 ranks): the ranks split the box the same way and sum in the same
+    order. Across rank counts they agree only statistically (tests/test_run.py)."""
+    out = tmp_path / "mpi"
+    rc, text = interrupt(out, tmp_path / "mpi.log", "--np", "2", rows=70)
+    assert rc == 130 and f"resume with: granjet run --resume {out}" in text, text
+    run.run(resume=out, ranks=2)
+    assert_same_run(out, small_mpi_run, "(2 ranks, resumed after Ctrl-C)")
 
 
 def test_resume_of_a_finished_run_only_redoes_what_is_missing(small_run, tmp_path, capsys):

@@ -84,9 +84,8 @@ def _consistent(a, b, name, slack):
 
 
 @pytest.mark.mpi
-def test_two_mpi_ranks_agree_with_serial(small_run, tmp_path):
-    out = run.run(SMALL, out=tmp_path / "mpi", ranks=2)
-    mpi = json.loads((out / "summary.json").read_text())
+def test_two_mpi_ranks_agree_with_serial(small_run, small_mpi_run):
+    mpi = small_mpi_run[1]
     assert mpi["simulation"]["ranks"] == 2
     assert abs(mpi["simulation"]["flux_balance"] - 1.0) < 0.05
     assert mpi["simulation"]["grains_inside_target_max"] == 0
