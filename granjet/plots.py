@@ -25,7 +25,8 @@ PRESSURE_LEVELS = (0.2, 0.5, 0.8)
 
 def provenance_line(name: str, seed, versions: dict) -> str:
     """``name | seed S | granjet V (commit)``, for the foot of every figure."""
-    commit = str(versions.get("granjet_commit", "unknown"))[:10]
+    commit = str(versions.get("granjet_commit", "unknown"))
+    commit = commit[:10] + ("+dirty" if commit.endswith("+dirty") else "")
     return f"{name} | seed {seed} | granjet {versions.get('granjet', '?')} ({commit})"
 
 
