@@ -543,10 +543,6 @@ def make_packing(width, length, packing_fraction=0.82, polydispersity=0.2, seed=
     packing = _generate(width, length, packing_fraction, polydispersity, seed, progress)
     elapsed = time.perf_counter() - t0
     stats = packing.stats()
-    if stats["max_overlap"] > 1e-3:
-        warnings.warn(
-            f"packing W={width:g} L={length:g} phi={packing_fraction:g}: largest overlap "
-            f"{stats['max_overlap']:.2e} d exceeds 1e-3 d (jammed near phi_J?)", stacklevel=2)
     meta = dict(version=ALGORITHM_VERSION, target_packing_fraction=packing_fraction,
                 wall_time=elapsed, **stats)
     _save(packing, path, meta)
@@ -555,6 +551,23 @@ def make_packing(width, length, packing_fraction=0.82, polydispersity=0.2, seed=
                  f"max overlap {stats['max_overlap']:.1e} d, |psi6| "
                  f"{stats['hexatic_order']:.3f}, {elapsed:.1f} s")
     return packing
+
+
+# Largest overlap, in d, of a tile fit to feed a jet: a tile that cannot relax below it is
+# jammed (pre-stressed), and a jet of it bursts once released below the flux line. At
+# 1e-3 d a contact stores (1e-3 / 5e-3)^2 = 4 % of what an impact at U0 stores at the
+# default grains.max_overlap = 5e-3 d.
+JAMMED_OVERLAP = 1e-3
+
+
+def check_not_jammed(max_overlap: float, packing_fraction: float) -> None:
+    """Raise ConfigError naming jet.packing_fraction if the tile made for it is jammed."""
+    if max_overlap > JAMMED_OVERLAP:
+        raise ConfigError(
+            f"jet.packing_fraction = {packing_fraction:g}: the packing tile jams at "
+            f"this fraction (largest overlap {max_overlap:.1e} d after relaxing, more "
+            f"than {JAMMED_OVERLAP:g} d), so the jet would start pre-stressed and burst; "
+            "lower jet.packing_fraction (0.82 relaxes to 1e-6 d at the default width)")
 
 
 def packing_for(cfg) -> Packing:

@@ -37,7 +37,7 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     directory is assembled under a temporary name and renamed at the end, so a failure
     never leaves a half-prepared run behind.
     """
-    from .packing import make_packing, write_lammps_data
+    from .packing import check_not_jammed, make_packing, write_lammps_data
 
     run_dir = Path(run_dir)
     if run_dir.exists() and not run_dir.is_dir():
@@ -60,6 +60,8 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     try:
         packing = make_packing(cfg.jet.width, cfg.tile_length, cfg.jet.packing_fraction,
                                cfg.jet.polydispersity, cfg.seed, progress=_progress_print)
+        stats = packing.stats()
+        check_not_jammed(stats["max_overlap"], cfg.jet.packing_fraction)
         write_lammps_data(packing, tmp / "tile.data")
         contact = decks.contact(cfg)
         steps = decks.steps(cfg)
@@ -71,7 +73,7 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
             avg_start_step=steps["avg_start"], end_step=steps["end"],
             dump_every=steps["dump_every"],
             grain_density=decks.GRAIN_DENSITY, u0=decks.U0,
-            packing=packing.stats(), packing_fraction=packing.packing_fraction,
+            packing=stats, packing_fraction=packing.packing_fraction,
             jet_density=decks.GRAIN_DENSITY * packing.packing_fraction,
             jet_width=cfg.jet.width, target_width=cfg.target_width,
             target_thickness=cfg.target.thickness, box=list(decks.box(cfg)),

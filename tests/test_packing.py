@@ -295,3 +295,20 @@ def test_packing_for_config_uses_jet_settings(cache):
     assert (p.width, p.length, p.seed, p.polydispersity) == (12.0, 12.0, 5, 0.2)
     assert abs(p.packing_fraction - cfg.jet.packing_fraction) < 1e-9
     assert len(list(cache.glob("*.npz"))) == 1
+
+
+def test_a_jammed_tile_is_refused_naming_the_packing_fraction(tmp_path, monkeypatch):
+    """A tile that cannot relax (here: two disks 0.01 d into each other) stops the run
+    before anything is written; the message names jet.packing_fraction."""
+    from granjet import config, run
+
+    jammed = pk.Packing(width=10.0, length=10.0, polydispersity=0.0, seed=1,
+                        x=np.array([0.0, 0.99]), y=np.array([5.0, 5.0]),
+                        diameter=np.array([1.0, 1.0]))
+    assert jammed.max_overlap() == pytest.approx(0.01)
+    monkeypatch.setattr(pk, "make_packing", lambda *a, **k: jammed)
+    with pytest.raises(ConfigError, match=r"jet.packing_fraction = 0.82: the packing tile "
+                                          r"jams at this fraction \(largest overlap 1.0e-02 d"):
+        run.prepare(config.load(), tmp_path / "run")
+    assert list(tmp_path.iterdir()) == []  # no run directory, no half-prepared one
+    pk.check_not_jammed(pk.JAMMED_OVERLAP, 0.82)  # at the bound: fine
