@@ -30,9 +30,14 @@ class OutputError(GranjetError):
     """An output file cannot be written (a full disk, a read-only directory).
 
     The message names the file; the previous version of it, if any, is kept.
+    ``disk_full`` says whether the write failed for want of space.
     """
 
     exit_code = 4
+
+    def __init__(self, message, disk_full: bool = False):
+        super().__init__(message)
+        self.disk_full = disk_full
 
 
 class EngineError(GranjetError):

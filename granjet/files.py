@@ -29,7 +29,7 @@ def output_error(path, exc: OSError) -> OutputError:
     if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
         why = "the disk is full" if exc.errno != errno.EFBIG else "the file size limit is reached"
         return OutputError(f"cannot write {path}: {why} ({exc.strerror}); the previous "
-                           "version of the file, if any, is kept")
+                           "version of the file, if any, is kept", disk_full=True)
     return OutputError(f"cannot write {path}: {exc.strerror or exc}")
 
 

@@ -15,7 +15,7 @@ import shutil
 from pathlib import Path
 
 from ..files import write_text_atomic
-from ..errors import GranjetError, InputFileError, OutputError
+from ..errors import EngineError, GranjetError, InputFileError, OutputError
 
 # what LAMMPS and LIGGGHTS print when a write fails for want of space
 _FULL_DISK_MESSAGES = ("No space left on device", "Disk full", "I/O error while writing")
@@ -74,10 +74,10 @@ def full_disk_error(run_dir: Path, exc: BaseException, saved: dict | None) -> Ou
     ``saved`` is the driver state of the last checkpoint written (None if none was).
     """
     text = str(exc)
-    errno_full = isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
-    if isinstance(exc, OutputError) and "disk is full" in text:
-        errno_full = True
-    if not errno_full and not any(m in text for m in _FULL_DISK_MESSAGES):
+    full = (isinstance(exc, OSError) and exc.errno in (errno.ENOSPC, errno.EDQUOT)
+            or getattr(exc, "disk_full", False)
+            or isinstance(exc, EngineError) and any(m in text for m in _FULL_DISK_MESSAGES))
+    if not full:
         return None
     try:
         free = f"{shutil.disk_usage(run_dir).free / 2**20:.1f} MiB free"

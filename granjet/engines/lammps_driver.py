@@ -124,8 +124,8 @@ class LammpsDriver:
         return dict(self._saved)
 
     # -- the feed ---------------------------------------------------------------------
-    def _add_tiles(self, step: int, state: dict) -> bool:
-        """Put new tiles on top of the jet while they fit; True if any was added."""
+    def _add_tiles(self, step: int, state: dict) -> None:
+        """Put new tiles on top of the jet while they fit."""
         last = (state["tile_bottom"], state["tile_step"]) if state["tiles"] else None
         bottoms = self.feed.due(last, step)
         for bottom in bottoms:
@@ -133,7 +133,6 @@ class LammpsDriver:
             state["tiles"] += 1
             state["tile_bottom"], state["tile_step"] = bottom, step
             state["inserted_mass"] += self.meta["tile_mass"]
-        return bool(bottoms)
 
     # -- the loop ---------------------------------------------------------------------
     def run(self) -> dict:
