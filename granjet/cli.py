@@ -12,10 +12,11 @@ import json
 import math
 import os
 import re
+import signal
 import sys
 from pathlib import Path
 
-from .errors import ConfigError, GranjetError
+from .errors import ConfigError, GranjetError, Stopped
 
 
 def _ratio(text: str) -> float:
@@ -142,9 +143,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _stop_on_sigterm(signum, frame):
+    raise Stopped(signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # SIGTERM (a scheduler's warning before it kills) stops granjet as Ctrl-C does
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
         return args.func(args)
     except GranjetError as exc:
@@ -152,11 +159,13 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"granjet: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if args.debug:
             raise
-        print("granjet: interrupted", file=sys.stderr)
-        return 130
+        if not getattr(exc, "told", False):
+            print(f"granjet: stopped by {exc if isinstance(exc, Stopped) else 'SIGINT'}",
+                  file=sys.stderr)
+        return 128 + getattr(exc, "signum", signal.SIGINT)
     except BrokenPipeError:
         # the reader of our output went away (`granjet euler --json | head`): not an error
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

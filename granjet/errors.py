@@ -40,6 +40,22 @@ class OutputError(GranjetError):
         self.disk_full = disk_full
 
 
+class Stopped(KeyboardInterrupt):
+    """A run stopped on request (Ctrl-C, or SIGTERM from a scheduler), after a checkpoint.
+
+    A KeyboardInterrupt, so that code which handles Ctrl-C handles it too. The CLI exits
+    with 128 + ``signum`` (130 for SIGINT, 143 for SIGTERM), as a shell does.
+    ``told``: the engine driver has already said where it stopped and how to resume.
+    """
+
+    def __init__(self, signum: int, told: bool = False):
+        import signal
+
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.told = told
+
+
 class EngineError(GranjetError):
     """A DEM engine failed.
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -23,7 +24,7 @@ from . import decks, provenance
 from .files import read_json, write_json_atomic
 from .engines.checkpoint import has_checkpoint
 from .engines.lammps_driver import LEDGER_COLUMNS
-from .errors import EngineError, InputFileError
+from .errors import EngineError, InputFileError, Stopped
 
 
 def _progress_print(msg: str) -> None:
@@ -121,13 +122,31 @@ def _engine_run(run_dir: Path, ranks: int, resume: bool, engine: str) -> None:
 
     cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "granjet.engines.lammps_driver",
            str(run_dir)] + (["--resume"] if resume else [])
-    proc = subprocess.run(cmd)
-    if proc.returncode == 130:
-        raise KeyboardInterrupt
-    if proc.returncode != 0:
+    returncode = _wait_for_ranks(subprocess.Popen(cmd))
+    if returncode - 128 in (signal.SIGINT, signal.SIGTERM):
+        raise Stopped(returncode - 128, told=True)  # rank 0 said where and how to resume
+    if returncode != 0:
         raise EngineError("run", " ".join(cmd), "the MPI driver failed (its message is above; "
                           f"LAMMPS's log is {run_dir / 'log.lammps'})", run_dir=run_dir,
-                          returncode=proc.returncode)
+                          returncode=returncode)
+
+
+def _wait_for_ranks(proc: subprocess.Popen) -> int:
+    """Wait for mpiexec, passing it a Ctrl-C or SIGTERM that reaches this process.
+
+    The ranks stop after their current chunk, with a checkpoint; this process waits for
+    that instead of killing them (as ``subprocess.run`` would, 0.25 s after a Ctrl-C).
+    """
+    def forward(signum, frame):
+        if proc.poll() is None:
+            proc.send_signal(signum)
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return proc.wait()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:

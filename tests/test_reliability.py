@@ -133,15 +133,16 @@ def test_sigkill_at_random_moments_then_resume(small_run, tmp_path):
     assert_same_run(out, small_run, why)
 
 
-def interrupt(out, log, *extra, rows=50):
-    """Start ``granjet run SMALL --out OUT``, Ctrl-C it (SIGINT to its process group, as a
-    terminal does) once the ledger has ``rows`` rows; return its exit code and output."""
+def interrupt(out, log, *extra, rows=50, sig=signal.SIGINT):
+    """Start ``granjet run SMALL --out OUT`` and, once the ledger has ``rows`` rows, send
+    ``sig`` to its process group (as a terminal's Ctrl-C, or a scheduler, does); return
+    its exit code and output."""
     proc = launch(["run", SMALL, "--out", out, *extra], log)
     ledger, deadline = out / "ledger.csv", time.monotonic() + 300
     while not (ledger.exists() and len(ledger.read_text().splitlines()) > rows):
         assert proc.poll() is None and time.monotonic() < deadline, log.read_text()
         time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGINT)
+    os.killpg(proc.pid, sig)
     return proc.wait(timeout=120), log.read_text()
 
 
@@ -157,7 +158,9 @@ def interrupted(tmp_path_factory, lammps_available):
 def test_ctrl_c_checkpoints_and_says_how_to_resume(interrupted):
     out, rc, text = interrupted
     assert rc == 130, text
-    assert f"checkpoint written; resume with: granjet run --resume {out}" in text
+    assert f"stopped by SIGINT at step {run.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
+           f"written; resume with: granjet run --resume {out}" in text
+    assert len([ln for ln in text.splitlines() if ln.startswith("granjet: stopped")]) == 1
     assert "Traceback" not in text
     state = json.loads((out / "checkpoints" / "state.json").read_text())
     last = int(run.read_ledger(out)["step"][-1])
@@ -196,15 +199,20 @@ def test_resume_after_ctrl_c_is_identical_to_never_stopping(interrupted, small_r
 
 
 @pytest.mark.mpi
-def test_mpi_resume_after_ctrl_c_is_identical_to_never_stopping(small_mpi_run, tmp_path):
-    """With the same number of ranks, MPI runs repeat bitwise here too (seen with the
+def test_mpi_run_stopped_by_sigterm_resumes_identical_to_never_stopping(small_mpi_run,
+                                                                         tmp_path):
+    """A scheduler's SIGTERM stops an MPI run as Ctrl-C does: a checkpoint, exit 143.
+
+    With the same number of ranks, MPI runs repeat bitwise here too (seen with the
     wheel's MPICH on 2 ranks): the ranks split the box the same way and sum in the same
     order. Across rank counts they agree only statistically (tests/test_run.py)."""
     out = tmp_path / "mpi"
-    rc, text = interrupt(out, tmp_path / "mpi.log", "--np", "2", rows=70)
-    assert rc == 130 and f"resume with: granjet run --resume {out}" in text, text
+    rc, text = interrupt(out, tmp_path / "mpi.log", "--np", "2", rows=70, sig=signal.SIGTERM)
+    assert rc == 143, text
+    assert f"stopped by SIGTERM at step {run.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
+           f"written; resume with: granjet run --resume {out}" in text
     run.run(resume=out, ranks=2)
-    assert_same_run(out, small_mpi_run, "(2 ranks, resumed after Ctrl-C)")
+    assert_same_run(out, small_mpi_run, "(2 ranks, resumed after SIGTERM)")
 
 
 def test_resume_of_a_finished_run_only_redoes_what_is_missing(small_run, tmp_path, capsys):

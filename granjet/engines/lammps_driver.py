@@ -25,10 +25,13 @@ import numpy as np
 
 from .. import config as config_mod
 from .. import decks
-from ..errors import EngineError, GranjetError, InputFileError
+from ..errors import EngineError, GranjetError, InputFileError, Stopped
 from ..files import write_json_atomic
 from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_lib import open_lammps
+
+# signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
                   "in_target", "wall_overlap", "pair_overlap", "wall_seconds", "atom_steps")
@@ -78,7 +81,7 @@ class LammpsDriver:
         self.show_progress = progress
         self.lmp = None
         self.rank = 0
-        self._stop = False  # set by SIGINT: checkpoint and stop after the current chunk
+        self._stop = 0  # set by SIGINT/SIGTERM: checkpoint and stop after the current chunk
         self._saved: dict | None = None  # the state of the last checkpoint written
 
     # -- LAMMPS calls -----------------------------------------------------------------
@@ -168,7 +171,8 @@ class LammpsDriver:
             every = decks.stick_every(self.cfg)
         bar = self._progress(state["step"], s["end"])
         step = state["step"]
-        previous = signal.signal(signal.SIGINT, self._on_sigint) if self._main_thread() else None
+        previous = ({s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
+                    if self._main_thread() else {})
         try:
             while step < s["end"]:
                 n = min(s["log_every"], s["end"] - step)
@@ -200,25 +204,25 @@ class LammpsDriver:
                 if step % s["checkpoint_every"] == 0 or step == s["end"] or stop:
                     self._checkpoint(state)
                 if stop:
-                    raise KeyboardInterrupt
+                    raise Stopped(stop, told=self.rank == 0)
         except (GranjetError, OSError) as exc:
             full = full_disk_error(self.run_dir, exc, self._saved)
             if full is None:
                 raise
             raise full from None
-        except KeyboardInterrupt:
+        except Stopped as stop:
             if bar is not None:
                 bar.close()
                 bar = None
             if self.rank == 0:
-                print(f"\ngranjet: interrupted at step {step}, checkpoint written; resume with: "
-                      f"granjet run --resume {self.run_dir}", file=sys.stderr)
+                print(f"\ngranjet: stopped by {stop} at step {step}, checkpoint written; resume "
+                      f"with: granjet run --resume {self.run_dir}", file=sys.stderr)
             raise
         finally:
             if bar is not None:
                 bar.close()
-            if previous is not None:
-                signal.signal(signal.SIGINT, previous)
+            for signum, handler in previous.items():
+                signal.signal(signum, handler)
         self.lmp.close()
         return state
 
@@ -228,18 +232,18 @@ class LammpsDriver:
 
         return threading.current_thread() is threading.main_thread()
 
-    def _on_sigint(self, signum, frame) -> None:
+    def _on_signal(self, signum, frame) -> None:
         # A LAMMPS run cannot be interrupted safely mid-chunk: note the request and stop,
         # with a checkpoint, once the chunk is done.
-        self._stop = True
+        self._stop = signum
 
-    def _agreed_stop(self) -> bool:
-        """Whether any rank was asked to stop (all ranks must checkpoint together)."""
+    def _agreed_stop(self) -> int:
+        """The signal any rank was stopped by, or 0 (all ranks must checkpoint together)."""
         if int(self.lmp.extract_setting("world_size")) == 1:
             return self._stop
         from mpi4py import MPI
 
-        return bool(MPI.COMM_WORLD.allreduce(int(self._stop), op=MPI.MAX))
+        return int(MPI.COMM_WORLD.allreduce(self._stop, op=MPI.MAX))
 
     def _progress(self, start: int, end: int):
         if self.rank != 0 or not self.show_progress:
@@ -302,8 +306,8 @@ def main(argv: list[str] | None = None) -> int:
     except GranjetError as exc:
         print(f"granjet: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except KeyboardInterrupt:
-        return 130
+    except Stopped as stop:
+        return 128 + stop.signum
     return 0
 
 

@@ -80,7 +80,7 @@ import numpy as np
 
 from .. import config as config_mod
 from .. import decks
-from ..errors import ConfigError, EngineError, GranjetError, InputFileError
+from ..errors import ConfigError, EngineError, GranjetError, InputFileError, Stopped
 from ..files import atomic_file, write_json_atomic, write_text_atomic
 from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap
@@ -674,16 +674,18 @@ class LiggghtsRun:
                 try:
                     _read_lines(master, proc, on_line, out_file)
                     rc = proc.wait()
-                except KeyboardInterrupt:
+                except KeyboardInterrupt as exc:
                     os.killpg(proc.pid, signal.SIGINT)
                     try:
                         proc.wait(timeout=10)
                     except Exception:
                         os.killpg(proc.pid, signal.SIGKILL)
                         proc.wait()
-                    print(f"\ngranjet: interrupted; resume from the last checkpoint with: "
-                          f"granjet run --resume {self.run_dir}", file=sys.stderr)
-                    raise
+                    signum = getattr(exc, "signum", signal.SIGINT)
+                    print(f"\ngranjet: stopped by {signal.Signals(signum).name}; resume from "
+                          f"the last checkpoint with: granjet run --resume {self.run_dir}",
+                          file=sys.stderr)
+                    raise Stopped(signum, told=True) from None
                 finally:
                     os.close(master)
         finally:
