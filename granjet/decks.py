@@ -145,15 +145,19 @@ def steps(cfg: Config) -> dict[str, int]:
     dt = contact(cfg).dt
     unit = cfg.time_unit
 
-    def n(duration):
-        return max(1, int(round(duration * unit / dt)))
+    def multiple(duration, of, least=1):
+        """The nearest multiple of ``of`` steps to ``duration``, at least ``least`` of them.
 
-    log_every = n(cfg.output.log_interval)
-    dump_every = n(cfg.output.dump_interval)
-    dump_every = max(log_every, dump_every // log_every * log_every)
-    avg_start = int(round(cfg.time.transient * unit / dt)) // dump_every * dump_every
-    end = avg_start + n(cfg.time.average) // dump_every * dump_every
-    checkpoint_every = max(log_every, n(cfg.output.checkpoint_interval) // log_every * log_every)
+        Nearest, not floor: 0.1 D_tar/U0 may come to 4051.4 steps when 0.05 comes to
+        2025.7, and a floor would then dump twice as often as asked.
+        """
+        return max(least, int(round(duration * unit / dt / of))) * of
+
+    log_every = multiple(cfg.output.log_interval, 1)
+    dump_every = multiple(cfg.output.dump_interval, log_every)
+    avg_start = multiple(cfg.time.transient, dump_every, least=0)
+    end = avg_start + multiple(cfg.time.average, dump_every)
+    checkpoint_every = multiple(cfg.output.checkpoint_interval, log_every)
     return dict(end=end, avg_start=avg_start, dump_every=dump_every, log_every=log_every,
                 checkpoint_every=checkpoint_every)
 

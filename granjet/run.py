@@ -161,7 +161,7 @@ def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:
         raise InputFileError(f"ledger {path}: empty or not a granjet ledger")
     columns = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
     for name, values in columns.items():
-        # LIGGGHTS leaves pair_overlap empty (NaN) before the averaging window
+        # LIGGGHTS leaves pair_overlap empty (NaN) on rows without a dump frame
         bad = ~np.isfinite(values) if name != "pair_overlap" else np.isinf(values)
         if bad.any():
             row = int(np.argmax(bad)) + 2
@@ -199,7 +199,7 @@ def simulation_summary(run_dir: Path) -> dict:
         grains_max=int(led["atoms"].max()), grains_steady_mean=float(led["atoms"][steady].mean()),
         grains_inserted=int(round(led["inserted_mass"][-1] / meta["tile_mass"]
                                   * meta["packing"]["n"])),
-        # LIGGGHTS fills pair overlaps from the dumps, so rows before the window are NaN
+        # LIGGGHTS fills pair overlaps from the dumps, so rows without a frame are NaN
         max_pair_overlap=float(np.nanmax(led["pair_overlap"])),
         max_wall_overlap=float(led["wall_overlap"].max()),
         max_pair_overlap_steady=float(np.nanmax(led["pair_overlap"][steady])),

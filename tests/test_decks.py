@@ -93,3 +93,23 @@ def test_ledger_numbers_from_arrays():
     assert g["in_target"] == 1  # only the grain at (3, -1); (9, -1) is beside the target
     assert g["wall_overlap"] == pytest.approx(0.1)  # 0.5 - 0.4
     assert g["pair_overlap"] == pytest.approx(1.0 - np.hypot(0.5, 0.05))
+
+
+@pytest.mark.parametrize("name", ["default", "small", "stick", "paper"])
+def test_cadences_are_the_configured_ones(name):
+    """Every interval is the nearest whole multiple of the cadence it is built on: dumps
+    and checkpoints of the ledger chunk, the transient and the window of the dump
+    interval. (The small jet's 0.1 D_tar/U0 dumps once came out every 0.05, because the
+    step counts were floored.) Slack: half the base cadence, plus 1e-3 for the rounding
+    of the chunk itself to whole steps."""
+    cfg = config.load(config.EXAMPLES / f"{name}.toml")
+    s = decks.steps(cfg)
+    unit = cfg.time_unit / decks.contact(cfg).dt  # steps per D_tar/U0
+    chunk, dump = s["log_every"] / unit, s["dump_every"] / unit
+    assert s["dump_every"] % s["log_every"] == 0 and s["checkpoint_every"] % s["log_every"] == 0
+    assert s["avg_start"] % s["dump_every"] == 0 and s["end"] % s["dump_every"] == 0
+    for got, want, base in ((dump, cfg.output.dump_interval, chunk),
+                            (s["checkpoint_every"] / unit, cfg.output.checkpoint_interval, chunk),
+                            (s["avg_start"] / unit, cfg.time.transient, dump),
+                            ((s["end"] - s["avg_start"]) / unit, cfg.time.average, dump)):
+        assert abs(got - want) <= 0.5 * base + 1e-3, (got, want)

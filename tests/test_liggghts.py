@@ -166,11 +166,13 @@ def test_small_run_ledger_and_flux(small_run):
     # overlaps stay within the rigidity bound (max_overlap = 0.005 d; the head-on bound
     # is for the heaviest grain at U0, so the wall overlap must stay below it)
     assert led["wall_overlap"].max() < 0.005
-    # pair overlaps: filled from the frames in the window, NaN before it
+    # pair overlaps: filled from the dump frames (in the window), NaN on other rows
     window = led["step"] >= meta["avg_start_step"]
-    assert np.all(np.isfinite(led["pair_overlap"][window]))
-    assert np.all(np.isnan(led["pair_overlap"][~window]))
-    assert led["pair_overlap"][window].max() < 0.005
+    framed = window & (led["step"] % meta["dump_every"] == 0)
+    assert framed.sum() == (meta["end_step"] - meta["avg_start_step"]) // meta["dump_every"] + 1
+    assert np.all(np.isfinite(led["pair_overlap"][framed]))
+    assert np.all(np.isnan(led["pair_overlap"][~framed]))
+    assert led["pair_overlap"][framed].max() < 0.005
     summary = simulation_summary(small_run)
     # Steady state: mass out = mass in. Both are straight-line fits over a window of
     # 3 D_tar/U0 in which the outflow still fluctuates with the splash of discrete
