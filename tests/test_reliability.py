@@ -263,3 +263,13 @@ def test_a_full_disk_stops_the_run_and_keeps_the_last_checkpoint(small_disk, sma
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr
     assert_same_run(out, small_run, "(resumed after the disk filled)")
+
+
+def test_the_disk_space_estimate_is_generous_but_not_wild(small_run):
+    """The warning before a run that may not fit uses an estimate of its dump bytes: it
+    must not be below what the run really writes, nor so far above that it cries wolf."""
+    run_dir = small_run[0]
+    meta = json.loads((run_dir / "run.json").read_text())
+    written = sum(p.stat().st_size for p in (run_dir / "dumps").iterdir())
+    estimate = run.estimated_output_bytes(meta)
+    assert written <= estimate <= 3 * written, (written, estimate)
