@@ -16,7 +16,7 @@ import signal
 import sys
 from pathlib import Path
 
-from .errors import ConfigError, GranjetError, Stopped
+from .errors import GranjetError, Stopped
 
 
 def _ratio(text: str) -> float:
@@ -79,13 +79,6 @@ def _cmd_config(args) -> int:
 def _cmd_run(args) -> int:
     from .run import run_cli
 
-    if args.resume is not None:
-        given = [name for name, value in (("CONFIG", args.config), ("--engine", args.engine),
-                                          ("--overwrite", args.overwrite)) if value]
-        if given:
-            raise ConfigError(
-                f"--resume {args.resume}: must not be combined with {', '.join(given)}; a "
-                "resumed run keeps its own config.toml and engine")
     return run_cli(args)
 
 

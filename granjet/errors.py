@@ -7,6 +7,8 @@ Anything else is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import signal
+
 
 class GranjetError(Exception):
     """Base class: a message meant for the user, printed without a traceback."""
@@ -49,8 +51,6 @@ class Stopped(KeyboardInterrupt):
     """
 
     def __init__(self, signum: int, told: bool = False):
-        import signal
-
         super().__init__(signal.Signals(signum).name)
         self.signum = signum
         self.told = told

@@ -24,7 +24,7 @@ from . import decks, provenance
 from .files import read_json, write_json_atomic
 from .engines.checkpoint import has_checkpoint
 from .engines.lammps_driver import LEDGER_COLUMNS
-from .errors import EngineError, InputFileError, Stopped
+from .errors import ConfigError, EngineError, InputFileError, Stopped
 
 
 def _progress_print(msg: str) -> None:
@@ -237,6 +237,12 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         Continue the run in this directory from its last checkpoint instead.
     """
     if resume is not None:
+        given = [name for name, value in (("CONFIG", config), ("--engine", engine),
+                                          ("--overwrite", overwrite)) if value]
+        if given:
+            raise ConfigError(
+                f"--resume {resume}: must not be combined with {', '.join(given)}; a "
+                "resumed run keeps its own config.toml and engine")
         run_dir = Path(resume)
         if not (run_dir / "run.json").exists():
             raise InputFileError(f"--resume {run_dir}: not a granjet run directory "
