@@ -1,7 +1,8 @@
-"""Tests of the dense force-free disk packing (granjet.packing).
+"""Tests of the just-jammed disk packing (granjet.packing).
 
 Engine tests carry ``@pytest.mark.lammps`` and skip, saying why, when the lammps module
-cannot be loaded. They share one W = L = 12 packing (about 150 disks, under a second).
+cannot be loaded. They share one just-jammed W = 12, L = 24 packing (about 300 disks,
+about 2 s) and one loose one at 0.80.
 """
 
 from __future__ import annotations
@@ -17,23 +18,26 @@ import pytest
 from granjet import packing as pk
 from granjet.errors import ConfigError, EngineError
 
-W = L = 12.0
-PHI = 0.82
+W, L = 12.0, 24.0
+PHI = 0.82           # for the diameter tests and a loose packing
+PHI_LOOSE = 0.80
 A = 0.2
 SEED = 12345
 
-# Largest overlap the protocol reaches robustly, in d. The deck relaxes until its own
-# bound on the overlap (from the largest per-disk contact virial) is below
-# OVERLAP_TOLERANCE = 2e-4 d; measured maxima are 1e-7..1e-5 d. 1e-3 d (the brief's aim)
-# leaves margin for a tile that relaxes more slowly.
-OVERLAP_BOUND = 1e-3
+# Jamming fraction of the protocol at W = 12, L = 24 (about 300 disks), measured over
+# seeds 1..10: mean 0.8390, standard deviation 0.0013 (range 0.8365..0.8410). The band
+# is 4 standard deviations: a seed outside it is a 1-in-10^4 event if phi_J is normal,
+# so failing means the protocol changed. (At W = 20, L = 160: 0.841 +- 0.001.)
+PHI_J_SMALL = 0.8390
+PHI_J_STD = 0.0013
+PHI_J_BAND = 4 * PHI_J_STD
 
-# |<psi6>| of a small amorphous tile is not ~1/sqrt(N): the flat walls order the one or
-# two disk layers next to them into rows along y, and these rows add coherently. Measured
-# with this protocol (seeds 1..10): W = L = 12 gives 0.24..0.41 (wall layers are ~1/4 of
-# the ~150 disks), W = L = 20 gives 0.15 (seed 12345), W = L = 40 gives 0.01..0.11, and
-# the wall share falls as 1/W. A hexagonal crystal gives > 0.99 through the same
-# function, so 0.5 separates the two at this size.
+# |<psi6>| of an amorphous packing is of order 1/sqrt(N) with a sizeable prefactor for a
+# small cell: measured with this protocol at W = 12, L = 24 (seeds 1..10) 0.04..0.23,
+# at W = 20, L = 160 0.02..0.04; a hexagonal crystal gives > 0.99 through the same
+# function, so 0.5 separates the two.
+# (No walls now: the rows the old flat walls ordered, which made |psi6| 0.24..0.41 at
+# W = L = 12, are gone.)
 PSI6_BOUND = 0.5
 
 
@@ -55,8 +59,14 @@ def cache(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def packing(tmp_path_factory):
     _lammps_or_skip()
-    return pk.make_packing(W, L, PHI, A, SEED,
-                           cache_dir=tmp_path_factory.mktemp("packcache"))
+    return pk.make_packing(W, L, None, A, SEED, cache_dir=tmp_path_factory.mktemp("packcache"))
+
+
+@pytest.fixture(scope="module")
+def loose(tmp_path_factory):
+    _lammps_or_skip()
+    return pk.make_packing(W, L, PHI_LOOSE, A, SEED,
+                           cache_dir=tmp_path_factory.mktemp("loosecache"))
 
 
 # -- pure functions -----------------------------------------------------------------------
@@ -73,7 +83,7 @@ def packing(tmp_path_factory):
     (dict(width=float("nan")), "width"),
 ])
 def test_bad_arguments_name_argument_value_and_range(kwargs, name, cache):
-    args = dict(width=W, length=L, packing_fraction=PHI, polydispersity=A, seed=SEED)
+    args = dict(width=W, length=L, packing_fraction=None, polydispersity=A, seed=SEED)
     args.update(kwargs)
     with pytest.raises(ConfigError) as err:
         pk.make_packing(**args)
@@ -137,23 +147,58 @@ def test_random_points_have_small_psi6():
     assert pk.hexatic_order(x, y, 40.0) < 0.05
 
 
-def test_max_overlap_sees_pairs_across_periodic_boundary_and_walls():
+def test_max_overlap_sees_pairs_across_both_periodic_boundaries():
     d = np.array([1.0, 1.0])
     # Two disks 0.9 d apart across y = 0 / y = L: overlap 0.1 d, invisible without periodicity.
     x, y = np.array([0.0, 0.0]), np.array([0.45, 9.55])
     assert pk.max_overlap(x, y, d, 10.0, period=10.0) == pytest.approx(0.1)
     assert pk.max_overlap(x, y, d, 10.0, period=None) == 0.0
-    # A disk whose centre is 0.45 d from the wall at x = +5.
-    assert pk.max_overlap(np.array([4.55]), np.array([1.0]), np.array([1.0]), 10.0,
-                          period=10.0) == pytest.approx(0.05)
+    # The same across x = -W/2 / x = +W/2 (no walls: x is periodic too).
+    x, y = np.array([-4.55, 4.55]), np.array([3.0, 3.0])
+    assert pk.max_overlap(x, y, d, 10.0, period=10.0) == pytest.approx(0.1)
+    assert pk.max_overlap(x, y, d, None, period=10.0) == 0.0
+    # A disk at the edge overlaps nothing on its own.
+    assert pk.max_overlap(np.array([4.9]), np.array([1.0]), np.array([1.0]), 10.0, 10.0) == 0.0
+
+
+def test_contact_statistics_count_rattlers_and_isostatic_excess():
+    # Triangular lattice, periodic both ways, squeezed by 1e-3: 6 contacts per disk, no
+    # rattlers, excess 3N - 2(N-1) contacts; plus one small disk in no contact: a rattler.
+    x, y, period = _hex_lattice(10, 10)
+    # the centre of a lattice triangle, 1/sqrt(3) d from its corners
+    x = np.append(x, 0.75)
+    y = np.append(y, math.sqrt(3) / 6)
+    d = np.append(np.full(100, 1.001), 0.1)
+    c = pk.contact_statistics(x, y, d, 10.0, period)
+    assert c["contacts"] == 300
+    assert c["rattler_fraction"] == pytest.approx(1 / 101)
+    assert c["contact_number"] == pytest.approx(6.0)
+    assert c["excess_contacts"] == 300 - 2 * 99
+
+
+def test_pieces_cut_by_centre_and_shift():
+    rng = np.random.default_rng(2)
+    p = pk.Packing(width=10.0, length=30.0, polydispersity=0.0, seed=1,
+                   x=rng.uniform(-5, 5, 200), y=np.append(rng.uniform(0, 30, 197), [0.0, 10.0, 29.999]),
+                   diameter=np.ones(200))
+    parts = pk.pieces(p, 11.0)   # round(30 / 11) = 3 pieces of 10
+    assert [q.length for q in parts] == [10.0, 10.0, 10.0]
+    assert sum(q.n for q in parts) == p.n
+    for k, q in enumerate(parts):
+        assert np.all((q.y >= 0) & (q.y < 10.0))
+        np.testing.assert_allclose(np.sort(q.y + 10.0 * k), np.sort(p.y[(p.y >= 10 * k) & (p.y < 10 * (k + 1))]))
+    assert len(pk.pieces(p, 100.0)) == 1
+    with pytest.raises(ConfigError):
+        pk.pieces(p, 0.0)
 
 
 def test_deck_renders_with_strict_undefined():
-    p = pk._protocol(W, L, PHI, A, 150)
-    text = pk.render_deck(xlo=-6, xhi=6, length=L, n=150, packing_fraction=PHI,
-                          polydispersity=A, seed=SEED, version=pk.ALGORITHM_VERSION,
-                          start_data="start.data", lammps_seed=pk.lammps_seed(SEED), **p)
-    assert "fix             squeeze all deform 1 y final 0.0 12.0 remap x" in text
+    p = pk._protocol(A)
+    text = pk.render_deck(xlo=-6, xhi=6, n=150, polydispersity=A, seed=SEED,
+                          version=pk.ALGORITHM_VERSION, start_data="start.data",
+                          **pk._deck_params(p))
+    assert "boundary        p p p" in text
+    assert "min_style       fire" in text
     assert "{{" not in text
     import jinja2
 
@@ -164,76 +209,135 @@ def test_deck_renders_with_strict_undefined():
 # -- LAMMPS -------------------------------------------------------------------------------
 
 @pytest.mark.lammps
-def test_packing_fraction_and_diameters(packing):
-    # Exact by construction (see draw_diameters); 1e-9 covers rounding of ~150 areas.
-    assert abs(packing.packing_fraction - PHI) < 1e-9
-    assert packing.n == pytest.approx(PHI * W * L / (math.pi / 4 * (1 + A**2 / 3)), rel=0.1)
-    assert packing.diameter.min() >= 1 - A - 1e-12
-    assert packing.diameter.max() <= 1 + A + 1e-12
-    # 150 draws from U[0.8, 1.2]: mean 1 +- 0.0094 (one standard error), 4 sigma here.
-    assert abs(packing.diameter.mean() - 1.0) < 0.04
-    assert np.all(np.abs(packing.x) <= W / 2)
-    assert np.all((packing.y >= 0) & (packing.y < L))
+def test_jammed_packing_geometry_and_fraction(packing):
+    p = packing
+    assert p.width == W
+    # The period is where it jammed: N was chosen for PHI_ESTIMATE, so L_J / L is
+    # PHI_ESTIMATE / phi_J, within a few standard deviations of phi_J.
+    assert p.length == pytest.approx(L * pk.PHI_ESTIMATE / p.packing_fraction, rel=1e-12)
+    assert abs(p.length / L - 1) < 0.02
+    assert abs(p.packing_fraction - PHI_J_SMALL) < PHI_J_BAND
+    assert np.all((p.x >= -W / 2) & (p.x < W / 2))
+    assert np.all((p.y >= 0) & (p.y < p.length))
+    assert p.diameter.min() >= 1 - A - 1e-12 and p.diameter.max() <= 1 + A + 1e-12
 
 
 @pytest.mark.lammps
-def test_packing_is_force_free_and_amorphous(packing):
+def test_jammed_packing_is_overlap_free_isostatic_and_amorphous(packing):
     s = packing.stats()
-    assert set(s) == {"n", "packing_fraction", "max_overlap", "hexatic_order", "width",
-                      "length", "seed"}
-    assert s["max_overlap"] < OVERLAP_BOUND
+    assert {"n", "packing_fraction", "max_overlap", "hexatic_order", "width", "length",
+            "seed", "jammed", "rattler_fraction", "contact_number", "protocol"} <= set(s)
+    assert s["jammed"] is True
+    assert s["max_overlap"] <= pk.OVERLAP_JAMMED
+    assert 0 < s["protocol"]["pressure"] <= 2.5 * pk.PRESSURE_TARGET
+    # Isostatic: frictionless jammed disks have z = 4 contacts per non-rattler at the
+    # jamming point (4 (N'-1)/N' exactly; Delta z ~ sqrt(p) above it, ~1e-3 here).
+    assert abs(s["contact_number"] - 4.0) < 0.03
+    assert s["rattler_fraction"] < 0.12
     assert s["hexatic_order"] < PSI6_BOUND
 
 
 @pytest.mark.lammps
-def test_stacked_copies_tile_seamlessly(packing):
+def test_jammed_packing_is_at_the_jamming_point(packing):
+    # Decompressed by 1e-3 it unjams: relaxed, it is force- and overlap-free. Compressed
+    # by 1e-3 it holds a finite pressure, ~ B dphi = 0.4 * 0.84e-3 kn. A loose packing
+    # would pass the first and fail the second; an over-compressed one the reverse.
+    looser, r = pk.relax(packing, packing.length * (1 + 1e-3))
+    assert r["pressure"] < 1e-9 and looser.max_overlap() < 1e-8
+    denser, r = pk.relax(packing, packing.length * (1 - 1e-3))
+    assert r["pressure"] > 3e-5
+    assert denser.max_overlap() > 10 * packing.max_overlap()
+
+
+@pytest.mark.lammps
+def test_loose_packing_has_exact_fraction_and_relaxes_force_free(loose):
+    p = loose
+    assert p.length == L
+    # Exact by construction (see draw_diameters); 1e-9 covers rounding of ~300 areas.
+    assert abs(p.packing_fraction - PHI_LOOSE) < 1e-9
+    s = p.stats()
+    assert s["jammed"] is False
+    assert s["protocol"]["pressure"] < 1e-9
+    assert s["max_overlap"] < 1e-8
+    assert s["hexatic_order"] < PSI6_BOUND
+    pk.check_not_jammed(s["max_overlap"], PHI_LOOSE)
+
+
+@pytest.mark.lammps
+def test_fraction_above_jamming_is_refused_with_the_measured_one(cache):
+    _lammps_or_skip()
+    with pytest.raises(ConfigError, match=r"^jet.packing_fraction = 0.87: the packing jams "
+                                          r"before it reaches this fraction, at 0\.8[34]\d\d"):
+        pk.make_packing(W, L, 0.87, A, SEED)
+    assert not list(cache.glob("*.npz"))
+
+
+@pytest.mark.lammps
+def test_pieces_stack_seamlessly(packing):
     p = packing
-    x = np.concatenate([p.x, p.x])
-    y = np.concatenate([p.y, p.y + p.length])
-    d = np.concatenate([p.diameter, p.diameter])
-    # Open (non-periodic) check of the two-copy stack: the seam at y = L is tested as an
-    # ordinary interior line.
-    assert pk.max_overlap(x, y, d, p.width, period=None) < OVERLAP_BOUND
-    # and the two-copy stack is itself a periodic tile
-    assert pk.max_overlap(x, y, d, p.width, period=2 * p.length) < OVERLAP_BOUND
+    parts = pk.pieces(p, 8.0)
+    n = len(parts)
+    assert n == 3
+    lp = p.length / n
+    xs, ys, ds = [], [], []
+    for j in range(2 * n):
+        q = parts[j % n]
+        xs.append(q.x)
+        ys.append(q.y + j * lp)
+        ds.append(q.diameter)
+    x, y, d = np.concatenate(xs), np.concatenate(ys), np.concatenate(ds)
+    # The stack is periodic in x only: its seams, and the one between the two copies,
+    # are interior lines; the disks are the packing's, so the overlaps are its own.
+    assert pk.max_overlap(x, y, d, p.width, period=None) == pytest.approx(
+        p.max_overlap(), rel=1e-6, abs=1e-12)
+    # and the double stack is itself periodic with period 2 L
+    assert pk.max_overlap(x, y, d, p.width, period=2 * p.length) == pytest.approx(
+        p.max_overlap(), rel=1e-6, abs=1e-12)
+    # while shifting a piece by a hair more than Lp leaves a gap: the test can fail.
+    bad = np.concatenate([parts[0].y, parts[1].y + lp - 0.05])
+    dd = np.concatenate([parts[0].diameter, parts[1].diameter])
+    xx = np.concatenate([parts[0].x, parts[1].x])
+    assert pk.max_overlap(xx, bad, dd, p.width, None) > 10 * p.max_overlap()
 
 
 @pytest.mark.lammps
 def test_cache_returns_identical_arrays_without_lammps(cache, monkeypatch):
     _lammps_or_skip()
-    first = pk.make_packing(W, L, PHI, A, 7)
+    first = pk.make_packing(W, L, None, A, 7)
     files = list(cache.glob("*.npz"))
     assert len(files) == 1
 
     def no_lammps(*args, **kwargs):
         raise AssertionError("LAMMPS ran although the packing is cached")
 
-    monkeypatch.setattr(pk, "_run_lammps", no_lammps)
+    monkeypatch.setattr(pk, "_setup", no_lammps)
     # The failed run below keeps its run directory: put it under pytest's tmp dir.
     monkeypatch.setattr(tempfile, "tempdir", str(cache.parent))
-    second = pk.make_packing(W, L, PHI, A, 7)
+    second = pk.make_packing(W, L, None, A, 7)
     for name in ("x", "y", "diameter"):
         np.testing.assert_array_equal(getattr(first, name), getattr(second, name))
+    assert second.length == first.length and second.protocol == first.protocol
 
     # A corrupt cache file is regenerated with a warning (here: LAMMPS is forbidden, so
     # regeneration shows up as that error, after the warning).
     files[0].write_bytes(b"not an npz file")
     with pytest.warns(UserWarning, match="unreadable"):
         with pytest.raises(AssertionError, match="LAMMPS ran"):
-            pk.make_packing(W, L, PHI, A, 7)
+            pk.make_packing(W, L, None, A, 7)
 
 
 @pytest.mark.lammps
 def test_corrupt_cache_is_regenerated(cache):
     _lammps_or_skip()
-    first = pk.make_packing(W, L, PHI, A, 9)
+    first = pk.make_packing(W, L, None, A, 9)
     (path,) = cache.glob("*.npz")
     path.write_bytes(path.read_bytes()[:100])
     with pytest.warns(UserWarning, match="regenerating"):
-        again = pk.make_packing(W, L, PHI, A, 9)
+        again = pk.make_packing(W, L, None, A, 9)
     # LAMMPS in serial is deterministic: the same seed gives the same packing.
     np.testing.assert_allclose(again.x, first.x, atol=1e-12)
-    assert pk.make_packing(W, L, PHI, A, 9).n == first.n
+    assert again.length == first.length
+    assert pk.make_packing(W, L, None, A, 9).n == first.n
 
 
 @pytest.mark.lammps
@@ -245,8 +349,9 @@ def test_lammps_error_becomes_engine_error(tmp_path, monkeypatch):
         return good(**params).replace("pair_style      gran/hooke", "pair_style      no/such/style")
 
     monkeypatch.setattr(pk, "render_deck", broken)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     with pytest.raises(EngineError) as err:
-        pk.make_packing(W, L, PHI, A, 3, cache_dir=tmp_path)
+        pk.make_packing(W, L, None, A, 3, cache_dir=tmp_path)
     e = err.value
     assert e.stage == "packing"
     assert "packing.lmp" in e.command
@@ -264,7 +369,7 @@ def test_data_file_round_trips_through_read_data(packing, tmp_path):
     lmp = open_lammps()
     try:
         lmp.commands_string(
-            "units lj\ndimension 2\natom_style sphere\nboundary f p p\n"
+            "units lj\ndimension 2\natom_style sphere\nboundary p p p\n"
             "atom_modify map array\n"
             f"read_data {path}\nset group all density/disc 1.0\n")
         assert lmp.get_natoms() == packing.n
@@ -282,7 +387,7 @@ def test_data_file_round_trips_through_read_data(packing, tmp_path):
     np.testing.assert_array_equal(pos[:, 1], packing.y)
     np.testing.assert_array_equal(2 * rad, packing.diameter)
     np.testing.assert_allclose(mass, np.pi * packing.diameter**2 / 4, rtol=1e-12)
-    assert box[0][:2] == [-W / 2, 0.0] and box[1][:2] == [W / 2, L]
+    assert box[0][:2] == [-W / 2, 0.0] and box[1][:2] == [W / 2, packing.length]
 
 
 @pytest.mark.lammps
@@ -292,8 +397,14 @@ def test_packing_for_config_uses_jet_settings(cache):
 
     cfg = Config().replace(**{"jet.width": 12.0, "jet.tile_length": 12.0, "seed": 5})
     p = pk.packing_for(cfg)
-    assert (p.width, p.length, p.seed, p.polydispersity) == (12.0, 12.0, 5, 0.2)
-    assert abs(p.packing_fraction - cfg.jet.packing_fraction) < 1e-9
+    asked = getattr(cfg, "jet_repeat_length", cfg.tile_length)
+    assert (p.width, p.seed, p.polydispersity) == (12.0, 5, 0.2)
+    assert p.protocol["requested_length"] == asked
+    if cfg.jet.packing_fraction == 0.0:   # just jammed: the period is where it jammed
+        assert p.protocol["jammed"] and abs(p.length / asked - 1) < 0.03
+    else:
+        assert p.length == asked
+        assert abs(p.packing_fraction - cfg.jet.packing_fraction) < 1e-9
     assert len(list(cache.glob("*.npz"))) == 1
 
 
@@ -307,8 +418,9 @@ def test_a_jammed_tile_is_refused_naming_the_packing_fraction(tmp_path, monkeypa
                         diameter=np.array([1.0, 1.0]))
     assert jammed.max_overlap() == pytest.approx(0.01)
     monkeypatch.setattr(pk, "make_packing", lambda *a, **k: jammed)
+    cfg = config.load().replace(**{"jet.packing_fraction": 0.82})
     with pytest.raises(ConfigError, match=r"jet.packing_fraction = 0.82: the packing tile "
                                           r"jams at this fraction \(largest overlap 1.0e-02 d"):
-        run.prepare(config.load(), tmp_path / "run")
+        run.prepare(cfg, tmp_path / "run")
     assert list(tmp_path.iterdir()) == []  # no run directory, no half-prepared one
     pk.check_not_jammed(pk.JAMMED_OVERLAP, 0.82)  # at the bound: fine
