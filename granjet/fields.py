@@ -2,15 +2,18 @@
 
 Two layers, as in freud and MDAnalysis:
 
-* array kernels (:func:`fold_half`, :func:`bin_sums`, :func:`derive`) that take plain
-  arrays (positions, velocities, masses, radii, contact virials) and import no reader;
+* array kernels (:func:`fold_half`, :func:`bin_sums`, :func:`derive`,
+  :func:`noise_floor`, :func:`edge_region`) that take plain arrays (positions,
+  velocities, masses, radii, contact virials) and import no reader;
 * :class:`CoarseGrain`, an analysis in MDAnalysis's AnalysisBase shape (parameters in
   ``__init__``, ``_prepare`` / ``_single_frame`` / ``_conclude``, ``run()`` returns self,
   results in ``.results`` which raise until computed) that feeds the kernels one frame
   at a time.
 
 Per frame only raw sums are accumulated (count, mass, disk area, momentum, m v v,
-contact virial); every mean is taken at the end, so sums of blocks of frames add up and
+contact virial, and the position moments of a linear fit of the velocity in each bin,
+so the kinetic stress is taken about the local mean field rather than the bin's single
+mean); every mean is taken at the end, so sums of blocks of frames add up and
 error bars come from block averages (:func:`block_error`).
 
 Conventions: lengths in d, speeds in U0, stresses in rho_jet U0^2, positive in
@@ -21,6 +24,7 @@ over the bin's area; it is unbiased on average but blurs edges by up to a grain 
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -29,10 +33,15 @@ import numpy as np
 
 from .errors import GranjetError
 
-SUMS = ("count", "mass", "area", "px", "py", "mvxx", "mvyy", "mvxy", "sxx", "syy", "sxy")
+SUMS = ("count", "mass", "area", "px", "py", "mvxx", "mvyy", "mvxy", "sxx", "syy", "sxy",
+        "mdx", "mdy", "mdxx", "mdyy", "mdxy", "mvxdx", "mvxdy", "mvydx", "mvydy")
 """Raw per-bin sums over grains and frames, in this order along the sums' first axis:
-grain samples, mass, disk area pi r^2, momentum m v (x, y), m v v (xx, yy, xy), and the
-LAMMPS contact virial S (xx, yy, xy; negative in compression)."""
+grain samples, mass, disk area pi r^2, momentum m v (x, y), m v v (xx, yy, xy), the
+LAMMPS contact virial S (xx, yy, xy; negative in compression), and the moments that fit
+a linear velocity field inside each bin: with (dx, dy) the grain's offset from its bin's
+centre (d, after folding), m dx, m dy, m dx^2, m dy^2, m dx dy, m vx dx, m vx dy,
+m vy dx, m vy dy. The first eleven are in their historical order, so older sums (and
+arrays of shape (11, ny, nx)) still index the same way."""
 
 _I = {name: i for i, name in enumerate(SUMS)}
 
@@ -160,30 +169,92 @@ def bin_sums(grid: Grid, pos, vel, mass, radius, virial) -> np.ndarray:
     ix = np.floor((pos[:, 0] - grid.x_edges[0]) / h).astype(np.int64)
     iy = np.floor((pos[:, 1] - grid.y_edges[0]) / h).astype(np.int64)
     inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-    flat = (iy * nx + ix)[inside]
+    ix, iy = ix[inside], iy[inside]
+    flat = iy * nx + ix
     m, vx, vy = mass[inside], vel[inside, 0], vel[inside, 1]
+    # Offsets from the bin centre (not absolute positions): the moments of a bin then
+    # stay O(h^2) wherever the bin is, so the local fit in derive is well conditioned.
+    dx = pos[inside, 0] - grid.x[ix]
+    dy = pos[inside, 1] - grid.y[iy]
     weights = (np.ones_like(m), m, math.pi * radius[inside] ** 2, m * vx, m * vy,
                m * vx * vx, m * vy * vy, m * vx * vy,
-               virial[inside, 0], virial[inside, 1], virial[inside, 2])
+               virial[inside, 0], virial[inside, 1], virial[inside, 2],
+               m * dx, m * dy, m * dx * dx, m * dy * dy, m * dx * dy,
+               m * vx * dx, m * vx * dy, m * vy * dx, m * vy * dy)
     out = np.empty((len(SUMS), ny * nx))
     for k, w in enumerate(weights):
         out[k] = np.bincount(flat, weights=w, minlength=ny * nx)
     return out.reshape(len(SUMS), ny, nx)
 
 
-def _gradients(f, grid: Grid, odd: bool):
+WALLS = {"slip": (False, True), "stick": (True, True)}
+"""Mirror parities (ux odd, uy odd) of the velocity across the target surface y = 0:
+at a slip (frictionless) wall u_y(-y) = -u_y(y) and u_x is even; at a stick (no-slip)
+wall both components are odd."""
+
+_FIT_MIN_SAMPLES = 6
+"""Fewest grain samples in a bin for the local linear fit (3 parameters per velocity
+component; below twice that the residual has too few degrees of freedom to mean much)."""
+
+_FIT_MIN_SPREAD = 1e-6
+"""Smallest eigenvalue of the bins' position covariance, in bin_size^2, for the local
+fit (a uniformly filled bin has 1/12): below it the samples are collinear to round-off
+and the fit's gradient is undetermined, so the bin falls back to its mean."""
+
+
+def _wall_rows(grid: Grid, target_width: float, wall):
+    """Where the target's mirror ghost replaces the bin below: ``(row, columns, ux_odd,
+    uy_odd)`` with ``row`` the index of the first row of bins above y = 0 and
+    ``columns`` the bool mask, shape (nx,), of the bins whose centre is over the target
+    (|x| < D_tar/2); None without a wall."""
+    if wall is None:
+        return None
+    if wall not in WALLS:
+        raise GranjetError(f"wall = {wall!r}: must be one of {sorted(WALLS)} or None")
+    h = grid.bin_size
+    rows = np.flatnonzero(np.abs(grid.y_edges[:-1]) < 1e-9 * h)
+    columns = np.abs(grid.x) < 0.5 * float(target_width)
+    if rows.size == 0 or not columns.any():
+        raise GranjetError(
+            f"wall = {wall!r}: no bin row starts at the target surface y = 0 or no bin "
+            f"centre lies over the target |x| < {0.5 * float(target_width):g} d (D_tar is "
+            f"target_width, in d)")
+    return (int(rows[0]), columns) + WALLS[wall]
+
+
+def _gradients(f, grid: Grid, odd: bool, wall=None, wall_odd: bool = False):
     """Centred differences d f/dx, d f/dy on the bin grid; NaN where the bin or a
-    neighbour is NaN or missing. On a folded grid the bin left of x = 0 is the mirror image of the first
-    column (``odd``: f(-x) = -f(x), as for ux; else even, as for uy)."""
+    neighbour is NaN or missing.
+
+    On a folded grid the bin left of x = 0 is the mirror image of the first column
+    (``odd``: f(-x) = -f(x), as for ux; else even, as for uy). With ``wall`` (``(row,
+    columns)`` from :func:`_wall_rows`) the bin below the first row over the target is
+    the mirror image of that row across y = 0 (``wall_odd``: f(-y) = -f(y)); the target
+    is solid, so this replaces whatever bin lies below it.
+    """
     h = grid.bin_size
     p = np.full((f.shape[0] + 2, f.shape[1] + 2), np.nan)
     p[1:-1, 1:-1] = f
     if grid.folded:
         p[1:-1, 0] = -f[:, 0] if odd else f[:, 0]
+    if wall is not None:
+        row, columns = wall[:2]
+        # f row `row` is p row row + 1, so the bin below it is p row `row`.
+        ghost = -f[row] if wall_odd else f[row]
+        p[row, 1:-1] = np.where(columns, ghost, p[row, 1:-1])
     own = np.where(np.isnan(f), np.nan, 0.0)
     dfdx = (p[1:-1, 2:] - p[1:-1, :-2]) / (2 * h) + own
     dfdy = (p[2:, 1:-1] - p[:-2, 1:-1]) / (2 * h) + own
     return dfdx, dfdy
+
+
+def _div_curl(ux, uy, grid: Grid, target_width: float, wall):
+    """D_tar div u and D_tar (curl u)_z of a bin field, shape (ny, nx) each, with the
+    fold's and the wall's mirror conditions (``wall`` from :func:`_wall_rows`)."""
+    ux_odd, uy_odd = (wall[2], wall[3]) if wall is not None else (False, False)
+    dux_dx, dux_dy = _gradients(ux, grid, odd=True, wall=wall, wall_odd=ux_odd)
+    duy_dx, duy_dy = _gradients(uy, grid, odd=False, wall=wall, wall_odd=uy_odd)
+    return target_width * (dux_dx + duy_dy), target_width * (duy_dx - dux_dy)
 
 
 def centre_pressure_bins(grid: Grid) -> np.ndarray:
@@ -194,14 +265,73 @@ def centre_pressure_bins(grid: Grid) -> np.ndarray:
     return (np.abs(X) < h) & (Y > 0) & (Y < h)
 
 
+def edge_region(grid: Grid, target_width: float, radius: float) -> np.ndarray:
+    """Mask, shape (ny, nx), of the bins whose centres lie within ``radius`` (d) of a
+    target edge (+-D_tar/2, 0) and above the target surface (y > 0): the hot spot where
+    the jet turns round the edge. Average a field over it rather than take a max over
+    noisy bins (a max of noise grows with the number of bins)."""
+    X, Y = grid.mesh()
+    a = 0.5 * float(target_width)
+    near = np.minimum(np.hypot(X - a, Y), np.hypot(X + a, Y)) <= float(radius)
+    return near & (Y > 0)
+
+
+def _kinetic(s: dict, valid, h: float, moments: bool):
+    """sum m (v - v_fit)_a (v - v_fit)_b per bin, about a local velocity field.
+
+    ``v_fit`` is the mass-weighted least-squares fit v ~ a + b dx + c dy inside the bin
+    where the bin has at least :data:`_FIT_MIN_SAMPLES` samples spread in both
+    directions (``fit`` mask), else the bin's mean. The residual is the bin-mean sum
+    minus the part of it the fitted gradient explains: with C the mass-weighted
+    covariance of the positions and g_a that of positions with v_a (Schur complement of
+    the fit's normal matrix G = sum m phi phi^T, phi = [1, dx, dy]),
+    sum m v_a v_b - b_a^T G^-1 b_b = [sum m v_a v_b - p_a p_b / M] - M g_a^T C^-1 g_b.
+
+    Returns
+    -------
+    binmean, local : tuple of 3 ndarray (xx, yy, xy), shape (ny, nx)
+        The two residual sums (mass U0^2), NaN where not ``valid``.
+    fit : ndarray of bool, shape (ny, nx)
+    """
+    with np.errstate(invalid="ignore", divide="ignore"):
+        M = np.where(valid, s["mass"], np.nan)
+        ux, uy = s["px"] / M, s["py"] / M
+        # sum m (v - <v>)(v - <v>) = sum m v v - (sum m v)^2 / sum m
+        binmean = (s["mvxx"] - s["px"] * ux, s["mvyy"] - s["py"] * uy,
+                   s["mvxy"] - s["px"] * uy)
+        if not moments:
+            return binmean, binmean, np.zeros(valid.shape, bool)
+        # Moments per unit mass, positions in bin sides (so C of a full bin is ~1/12).
+        mx, my = s["mdx"] / M / h, s["mdy"] / M / h
+        cxx = s["mdxx"] / M / h ** 2 - mx * mx
+        cyy = s["mdyy"] / M / h ** 2 - my * my
+        cxy = s["mdxy"] / M / h ** 2 - mx * my
+        lam_min = 0.5 * (cxx + cyy) - np.hypot(0.5 * (cxx - cyy), cxy)
+        fit = valid & (s["count"] >= _FIT_MIN_SAMPLES) & (lam_min > _FIT_MIN_SPREAD)
+        det = np.where(fit, cxx * cyy - cxy * cxy, np.nan)
+        gx = (s["mvxdx"] / M / h - ux * mx, s["mvxdy"] / M / h - ux * my)
+        gy = (s["mvydx"] / M / h - uy * mx, s["mvydy"] / M / h - uy * my)
+
+        def explained(ga, gb):  # M g_a^T C^-1 g_b
+            return M * (ga[0] * (cyy * gb[0] - cxy * gb[1])
+                        + ga[1] * (cxx * gb[1] - cxy * gb[0])) / det
+
+        local = tuple(np.where(fit, k - explained(ga, gb), k) for k, ga, gb in
+                      zip(binmean, (gx, gy, gx), (gx, gy, gy)))
+    return binmean, local, fit
+
+
 def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
-           target_width: float = 1.0, min_samples: int = 1, valid=None) -> dict:
+           target_width: float = 1.0, min_samples: int = 1, valid=None,
+           wall: str | None = None) -> dict:
     """Continuum fields from raw sums.
 
     Parameters
     ----------
     sums : ndarray, shape (len(SUMS), ny, nx)
-        Raw sums over ``frames`` frames (:func:`bin_sums` added up).
+        Raw sums over ``frames`` frames (:func:`bin_sums` added up). Older sums holding
+        only the first eleven (up to ``sxy``) are accepted: the kinetic stress is then
+        taken about the bin mean everywhere.
     frames : int
         Number of frames summed.
     grid : Grid
@@ -211,40 +341,52 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
         Mass per area of the incoming jet; stresses and temperatures are in
         rho_jet U0^2.
     target_width : float
-        D_tar in d; divergence and vorticity are in U0/D_tar.
+        D_tar in d; divergence and vorticity are in U0/D_tar, and with ``wall`` the
+        target covers |x| < D_tar/2.
     min_samples : int
         Bins with fewer grain samples (count summed over frames) are masked (NaN).
     valid : ndarray of bool, shape (ny, nx), optional
         Use this mask instead of ``count >= min_samples`` (a block of frames uses the
         whole window's mask, so blocks and window cover the same bins).
+    wall : {None, "slip", "stick"}
+        Mirror condition at the target surface y = 0 for the gradients of the first row
+        of bins over the target (see :data:`WALLS`); None (default) leaves those bins
+        without d/dy (NaN), as any bin next to a missing one.
 
     Returns
     -------
     dict of ndarray, shape (ny, nx)
         ``valid``; ``number_density`` (1/d^2), ``packing_fraction`` (both unmasked, zero
         where no grain came); masked where not valid: ``density`` (rho/rho_jet), ``ux``,
-        ``uy``, ``speed`` (U0); ``temperature`` T_G/(rho_jet U0^2) with
-        T_G = rho (<u^2> - <u>^2)/2 (mass-weighted); stresses ``sigma_xx``, ``sigma_yy``,
-        ``sigma_xy`` = contact + kinetic, and their parts ``contact_xx``... and
-        ``kinetic_xx``...; ``pressure`` (sigma_xx + sigma_yy)/2; ``p_over_pmax``;
-        ``divergence`` D_tar div<u>/U0, ``curl`` D_tar (curl<u>)_z/U0 and
-        ``vorticity`` its absolute value. Scalar ``p_max`` (rho_jet U0^2) is the mean
-        pressure of :func:`centre_pressure_bins`.
+        ``uy``, ``speed`` (U0), the bin's mass-weighted mean velocity; kinetic stresses
+        ``kinetic_xx``, ``kinetic_yy``, ``kinetic_xy`` = sum m (v - v_fit)(v - v_fit)
+        over bin area and frames, about the local linear velocity field fitted in the
+        bin (``local_fit`` True) or, where too few or collinear samples, the bin mean;
+        ``temperature`` T_G/(rho_jet U0^2) = (kinetic_xx + kinetic_yy)/2, i.e.
+        rho (<u^2> - <u>^2)/2 with <u> the local field at each grain, and
+        ``temperature_binmean`` the same about the bin's single mean (which also counts
+        the mean field's variation across the bin, ~ rho |grad u|^2 h^2/24); contact
+        stresses ``contact_xx``...; stresses ``sigma_xx``... = contact + kinetic;
+        ``pressure`` (sigma_xx + sigma_yy)/2; ``p_over_pmax``; ``divergence``
+        D_tar div<u>/U0, ``curl`` D_tar (curl<u>)_z/U0 and ``vorticity`` its absolute
+        value. Scalar ``p_max`` (rho_jet U0^2) is the mean pressure of
+        :func:`centre_pressure_bins`.
     """
-    s = {name: sums[_I[name]] for name in SUMS}
+    sums = np.asarray(sums, float)
+    moments = sums.shape[0] >= len(SUMS)
+    names = SUMS if moments else SUMS[:_I["sxy"] + 1]
+    s = {name: sums[_I[name]] for name in names}
     # A folded bin holds the grains of itself and of its mirror image: twice its area.
     norm = grid.area * max(int(frames), 1) * (2 if grid.folded else 1)
     if valid is None:
         valid = s["count"] >= min_samples
     valid = valid & (s["mass"] > 0)
+    walls = _wall_rows(grid, target_width, wall)
+    binmean, local, fit = _kinetic(s, valid, grid.bin_size, moments)
     with np.errstate(invalid="ignore", divide="ignore"):
         M = np.where(valid, s["mass"], np.nan)
         ux, uy = s["px"] / M, s["py"] / M
-        # Kinetic stress: sum m (v - <v>)(v - <v>) = sum m v v - (sum m v)^2 / sum m,
-        # with <v> the window's (or block's) mean velocity of the bin.
-        kxx = (s["mvxx"] - s["px"] * ux) / norm / rho_jet
-        kyy = (s["mvyy"] - s["py"] * uy) / norm / rho_jet
-        kxy = (s["mvxy"] - s["px"] * uy) / norm / rho_jet
+        kxx, kyy, kxy = (k / norm / rho_jet for k in local)
         cxx, cyy, cxy = (np.where(valid, -s[k], np.nan) / norm / rho_jet
                          for k in ("sxx", "syy", "sxy"))
     out = {
@@ -254,6 +396,8 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
         "density": M / norm / rho_jet,
         "ux": ux, "uy": uy, "speed": np.hypot(ux, uy),
         "temperature": 0.5 * (kxx + kyy),
+        "temperature_binmean": 0.5 * (binmean[0] + binmean[1]) / norm / rho_jet,
+        "local_fit": fit,
         "kinetic_xx": kxx, "kinetic_yy": kyy, "kinetic_xy": kxy,
         "contact_xx": cxx, "contact_yy": cyy, "contact_xy": cxy,
         "sigma_xx": cxx + kxx, "sigma_yy": cyy + kyy, "sigma_xy": cxy + kxy,
@@ -263,12 +407,110 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
     p_max = float(np.mean(out["pressure"][centre])) if centre.any() else math.nan
     out["p_max"] = p_max
     out["p_over_pmax"] = out["pressure"] / p_max if p_max else out["pressure"] * np.nan
-    dux_dx, dux_dy = _gradients(ux, grid, odd=True)
-    duy_dx, duy_dy = _gradients(uy, grid, odd=False)
-    out["divergence"] = target_width * (dux_dx + duy_dy)
-    out["curl"] = target_width * (duy_dx - dux_dy)
+    out["divergence"], out["curl"] = _div_curl(ux, uy, grid, target_width, walls)
     out["vorticity"] = np.abs(out["curl"])
     return out
+
+
+def _balanced_patterns(n_blocks: int, max_patterns: int, seed: int) -> np.ndarray:
+    """Distinct sign patterns (up to a global sign) of ``n_blocks`` blocks with as many
+    + as - (one more + if the count is odd), shape (patterns, n_blocks): all of them if
+    there are at most ``max_patterns``, else that many drawn with ``seed``."""
+    plus = (n_blocks + 1) // 2
+    total = math.comb(n_blocks, plus)
+    if n_blocks % 2 == 0:
+        total //= 2  # a set and its complement give opposite patterns
+    if total <= max_patterns:
+        sets = [c for c in itertools.combinations(range(n_blocks), plus)
+                if n_blocks % 2 or 0 in c]
+    else:
+        rng = np.random.default_rng(seed)
+        seen = set()
+        while len(seen) < max_patterns:
+            c = tuple(sorted(rng.choice(n_blocks, plus, replace=False)))
+            if n_blocks % 2 == 0 and 0 not in c:
+                c = tuple(sorted(set(range(n_blocks)) - set(c)))
+            seen.add(c)
+        sets = sorted(seen)
+    out = -np.ones((len(sets), n_blocks))
+    for k, c in enumerate(sets):
+        out[k, list(c)] = 1.0
+    return out
+
+
+def noise_floor(block_fields: Sequence[dict], grid: Grid, region, target_width: float, *,
+                frames, wall: str | None = None, max_patterns: int = 64,
+                seed: int = 0) -> dict:
+    """The median and 90th percentile of |div| and |curl| that noise alone would give.
+
+    A statistic of |div u| or |curl u| over noisy bins is never zero, however
+    incompressible or irrotational the flow. This measures the same statistic on a
+    field with the window's noise and zero true value, made from the blocks: with block
+    weights w_b = frames_b / frames (so sum w_b u_b is the window mean, of variance
+    sigma^2 if a block's is sigma^2 / w_b) and a balanced sign pattern s_b,
+
+        n = sum_b s_b w_b (u_b - sum_c w_c u_c) / sqrt(1 - S^2),   S = sum_b s_b w_b,
+
+    has zero mean for any true field (sum_b (s_b - S) w_b = 0) and variance sigma^2,
+    the window mean's. For B equal blocks S = 0 and n = sum_b s_b (u_b - u_mean) / B.
+    The statistics pool the bins of all patterns (:func:`_balanced_patterns`).
+
+    Parameters
+    ----------
+    block_fields : sequence of dict
+        :func:`derive` of each block, on the window's mask (``CoarseGrain``'s
+        ``results.block_fields``); at least two.
+    grid : Grid
+    region : ndarray of bool, shape (ny, nx)
+        Bins whose values enter the statistics (as for the signal's).
+    target_width : float
+        D_tar in d: values are D_tar div n / U0 and D_tar |curl n| / U0.
+    frames : sequence of int, shape (blocks,)
+        Frames summed in each block, in the order of ``block_fields``
+        (``CoarseGrain``'s ``results.block_frames``).
+    wall : {None, "slip", "stick"}
+        As for :func:`derive` (use the same as for the signal).
+    max_patterns : int
+        Most sign patterns used (all distinct ones if there are no more).
+    seed : int
+        Seed of the patterns drawn when there are more than ``max_patterns``.
+
+    Returns
+    -------
+    dict
+        ``divergence_median``, ``divergence_p90`` (of |D_tar div n| / U0),
+        ``vorticity_median``, ``vorticity_p90`` (of D_tar |curl n| / U0), NaN if no bin
+        of ``region`` has a value; ``patterns`` (int) and ``samples`` (int, pooled
+        bin values per statistic).
+    """
+    B = len(block_fields)
+    w = np.asarray(frames, float)
+    if B < 2 or w.shape != (B,) or np.any(w <= 0):
+        raise GranjetError(f"noise_floor: needs >= 2 blocks with frames > 0 each, got "
+                           f"{B} blocks and frames {list(np.atleast_1d(frames))}")
+    w = w / w.sum()
+    walls = _wall_rows(grid, target_width, wall)
+    region = np.asarray(region, bool)
+    u = {c: np.stack([np.asarray(b[c], float) for b in block_fields]) for c in ("ux", "uy")}
+    dev = {c: u[c] - np.tensordot(w, u[c], axes=1) for c in u}
+    div, curl = [], []
+    patterns = _balanced_patterns(B, int(max_patterns), int(seed))
+    for sign in patterns:
+        S = float(sign @ w)
+        scale = w * sign / math.sqrt(1.0 - S * S)
+        nx_, ny_ = (np.tensordot(scale, dev[c], axes=1) for c in ("ux", "uy"))
+        d, c = _div_curl(nx_, ny_, grid, target_width, walls)
+        div.append(np.abs(d[region]))
+        curl.append(np.abs(c[region]))
+    div, curl = np.concatenate(div), np.concatenate(curl)
+    div, curl = div[np.isfinite(div)], curl[np.isfinite(curl)]
+
+    def q(v, p):
+        return float(np.percentile(v, p)) if v.size else math.nan
+
+    return {"divergence_median": q(div, 50), "divergence_p90": q(div, 90),
+            "vorticity_median": q(curl, 50), "vorticity_p90": q(curl, 90),
+            "patterns": len(patterns), "samples": int(min(div.size, curl.size))}
 
 
 FIELD_UNITS = {
@@ -277,7 +519,12 @@ FIELD_UNITS = {
     "density": ("mass density rho/rho_jet", "rho_jet"),
     "ux": ("mean velocity x", "U0"), "uy": ("mean velocity y", "U0"),
     "speed": ("|<u>|/U0", "U0"),
-    "temperature": ("granular temperature T_G = rho(<u^2>-<u>^2)/2", "rho_jet U0^2"),
+    "temperature": ("granular temperature T_G = rho(<u^2>-<u>^2)/2 about the local "
+                    "linear mean field", "rho_jet U0^2"),
+    "temperature_binmean": ("T_G about the bin's single mean velocity (biased by the "
+                            "mean field's variation across the bin)", "rho_jet U0^2"),
+    "local_fit": ("kinetic stress taken about a linear fit in the bin (else its mean)",
+                  "1"),
     "sigma_xx": ("stress xx, contact + kinetic, positive in compression", "rho_jet U0^2"),
     "sigma_yy": ("stress yy, contact + kinetic, positive in compression", "rho_jet U0^2"),
     "sigma_xy": ("stress xy, contact + kinetic", "rho_jet U0^2"),
@@ -429,7 +676,11 @@ class CoarseGrain(FrameAnalysis):
     rho_jet : float
         Mass per area of the jet (normalises stresses and T_G).
     target_width : float
-        D_tar in d (normalises divergence and vorticity).
+        D_tar in d (normalises divergence and vorticity; with ``wall`` the target's
+        width).
+    wall : {None, "slip", "stick"}
+        Mirror condition at the target surface for the gradients of the first row of
+        bins (see :func:`derive`).
 
     Attributes
     ----------
@@ -440,19 +691,22 @@ class CoarseGrain(FrameAnalysis):
     results.fields : dict
         :func:`derive` of the whole window.
     results.block_fields : list of dict
-        :func:`derive` of each block, on the window's mask.
+        :func:`derive` of each block that has frames, on the window's mask.
+    results.block_frames : ndarray, shape (len(block_fields),)
+        Frames of each of ``block_fields`` (weights for :func:`noise_floor`).
     results.n_frames : int
     results.outside : int
         Grain samples that fell outside the grid.
     """
 
     def __init__(self, frames, box, bin_size=2.5, fold=True, blocks=4, min_samples=20,
-                 rho_jet=1.0, target_width=1.0):
+                 rho_jet=1.0, target_width=1.0, wall=None):
         super().__init__(frames, blocks)
         self.grid = Grid.covering(box, bin_size, fold)
         self.min_samples = int(min_samples)
         self.rho_jet = float(rho_jet)
         self.target_width = float(target_width)
+        self.wall = wall
 
     def _prepare(self):
         self._sums = np.zeros((self.n_blocks, len(SUMS)) + self.grid.shape)
@@ -465,14 +719,15 @@ class CoarseGrain(FrameAnalysis):
         self._outside += len(f.mass) - int(s[_I["count"]].sum())
 
     def _conclude(self):
-        kw = dict(rho_jet=self.rho_jet, target_width=self.target_width)
+        kw = dict(rho_jet=self.rho_jet, target_width=self.target_width, wall=self.wall)
         total = self._sums.sum(axis=0)
         fields = derive(total, self.n_frames, self.grid, min_samples=self.min_samples, **kw)
+        used = np.flatnonzero(self.frames_per_block > 0)
         blocks = [derive(self._sums[b], self.frames_per_block[b], self.grid,
-                         valid=fields["valid"], **kw)
-                  for b in range(self.n_blocks) if self.frames_per_block[b] > 0]
+                         valid=fields["valid"], **kw) for b in used]
         self._results = Results(grid=self.grid, sums=self._sums,
                                 frames_per_block=self.frames_per_block.copy(),
                                 fields=fields, block_fields=blocks,
+                                block_frames=self.frames_per_block[used].copy(),
                                 n_frames=self.n_frames, steps=list(self.frame_steps),
                                 outside=self._outside)

@@ -98,7 +98,8 @@ def test_maxwellian_temperature():
     ratio = f["temperature"] / f["density"] / s ** 2
     n = sums[SUMS.index("count")]
     # Sample variance of 2n normal values: relative std sqrt(1/n) per bin (n ~ 2000),
-    # mean bias -1/n from removing the sample mean; 5 sigma per bin and for the mean.
+    # mean bias -3/n from removing the fitted local linear mean field (3 parameters per
+    # component); 5 sigma per bin and for the mean.
     assert np.all(np.abs(ratio - 1) < 5 / np.sqrt(n))
     assert abs(ratio.mean() - 1) < 5 / np.sqrt(n.sum())
     np.testing.assert_allclose(f["ux"], u0[0], atol=5 * s / np.sqrt(n.min()))
