@@ -122,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis at the end")
     r.add_argument("--overwrite", action="store_true",
                    help="replace a finished or stopped run already in --out")
+    r.add_argument("--replicas", type=_positive_int("--replicas"), metavar="N",
+                   help="run the config with N seeds (seed, seed+1, ...) into --out/seed-<s>/ "
+                        "and combine them: error bars with the seed-to-seed scatter")
+    r.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
+                   help="with --replicas: replicas run at once, one core each (default: "
+                        "the machine's cores)")
     r.set_defaults(func=_cmd_run)
 
     a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")

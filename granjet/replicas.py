@@ -1,0 +1,174 @@
+"""Replicas: the same jet with other seeds, so that error bars cover what a rerun changes.
+
+The blocks of one run share its start-up, its dead zones and (over the repeat length)
+its packing; a rerun with another seed draws another packing (and with it everything the
+engine does after). :func:`run_replicas` runs a config with ``n`` seeds, ``seed``,
+``seed + 1``, ..., each in its own run directory ``OUT/seed-<s>/`` (resumable like any
+run: running the same command again finishes what a kill left), up to ``jobs`` at once,
+and :func:`combine` turns their summaries into one table: for every headline number the
+mean over replicas, the scatter of a single run (sample standard deviation over seeds,
+``_seed_sd``), the mean within-run block error (``_block_err``), and the error of the mean
+(``_err`` = seed scatter / sqrt(n), never below the block error / sqrt(n)). It is written
+to ``OUT/replicas.json``.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import config as config_mod
+from .errors import ConfigError, EngineError, InputFileError
+from .files import read_json, write_json_atomic
+
+#: summary["analysis"] numbers that combine (each with its ``_err`` block error if any)
+NUMBERS = ("psi0_deg", "exit_speed", "temperature_warm", "temperature_hot",
+           "divergence_median", "vorticity_median", "euler_speed_rms", "euler_p_rms",
+           "euler_pressure_rms", "p_max", "target_force", "feed_load_fraction",
+           "momentum_closure", "target_centre_pressure")
+#: summary["simulation"] numbers that combine
+SIM_NUMBERS = ("flux_balance", "flux_in")
+#: where a number's block error is not ``<key>_err``
+_ERR_KEYS = {"psi0_deg": "psi0_err_deg"}
+
+
+def seed_dirs(out: Path, seeds) -> list[Path]:
+    return [Path(out) / f"seed-{s}" for s in seeds]
+
+
+def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
+                 progress=print) -> dict:
+    """Run ``config`` with ``n`` seeds into ``out`` and combine them (see the module).
+
+    Parameters
+    ----------
+    config : path, Config or None
+        None: the built-in default.
+    n : int
+        Replicas (>= 2: one run has no seed scatter).
+    out : path
+        Directory of the replicas; default ``runs/<config name>-replicas``.
+    jobs : int
+        Replicas run at once, each on one core.
+
+    Returns
+    -------
+    dict
+        What :func:`combine` returns; also written to ``OUT/replicas.json``.
+    """
+    if n < 2:
+        raise ConfigError(f"--replicas = {n}: must be at least 2 (one run has no seed "
+                          "scatter)")
+    if isinstance(config, config_mod.Config):
+        cfg, name = config, "run"
+    else:
+        cfg = config_mod.load(config)
+        name = Path(config).stem if config else "default"
+    out = Path(out) if out else Path("runs") / f"{name}-replicas"
+    out.mkdir(parents=True, exist_ok=True)
+    seeds = [cfg.seed + k for k in range(n)]
+    todo = []
+    for seed, run_dir in zip(seeds, seed_dirs(out, seeds)):
+        path = out / f"seed-{seed}.toml"
+        path.write_text(cfg.replace(seed=seed, **{"run.ranks": 1}).to_toml())
+        summary = run_dir / "summary.json"
+        if summary.exists() and "analysis" in read_json(summary, "summary file"):
+            continue
+        if (run_dir / "run.json").exists():
+            cmd = ["run", "--resume", str(run_dir)]
+        else:
+            cmd = ["run", str(path), "--out", str(run_dir)]
+        todo.append((seed, [sys.executable, "-m", "granjet.cli", *cmd]))
+    running: list[tuple[int, subprocess.Popen, float]] = []
+    failed = []
+    try:
+        while todo or running:
+            while todo and len(running) < max(1, jobs):
+                seed, cmd = todo.pop(0)
+                progress(f"granjet: replica seed {seed}: {' '.join(cmd[3:])}")
+                log = open(out / f"seed-{seed}.log", "ab")
+                running.append((seed, subprocess.Popen(cmd, stdout=log, stderr=log),
+                                time.perf_counter()))
+            time.sleep(1.0)
+            for item in list(running):
+                seed, proc, t0 = item
+                if proc.poll() is None:
+                    continue
+                running.remove(item)
+                if proc.returncode != 0:
+                    failed.append((seed, proc.returncode))
+                else:
+                    progress(f"granjet: replica seed {seed} done in "
+                             f"{time.perf_counter() - t0:.0f} s")
+    except KeyboardInterrupt:
+        for _, proc, _ in running:
+            proc.send_signal(2)
+        for _, proc, _ in running:
+            proc.wait()
+        raise
+    if failed:
+        seed, code = failed[0]
+        raise EngineError("replicas", f"granjet run (seed {seed})",
+                          f"{len(failed)} replica(s) failed; see {out}/seed-{seed}.log; run "
+                          "the same command again to resume them", run_dir=out,
+                          returncode=code)
+    result = combine(seed_dirs(out, seeds))
+    write_json_atomic(out / "replicas.json", result)
+    return result
+
+
+def combine(run_dirs) -> dict:
+    """One table of the headline numbers of analysed replicas (see the module docstring).
+
+    Raises
+    ------
+    InputFileError
+        If a run directory has no analysed summary.json.
+    """
+    summaries = []
+    for run_dir in run_dirs:
+        path = Path(run_dir) / "summary.json"
+        if not path.exists():
+            raise InputFileError(f"replica {run_dir}: no summary.json (not run yet?)")
+        s = read_json(path, "summary file")
+        if "analysis" not in s:
+            raise InputFileError(f"replica {run_dir}: not analysed")
+        summaries.append(s)
+    n = len(summaries)
+    out = {"replicas": n, "seeds": [s.get("seed") for s in summaries],
+           "run_dirs": [str(Path(d).resolve()) for d in run_dirs],
+           "config": summaries[0].get("config"),
+           "versions": summaries[0].get("versions"),
+           "definitions": {
+               "mean": "mean over replicas",
+               "_seed_sd": "sample standard deviation over replicas: how far one run "
+                           "may lie from another",
+               "_block_err": "mean within-run block error",
+               "_err": "error of the mean: max(seed sd, block err) / sqrt(replicas)"}}
+    for section, keys in (("analysis", NUMBERS), ("simulation", SIM_NUMBERS)):
+        for key in keys:
+            values = np.array([_num(s[section].get(key)) for s in summaries])
+            err_key = _ERR_KEYS.get(key, f"{key}_err")
+            errs = np.array([_num(s[section].get(err_key)) for s in summaries])
+            if not np.isfinite(values).all():
+                continue
+            sd = float(np.std(values, ddof=1))
+            block = float(np.nanmean(errs)) if np.isfinite(errs).any() else math.nan
+            out[key] = float(values.mean())
+            out[f"{key}_seed_sd"] = sd
+            out[f"{key}_block_err"] = block
+            out[f"{key}_err"] = max(sd, block if math.isfinite(block) else 0.0) / math.sqrt(n)
+            out[f"{key}_values"] = values.tolist()
+    return out
+
+
+def _num(v) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return math.nan
