@@ -11,13 +11,21 @@ Regions behind the headline numbers (all on the bin grid, lengths in d):
 
 * ``temperature_warm``: mean T_G/(rho_jet U0^2) over valid bins with |x| < D_tar/2 and
   0 < y < D_tar/4 (the warm layer above the target);
-* ``temperature_hot``: max T_G over valid bins within D_tar/4 of a target edge
-  (+-D_tar/2, 0), the hottest spot;
+* ``temperature_hot``: mean T_G over the valid bins within D_tar/8 of a target edge
+  (+-D_tar/2, 0) and above the target surface, the hot spot (a mean over a fixed
+  region: a maximum over noisy bins is biased upward);
 * ``divergence_*``, ``vorticity_*``: median and 90th percentile of |D_tar div<u>/U0|
   and D_tar |curl<u>|/U0 over valid bins within 1 D_jet of the target and at least one
   bin inside the DEM jet (packing >= half the jet's);
 * ``euler_*``: RMS and max of DEM - Euler in the comparison region of
-  :mod:`granjet.compare`.
+  :mod:`granjet.compare`;
+* ``p_max``: the pressure on the target at its centre, from the target's contact forces
+  (:mod:`granjet.target`; the first strip of the profile), or, for dumps without them,
+  the mean pressure of the bins beside x = 0 in the first row above the target;
+* ``target_*``, ``momentum_*``, ``feed_load_fraction``: the target's load and the
+  momentum balance (:mod:`granjet.target`);
+* ``*_floor``: the same statistic on a field of the same noise and zero true value,
+  built from the blocks (:func:`granjet.fields.noise_floor`).
 """
 
 from __future__ import annotations
@@ -33,7 +41,9 @@ from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
 from .ejecta import EjectaAngle
 from .errors import GranjetError, InputFileError
+from . import fields as fields_mod
 from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
+from .target import momentum_balance, read_table, target_profile, window_means
 from .h5io import read_fields, write_fields
 from .provenance import record
 
@@ -42,7 +52,10 @@ RUN_KEYS = ("dt", "avg_start_step", "end_step", "jet_density", "packing_fraction
 """run.json keys the analysis needs."""
 
 FIGURES = ("snapshot", "temperature", "divergence", "vorticity", "speed_contours",
-           "pressure_contours", "free_surface")
+           "pressure_contours", "free_surface", "target_pressure")
+
+#: Heights on the jet's axis, in D_jet, where the packing fraction is reported
+CENTRELINE_HEIGHTS = (1.5, 1.0, 0.5, 0.25)
 
 
 # -- inputs -----------------------------------------------------------------------------
@@ -81,7 +94,7 @@ def _regions(grid: Grid, fields: dict, info: dict) -> dict:
     X, Y = grid.mesh()
     D_tar, D_jet = float(info["target_width"]), float(info["jet_width"])
     valid = fields["valid"]
-    edge = np.hypot(np.abs(X) - 0.5 * D_tar, Y) <= 0.25 * D_tar
+    edge = fields_mod.edge_region(grid, D_tar, 0.125 * D_tar)  # fixed: not a max of noise
     thickness = float(info["target_thickness"])
     near = compare.distance_to_target(X, Y, D_tar, thickness) <= D_jet
     interior = compare.dem_jet(fields["packing_fraction"], float(info["packing_fraction"]),
@@ -103,7 +116,7 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
     """Headline numbers of one set of fields (the window's or one block's)."""
     out = {
         "temperature_warm": _stat(fields["temperature"][regions["warm"]], "mean"),
-        "temperature_hot": _stat(fields["temperature"][regions["hot"]], "max"),
+        "temperature_hot": _stat(fields["temperature"][regions["hot"]], "mean"),
         "p_max": fields["p_max"],
     }
     for name in ("divergence", "vorticity"):
@@ -158,7 +171,7 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
     blocks = min(an.blocks, len(series))
     cg = CoarseGrain(series, info["box"], bin_size=an.bin_size, fold=an.fold, blocks=blocks,
                      min_samples=an.min_samples, rho_jet=float(info["jet_density"]),
-                     target_width=D_tar)
+                     target_width=D_tar, wall=cfg.target.kind)
     ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
     try:
         run_together([cg, ej])
@@ -171,6 +184,17 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
         raise
     r = cg.results
     grid, fields = r.grid, r.fields
+    table = read_table(run_dir)
+    load = (target_profile(table, info["target_strips"], int(info["avg_start_step"]),
+                           int(info["end_step"]), blocks=blocks,
+                           rho_jet=float(info["jet_density"]), folded=an.fold)
+            if table is not None and "target_strips" in info else None)
+    if load is not None and load.available:
+        # p_max from the target's own contact forces at its centre: the first row of
+        # bins above the target is half empty (grains sit a radius above it) and noisy
+        _set_p_max(fields, load.centre_pressure)
+        for block, p in zip(r.block_fields, load.block_centre_pressure):
+            _set_p_max(block, p)
 
     jet = _jet_impact(D_tar / D_jet)
     euler = compare.euler_on_grid(jet, grid, D_jet)
@@ -190,7 +214,15 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
     out.update(psi0_deg=e.psi0_deg, psi0_err_deg=e.psi0_err_deg,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
+               exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
                euler_bins=int(region.sum()))
+    floors = fields_mod.noise_floor(r.block_fields, grid, regions["near"], D_tar,
+                                    frames=r.block_frames, wall=cfg.target.kind)
+    out.update({f"{key}_floor": floors[key] for key in
+                ("divergence_median", "divergence_p90", "vorticity_median", "vorticity_p90")})
+    out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
+                                                   float(info["packing_fraction"]))
+    out.update(_target_numbers(run_dir, info, load, e, jet, blocks))
     dem_lines = compare.dem_free_surface(fields["packing_fraction"], grid,
                                          float(info["packing_fraction"]), D_jet, D_tar,
                                          float(info["target_thickness"]))
@@ -210,6 +242,8 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
         blocks=blocks, bin_size=an.bin_size, fold=an.fold, min_samples=an.min_samples,
         reader=reader, run_status=info.get("status", "unknown"),
         units={"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
+               "exit_speed": "U0", "target_force": "rho_jet U0^2 D_jet",
+               "target_centre_pressure": "rho_jet U0^2", "euler_pressure": "rho_jet U0^2",
                "divergence": "U0/D_tar", "vorticity": "U0/D_tar", "euler_speed": "U0",
                "euler_p": "p/p_max", "psi0": "deg from the downward jet axis",
                "free_surface_offset": "D_jet", "window_time": "D_tar/U0"},
@@ -245,13 +279,33 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
 
 _DEFINITIONS = {
     "temperature_warm": "mean T_G over valid bins with |x| < D_tar/2, 0 < y < D_tar/4",
-    "temperature_hot": "max T_G over valid bins within D_tar/4 of a target edge",
+    "temperature_hot": "mean T_G over valid bins within D_tar/8 of a target edge, above it",
+    "temperature": "T_G = (K_xx + K_yy)/2, K the kinetic stress about the local mean "
+                   "velocity field (a mass-weighted linear fit of the velocity in each bin), "
+                   "over rho_jet U0^2",
     "divergence": "|D_tar div<u>/U0| over valid bins within 1 D_jet of the target, "
                   "at least one bin inside the DEM jet (packing >= half the jet's)",
     "vorticity": "D_tar |curl<u>|/U0, same bins as divergence",
     "euler": "DEM - Euler over valid bins inside the Euler fluid, at least one bin inside "
              "the DEM jet, within 1 D_jet of the target",
-    "p_max": "mean pressure of the bins beside x = 0 in the first row above the target",
+    "p_max": "pressure on the target at its centre, from the target's contact forces on "
+             "the strip |x| < bin_size (without wall columns in the dumps: the mean "
+             "pressure of the bins beside x = 0 in the first row above the target)",
+    "exit_speed": "speed of the mean velocity of the ejecta grains (those of psi0), in U0",
+    "target_force": "mean y force of the grains on the target over the window, from the "
+                    "ledger (every step), in rho_jet U0^2 D_jet; _euler: 1 - cos Psi0; "
+                    "target_face_force: the same on the top face alone, from target.csv",
+    "target_profile": "pressure on the target's top face in strips of x, averaged over "
+                      "every step of the window (target.csv), rho_jet U0^2",
+    "feed_force": "mean y force holding the feed rigid takes (what fix setforce removes), "
+                  "in rho_jet U0^2 D_jet; feed_load_fraction = feed_force / target_force",
+    "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
+                        "feed_force) - 1: the steady y-momentum balance of the grains below "
+                        "the flux line",
+    "floor": "_floor: the statistic of a field with the window mean's noise and no signal: "
+             "balanced sign flips of the block fields about their mean",
+    "centreline_packing": "packing fraction at heights (D_jet) above the target, within "
+                          "D_jet/4 of the axis; feed: the jet's packing",
     "psi0": "direction of the mean velocity of mobile grains beyond the target edge and "
             "below its surface by D_jet/4, moving away from the axis",
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
@@ -259,6 +313,72 @@ _DEFINITIONS = {
                            "the contour traces the wall) to the Euler free streamlines",
     "errors": "_err: std over blocks / sqrt(blocks - 1)",
 }
+
+
+def _set_p_max(fields: dict, p_max: float) -> None:
+    fields["p_max"] = p_max
+    fields["p_over_pmax"] = fields["pressure"] / p_max if p_max else fields["pressure"] * np.nan
+
+
+def centreline_packing(packing, grid: Grid, jet_width: float, feed: float) -> dict:
+    """Packing fraction on the jet's axis at :data:`CENTRELINE_HEIGHTS` (D_jet above the
+    target): mean over the row of bins holding that height, within D_jet/4 of the axis;
+    ``feed`` is the packing the jet is made of."""
+    out = {"feed": float(feed)}
+    X, Y = grid.mesh()
+    h = grid.bin_size
+    for height in CENTRELINE_HEIGHTS:
+        y = height * jet_width
+        row = (np.abs(X) < 0.25 * jet_width) & (Y - h / 2 <= y) & (y < Y + h / 2)
+        out[f"{height:g}"] = float(np.mean(packing[row])) if row.any() else math.nan
+    return out
+
+
+def _target_numbers(run_dir: Path, info: dict, load, ejecta, jet, blocks: int) -> dict:
+    """The target's load against Euler's, and the momentum balance (granjet.target)."""
+    from .run import read_ledger, simulation_summary
+
+    rho, D_jet = float(info["jet_density"]), float(info["jet_width"])
+    unit = rho * D_jet  # rho_jet U0^2 D_jet
+    out = {"target_force_euler": float(jet.plate_force())}
+    if load is not None and load.available:
+        out.update(target_centre_pressure=load.centre_pressure,
+                   target_centre_pressure_err=load.centre_pressure_err,
+                   target_face_force=load.force / unit,
+                   target_face_force_err=load.force_err / unit)
+        xs = load.x / D_jet
+        euler_p = np.asarray(jet.plate_pressure(xs), float)
+        d = load.pressure - euler_p
+        ok = np.isfinite(d)
+        out["target_pressure_rms"] = float(np.sqrt(np.mean(d[ok] ** 2))) if ok.any() \
+            else math.nan
+        out["target_profile"] = dict(x=xs.tolist(), pressure=load.pressure.tolist(),
+                                     pressure_err=load.pressure_err.tolist(),
+                                     euler=euler_p.tolist(), units="x: D_jet, p: rho_jet U0^2")
+    if not (run_dir / "ledger.csv").exists():
+        return out  # dumps without a run (a synthetic or copied directory)
+    ledger = read_ledger(run_dir)
+    means = window_means(ledger, int(info["avg_start_step"]), int(info["end_step"]),
+                         ("target_force", "feed_force"), blocks)
+    sim = simulation_summary(run_dir)
+    if "flux_in" not in sim or not np.isfinite(means["target_force"]):
+        return out
+    balance = momentum_balance(
+        target_force=means["target_force"], feed_force=means["feed_force"],
+        flux_in=sim["flux_in"], flux_out=sim["flux_out"], exit_speed=ejecta.exit_speed,
+        psi0=ejecta.psi0, jet_density=rho, jet_width=D_jet)
+    out.update(balance)
+    out["target_force_err"] = means["target_force_err"] / unit
+    out["feed_force_err"] = means["feed_force_err"] / unit
+    # the load fraction's error, from the feed force's (the target force is far better
+    # known); the closure's from the target force's and the exit speed's
+    f_t = balance["target_force"]
+    out["feed_load_fraction_err"] = out["feed_force_err"] / f_t if f_t else math.nan
+    out["momentum_closure_err"] = (1 + balance["momentum_closure"]) * math.hypot(
+        out["target_force_err"] / f_t if f_t else math.nan,
+        ejecta.exit_speed_err * balance["momentum_out"] / ejecta.exit_speed
+        / balance["momentum_flux"])
+    return out
 
 
 def _jsonable(obj):
@@ -348,16 +468,27 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
             frame.pos, frame.vel, frame.radius, frame.types, out_dir / "snapshot.png",
             jet_width=D_jet, title=f"step {frame.step}, t = {t:.2f} D_tar/U0",
             provenance=prov, **geo))
+    numbers = attrs.get("analysis") if isinstance(attrs.get("analysis"), dict) else {}
     maps = (("temperature", "T_G / (rho_jet U0^2)", "granular temperature",
              dict(log=True, cmap="magma")),
-            ("divergence", "D_tar div<u> / U0", "divergence",
-             dict(symmetric=True, cmap="RdBu_r")),
+            ("divergence", "D_tar |div<u>| / U0", "divergence",
+             dict(log=True, cmap="viridis", absolute=True)),
             ("vorticity", "D_tar |curl<u>| / U0", "vorticity", dict(log=True, cmap="viridis")))
     for name, label, title, style in maps:
         if name in wanted:
+            floor = numbers.get(f"{name}_median_floor")
+            if floor is not None:
+                title += f" (dotted: noise floor {floor:.2g})"
             paths.append(plots.field_map(xs, ys, f[name], out_dir / f"{name}.png", label=label,
-                                         title=title, provenance=prov, half=half, **style,
-                                         **geo))
+                                         title=title, provenance=prov, half=half, floor=floor,
+                                         **style, **geo))
+    if "target_pressure" in wanted and numbers.get("target_profile"):
+        tp = numbers["target_profile"]
+        paths.append(plots.target_pressure(
+            tp["x"], tp["pressure"], tp["pressure_err"], tp["euler"],
+            out_dir / "target_pressure.png", provenance=prov,
+            title=f"pressure on the target (force {_fmt(numbers.get('target_force'))}, "
+                  f"Euler {_fmt(numbers.get('target_force_euler'))} rho_jet U0^2 D_jet)"))
 
     jet = _jet_impact(ratio)
     surfaces = compare.euler_free_surfaces(jet)
@@ -429,13 +560,29 @@ def print_numbers(a: dict) -> None:
     print(f"T_G/(rho U0^2)       : warm {_fmt(a['temperature_warm'], a['temperature_warm_err'])}"
           f", hottest {_fmt(a['temperature_hot'], a['temperature_hot_err'])}")
     for name in ("divergence", "vorticity"):
-        print(f"{name:<21}: median {_fmt(a[f'{name}_median'], a[f'{name}_median_err'])}, "
-              f"90% {_fmt(a[f'{name}_p90'], a[f'{name}_p90_err'])} (U0/D_tar)")
+        print(f"{name:<21}: median {_fmt(a[f'{name}_median'], a[f'{name}_median_err'])} "
+              f"(floor {_fmt(a.get(f'{name}_median_floor'))}), "
+              f"90% {_fmt(a[f'{name}_p90'], a[f'{name}_p90_err'])} "
+              f"(floor {_fmt(a.get(f'{name}_p90_floor'))}) (U0/D_tar)")
     print(f"DEM - Euler speed    : rms {_fmt(a['euler_speed_rms'], a['euler_speed_rms_err'])}, "
           f"max {_fmt(a['euler_speed_max'], a['euler_speed_max_err'])} "
           f"({a['euler_bins']} bins)")
     print(f"DEM - Euler p/p_max  : rms {_fmt(a['euler_p_rms'], a['euler_p_rms_err'])}, "
-          f"max {_fmt(a['euler_p_max_abs'], a['euler_p_max_abs_err'])}")
+          f"max {_fmt(a['euler_p_max_abs'], a['euler_p_max_abs_err'])} "
+          f"(p_max {_fmt(a['p_max'], a.get('p_max_err'))} rho_jet U0^2)")
+    print(f"DEM - Euler p        : rms {_fmt(a['euler_pressure_rms'], a['euler_pressure_rms_err'])}"
+          " rho_jet U0^2")
+    print(f"exit speed           : {_fmt(a.get('exit_speed'), a.get('exit_speed_err'))} U0")
+    if a.get("target_force") is not None:
+        print(f"force on the target  : {_fmt(a['target_force'], a.get('target_force_err'))} "
+              f"rho_jet U0^2 D_jet (Euler {_fmt(a['target_force_euler'])})")
+        print(f"feed load            : {_fmt(a['feed_load_fraction'], a.get('feed_load_fraction_err'))}"
+              " of the target force")
+        print(f"momentum closure     : {_fmt(a['momentum_closure'], a.get('momentum_closure_err'))}")
+    cp = a.get("centreline_packing") or {}
+    if cp:
+        print("packing on the axis  : " + ", ".join(
+            f"{k} {_fmt(v)}" if k == "feed" else f"{k} D_jet {_fmt(v)}" for k, v in cp.items()))
     print(f"free surface offset  : median {_fmt(a['free_surface_offset_median'])}, "
           f"max {_fmt(a['free_surface_offset_max'])} D_jet")
 

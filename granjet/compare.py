@@ -122,21 +122,26 @@ def comparison_region(fields, euler, grid, *, jet_width, target_width, target_th
 
 
 def error_norms(fields, euler, region) -> dict:
-    """RMS and max of DEM - Euler over ``region`` for speed (U0) and p/p_max.
+    """RMS and max of DEM - Euler over ``region`` for speed (U0), p/p_max, and the
+    pressure itself in rho_jet U0^2 (no p_max involved: DEM p/(rho_jet U0^2) against
+    Euler's p/(rho U0^2)).
 
     Returns
     -------
     dict
-        ``speed_rms``, ``speed_max``, ``p_rms``, ``p_max_abs`` (all NaN if the region is
-        empty) and ``bins``, the number of bins compared.
+        ``speed_rms``, ``speed_max``, ``p_rms``, ``p_max_abs``, ``pressure_rms``,
+        ``pressure_max`` (all NaN if the region is empty) and ``bins``, the number of
+        bins compared.
     """
     out = {"bins": int(region.sum())}
-    for key, dem, eul in (("speed", "speed", "euler_speed"),
-                          ("p", "p_over_pmax", "euler_p_over_pmax")):
+    for key, dem, eul, worst in (("speed", "speed", "euler_speed", "speed_max"),
+                                 ("p", "p_over_pmax", "euler_p_over_pmax", "p_max_abs"),
+                                 ("pressure", "pressure", "euler_pressure", "pressure_max")):
+        if dem not in fields or eul not in euler:
+            continue
         d = (fields[dem] - euler[eul])[region]
         out[f"{key}_rms"] = float(np.sqrt(np.mean(d * d))) if d.size else math.nan
-        out[f"{key}_max" if key == "speed" else "p_max_abs"] = (
-            float(np.max(np.abs(d))) if d.size else math.nan)
+        out[worst] = float(np.max(np.abs(d))) if d.size else math.nan
     return out
 
 

@@ -41,13 +41,18 @@ def _spec(default, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=
 class Jet:
     width: float = _spec(20.0, "jet width D_jet/d", lo=4.0, hi=2000.0)
     packing_fraction: float = _spec(
-        0.82, "area fraction of the jet's packing (2D random close packing is about 0.84)",
-        lo=0.70, hi=0.845)
+        0.0, "area fraction of the jet's packing; 0: just jammed (random close packing, "
+        "about 0.84 for these disks), else a looser packing in [0.70, 0.845)",
+        lo=0.0, hi=0.845, hi_open=True)
     polydispersity: float = _spec(
         0.2, "diameters are uniform in [1-a, 1+a] d; this is a", lo=0.0, hi=0.5)
     tile_length: float = _spec(
-        0.0, "length of the periodic packing tile along the jet, in d (0: equal to the jet width)",
+        0.0, "length of the pieces the jet is fed in, in d (0: equal to the jet width)",
         lo=0.0, hi=4000.0)
+    repeat_length: float = _spec(
+        0.0, "length of jet after which the inflow repeats, in d (0: what enters during the "
+        "averaging window, time.average x D_tar, so no block of frames sees another's "
+        "disorder); rounded to a whole number of pieces", lo=0.0, hi=1e5)
 
 
 @dataclass(frozen=True)
@@ -73,7 +78,11 @@ class Grains:
 @dataclass(frozen=True)
 class Domain:
     upstream: float = _spec(
-        1.5, "height of the jet column above the target, in D_jet", lo=0.5, hi=50.0)
+        4.0, "height of the free jet above the target, in D_jet: above it (the flux line) the "
+        "jet is held rigid, so it must lie where the flow is undisturbed (Euler's pressure "
+        "is 8e-4 p_max at 3 D_jet, 3e-5 at 4; the granular jet carries more: the feed's "
+        "load is 2.4 % of the target force at 3 D_jet, 0.1 % at 4.5, for D_jet = 20 d)",
+        lo=0.5, hi=50.0)
     side: float = _spec(
         1.25, "distance from the target edge to the domain's side, in D_jet", lo=0.25, hi=50.0)
     below: float = _spec(
@@ -84,7 +93,7 @@ class Domain:
 
 @dataclass(frozen=True)
 class Time:
-    transient: float = _spec(4.0, "time discarded before averaging, in D_tar/U0",
+    transient: float = _spec(7.0, "time discarded before averaging, in D_tar/U0",
                              lo=0.0, hi=1e5)
     average: float = _spec(8.0, "averaging window, in D_tar/U0 (the paper averages over 30)",
                            lo=0.0, hi=1e5, lo_open=True)
@@ -142,6 +151,17 @@ class Config:
     @property
     def tile_length(self) -> float:
         return self.jet.tile_length or self.jet.width
+
+    @property
+    def repeat_length(self) -> float:
+        """Length of jet after which the inflow repeats, in d (before rounding to pieces)."""
+        return self.jet.repeat_length or self.time.average * self.target_width
+
+    @property
+    def jet_repeat_length(self) -> float:
+        """The period of the jet's packing, in d: a whole number (>= 1) of pieces."""
+        pieces = max(1, round(self.repeat_length / self.tile_length))
+        return pieces * self.tile_length
 
     @property
     def box(self) -> tuple[float, float, float, float]:
@@ -266,6 +286,10 @@ def _check_consistency(cfg: Config) -> None:
         raise ConfigError(
             f"analysis.bin_size = {cfg.analysis.bin_size:g}: must be at most half the jet "
             f"width ({0.5 * cfg.jet.width:g} d)")
+    phi = cfg.jet.packing_fraction
+    if 0.0 < phi < 0.70:
+        raise ConfigError(
+            f"jet.packing_fraction = {phi:g}: must be 0 (just jammed) or in [0.7, 0.845)")
     if cfg.tile_length < 10.0:
         raise ConfigError(
             f"jet.tile_length = {cfg.jet.tile_length:g}: the packing tile must be at least "

@@ -78,7 +78,10 @@ def contact(cfg: Config) -> Contact:
     t_c = math.pi * math.sqrt(0.5 * m_min / kn)
     return Contact(
         kn=kn,
-        kt=2.0 / 7.0 * kn,  # the usual ratio for elastic spheres; friction limits it anyway
+        # kt/kn = 1/3 gives the tangential and normal contact oscillations of a disk
+        # (I = m r^2/2, so the tangential effective mass is m/3) the same frequency; the
+        # spheres' 2/7 would follow from I = 2/5 m r^2
+        kt=kn / 3.0,
         restitution=cfg.grains.restitution,
         friction=cfg.grains.friction,
         xgammat=0.5,
@@ -94,11 +97,13 @@ def contact(cfg: Config) -> Contact:
 class Feed:
     """Where the tiles of packing go so the jet enters steadily at U0.
 
-    The jet is a stack of copies of one periodic tile of length L moving rigidly at -U0
-    above the impact region. Tile k's bottom edge starts at ``y0_k`` and moves down at
-    U0, so its position at any step follows from the step count alone; every rank of an
-    MPI run, and a resumed run, therefore agrees on it without asking the engine. A new
-    tile is put on top of the last one as soon as it fits under the box top.
+    The jet is a stack of pieces of length L moving rigidly at -U0 above the impact
+    region: the pieces are consecutive cuts of one packing that is periodic along the jet
+    (:func:`granjet.packing.pieces`), fed in order and then again from the first, so the
+    joints are seamless. Piece k's bottom edge starts at ``y0_k`` and moves down at U0,
+    so its position at any step follows from the step count alone; every rank of an MPI
+    run, and a resumed run, therefore agrees on it without asking the engine. A new piece
+    is put on top of the last one as soon as it fits under the box top.
     """
 
     tile_length: float
@@ -129,15 +134,25 @@ class Feed:
         return bottom + self.tile_length + 0.6 <= self.box_top
 
 
-def feed(cfg: Config) -> Feed:
-    return Feed(tile_length=cfg.tile_length, box_top=box(cfg)[3], first_bottom=cfg.domain.gap,
-                dt=contact(cfg).dt)
+def feed(cfg: Config, tile_length: float | None = None) -> Feed:
+    """The feed of a config; ``tile_length`` is the pieces' actual length (run.json's
+    ``tile_length``: a jammed packing's period, and so its pieces, are only known once it
+    is made), by default the configured one."""
+    return Feed(tile_length=tile_length or cfg.tile_length, box_top=box(cfg)[3],
+                first_bottom=cfg.domain.gap, dt=contact(cfg).dt)
+
+
+def tile_file(k: int) -> str:
+    """Name, in the run directory, of the data file of the jet's piece k."""
+    return f"tile.{int(k)}.data"
 
 
 def box(cfg: Config) -> tuple[float, float, float, float]:
-    """The simulation box, with room for one more tile above the configured column."""
+    """The simulation box, with room for one more piece above the configured column (and
+    5 % to spare: a jammed packing's pieces come out a little longer or shorter than
+    configured)."""
     xlo, xhi, ylo, yhi = cfg.box
-    return (xlo, xhi, ylo, yhi + cfg.tile_length + 1.0)
+    return (xlo, xhi, ylo, yhi + 1.05 * cfg.tile_length + 1.0)
 
 
 def steps(cfg: Config) -> dict[str, int]:
@@ -173,7 +188,8 @@ def lammps_variables(cfg: Config) -> dict:
         xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi,
         kn=c.kn, kt=c.kt, restitution=c.restitution, friction=c.friction,
         xgammat=c.xgammat, dt=c.dt, skin=c.skin, grain_density=GRAIN_DENSITY, u0=U0,
-        dump_every=s["dump_every"], avg_start=s["avg_start"],
+        dump_every=s["dump_every"], avg_start=s["avg_start"], log_every=s["log_every"],
+        strip_width=cfg.analysis.bin_size,
         flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
         config_toml=cfg.to_toml(),
     )

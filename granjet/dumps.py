@@ -12,8 +12,13 @@ Columns (the run-directory contract)::
     id type radius mass x y vx vy omegaz sxx syy sxy
 
 with x, y in d, vx, vy in U0, and sxx, syy, sxy the per-atom contact virial of LAMMPS's
-``compute stress/atom NULL virial`` (pressure x area; negative in compression). A z (and
-vz) column may be present and is ignored.
+``compute stress/atom NULL pair`` (pressure x area; negative in compression). A z (and
+vz) column may be present and is ignored. LAMMPS dumps also hold ``wfx wfy wcx wcy``: the
+target's force on the grain and the contact point (zero without a contact), from
+``fix wall/gran/region ... contacts``. ``compute stress/atom`` has no wall term, so the
+reader adds the grain's target contact to its virial, ``-(x - x_c) (x) F_wall``, the same
+convention as a pair contact (:attr:`Frame.virial`); LIGGGHTS dumps lack these columns
+and their virial keeps only the grain-grain contacts.
 
 Every failure to read a frame (missing, truncated, malformed, non-finite) raises
 :class:`~granjet.errors.InputFileError` naming the file and the frame's step.
@@ -35,6 +40,9 @@ from .errors import InputFileError
 
 COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz", "sxx", "syy", "sxy")
 """Columns every dump must hold, in the order :func:`write_dump` writes them."""
+
+WALL_COLUMNS = ("wfx", "wfy", "wcx", "wcy")
+"""Optional columns: the target's force on the grain and the contact point."""
 
 READERS = ("mdanalysis", "numpy")
 
@@ -63,7 +71,14 @@ class Frame:
         Angular velocities about z, in U0/d.
     virial : ndarray, shape (N, 3)
         Per-atom contact virial ``(sxx, syy, sxy)`` as LAMMPS writes it (pressure x
-        area, negative in compression).
+        area, negative in compression), with the grain's target contact added when the
+        dump holds it: ``-(x - x_c)_a F_wall,b`` for the contact point x_c (so the grains
+        on the target carry its load, as a pair contact's half of ``-r_ij (x) F_ij``).
+    wall_force : ndarray, shape (N, 2)
+        The target's force on each grain (zero without a contact, or without the
+        columns: see ``has_wall``).
+    has_wall : bool
+        Whether the dump held the wall columns.
     """
 
     step: int
@@ -77,6 +92,8 @@ class Frame:
     vel: np.ndarray
     omega: np.ndarray
     virial: np.ndarray
+    wall_force: np.ndarray | None = None
+    has_wall: bool = False
 
     @property
     def n_atoms(self) -> int:
@@ -108,7 +125,8 @@ def list_dumps(dump_dir: str | Path) -> list[tuple[int, Path]]:
 
 
 def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types, radius,
-               mass, pos, vel, omega=None, virial=None) -> Path:
+               mass, pos, vel, omega=None, virial=None, wall_force=None,
+               wall_point=None) -> Path:
     """Write one frame in the contract's format (for tests, benches and fixtures).
 
     Parameters
@@ -125,19 +143,28 @@ def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types,
     omega : array_like, shape (N,), optional
         Zero if omitted.
     virial : array_like, shape (N, 3), optional
-        ``(sxx, syy, sxy)``; zero if omitted.
+        ``(sxx, syy, sxy)`` (the pair part only); zero if omitted.
+    wall_force, wall_point : array_like, shape (N, 2), optional
+        The target's force on each grain and the contact point: written as the wall
+        columns if given (both or neither).
     """
     n = len(ids)
     omega = np.zeros(n) if omega is None else np.asarray(omega, float)
     virial = np.zeros((n, 3)) if virial is None else np.asarray(virial, float)
     pos, vel = np.asarray(pos, float), np.asarray(vel, float)
-    table = np.column_stack([ids, types, radius, mass, pos[:, 0], pos[:, 1], vel[:, 0],
-                             vel[:, 1], omega, virial[:, 0], virial[:, 1], virial[:, 2]])
+    columns = [ids, types, radius, mass, pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1], omega,
+               virial[:, 0], virial[:, 1], virial[:, 2]]
+    names = list(COLUMNS)
+    if wall_force is not None:
+        wf, wp = np.asarray(wall_force, float), np.asarray(wall_point, float)
+        columns += [wf[:, 0], wf[:, 1], wp[:, 0], wp[:, 1]]
+        names += WALL_COLUMNS
+    table = np.column_stack(columns)
     xlo, xhi, ylo, yhi = box
     header = (f"ITEM: TIMESTEP\n{int(step)}\nITEM: NUMBER OF ATOMS\n{n}\n"
               f"ITEM: BOX BOUNDS ff ff pp\n{xlo:.16g} {xhi:.16g}\n{ylo:.16g} {yhi:.16g}\n"
-              f"-0.5 0.5\nITEM: ATOMS {' '.join(COLUMNS)}\n")
-    fmt = ["%d", "%d"] + ["%.10g"] * (len(COLUMNS) - 2)
+              f"-0.5 0.5\nITEM: ATOMS {' '.join(names)}\n")
+    fmt = ["%d", "%d"] + ["%.10g"] * (len(names) - 2)
     path = Path(path)
     with open(path, "w") as f:
         f.write(header)
@@ -177,10 +204,11 @@ def _read_mdanalysis(path: Path, dt: float) -> dict:
         # A missing column is checked below with the file's name; MDAnalysis's own
         # warning would only say "some columns".
         warnings.simplefilter("ignore", UserWarning)
-        reader = _READER_CLASS(str(path), dt=dt, additional_columns=list(COLUMNS))
+        reader = _READER_CLASS(str(path), dt=dt,
+                               additional_columns=list(COLUMNS + WALL_COLUMNS))
     try:
         ts = reader.ts
-        data = {key: ts.data[key] for key in COLUMNS if key in ts.data}
+        data = {key: ts.data[key] for key in COLUMNS + WALL_COLUMNS if key in ts.data}
         data["step"] = int(ts.data["step"])
         lx, ly = float(ts.dimensions[0]), float(ts.dimensions[1])
     finally:
@@ -222,7 +250,8 @@ def _read_numpy(path: Path, dt: float) -> dict:
         raise ValueError(f"expected {n} atoms x {len(names)} columns, found "
                          f"{table.shape[0]} x {table.shape[1]}")
     order = np.argsort(table[:, names.index("id")], kind="stable") if "id" in names else None
-    data = {key: table[order, names.index(key)] for key in COLUMNS if key in names}
+    data = {key: table[order, names.index(key)] for key in COLUMNS + WALL_COLUMNS
+            if key in names}
     data["step"] = step
     data["box"] = (xlo, xhi, ylo, yhi)
     return data
@@ -283,14 +312,46 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "mdanalysis",
     if not all(np.isfinite(col).all() for col in numeric):
         bad = [key for key in COLUMNS if not np.isfinite(data[key]).all()]
         raise InputFileError(f"{where}: non-finite values in column(s) {', '.join(bad)}")
+    pos = np.column_stack([data["x"], data["y"]])
+    virial = np.column_stack([data["sxx"], data["syy"], data["sxy"]]).astype(float)
+    has_wall = all(key in data for key in WALL_COLUMNS)
+    if has_wall:
+        if not all(np.isfinite(data[key]).all() for key in WALL_COLUMNS):
+            raise InputFileError(f"{where}: non-finite values in the wall columns")
+        wall = np.column_stack([data["wfx"], data["wfy"]]).astype(float)
+        virial += wall_virial(pos, wall, np.column_stack([data["wcx"], data["wcy"]]))
+    else:
+        wall = np.zeros((len(data["id"]), 2))
     return Frame(
         step=data["step"], time=data["step"] * dt, box=tuple(data["box"]),
         ids=data["id"].astype(np.int64), types=data["type"].astype(np.int64),
         radius=np.asarray(data["radius"], float), mass=np.asarray(data["mass"], float),
-        pos=np.column_stack([data["x"], data["y"]]),
-        vel=np.column_stack([data["vx"], data["vy"]]),
-        omega=np.asarray(data["omegaz"], float),
-        virial=np.column_stack([data["sxx"], data["syy"], data["sxy"]]))
+        pos=pos, vel=np.column_stack([data["vx"], data["vy"]]),
+        omega=np.asarray(data["omegaz"], float), virial=virial, wall_force=wall,
+        has_wall=has_wall)
+
+
+def wall_virial(pos, wall_force, wall_point) -> np.ndarray:
+    """The target contact's part of each grain's virial, in LAMMPS's convention.
+
+    ``-(x - x_c)_a F_b`` for (xx, yy, xy), with x the grain's centre, x_c the contact
+    point and F the target's force on the grain (zero without a contact); like a pair
+    contact's ``-1/2 r_ij (x) F_ij`` it is negative in compression. The grain gets the
+    whole branch vector: the target is not a grain to share it with.
+
+    Parameters
+    ----------
+    pos, wall_force, wall_point : ndarray, shape (N, 2)
+
+    Returns
+    -------
+    ndarray, shape (N, 3)
+    """
+    pos, f, xc = (np.asarray(a, float) for a in (pos, wall_force, wall_point))
+    touching = np.any(f != 0.0, axis=1)
+    branch = np.where(touching[:, None], pos - xc, 0.0)
+    return -np.column_stack([branch[:, 0] * f[:, 0], branch[:, 1] * f[:, 1],
+                             branch[:, 0] * f[:, 1]])
 
 
 class DumpSeries:

@@ -58,6 +58,14 @@ def stream_sums(pos, vel, mass, types, target_width, margin) -> np.ndarray:
     return out
 
 
+def speed_from_sums(sums: np.ndarray) -> float:
+    """Speed of the streams' mean velocity, in U0, from stream sums (NaN if empty)."""
+    count, mass, mvx, mvy = sums
+    if count == 0:
+        return math.nan
+    return math.hypot(mvx, mvy) / mass
+
+
 def angle_from_sums(sums: np.ndarray) -> float:
     """Psi0 in radians from stream sums of shape (len(STREAM_SUMS),) (NaN if empty)."""
     count, _, mvx, mvy = sums
@@ -90,6 +98,9 @@ class EjectaAngle(FrameAnalysis):
     results.psi0_right_deg, results.psi0_left_deg : float
         Each stream alone (a symmetry check), degrees.
     results.block_psi0_deg : list of float
+    results.exit_speed, results.exit_speed_err : float
+        Speed of the streams' mean velocity (the exit speed; U0 in a perfect fluid), in
+        U0, and its block error.
     results.samples : int
         Grain samples in the streams over all frames.
     results.sums : ndarray, shape (blocks, 2, len(STREAM_SUMS))
@@ -112,7 +123,9 @@ class EjectaAngle(FrameAnalysis):
         total = self._sums.sum(axis=0)
         both = angle_from_sums(total.sum(axis=0))
         blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in self._sums]
+        speeds = [speed_from_sums(b.sum(axis=0)) for b in self._sums]
         self._results = Results(
+            exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=block_error(speeds),
             psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=block_error(blocks),
             psi0_right_deg=math.degrees(angle_from_sums(total[0])),
             psi0_left_deg=math.degrees(angle_from_sums(total[1])),

@@ -91,7 +91,7 @@ def snapshot(pos, vel, radius, types, path, *, jet_width, target_ratio, thicknes
 
 def field_map(x, y, field, path, *, label, title, provenance, target_ratio,
               thickness_ratio, half=True, log=False, cmap="viridis", vmin=None,
-              vmax=None, symmetric=False) -> Path:
+              vmax=None, symmetric=False, absolute=False, floor=None) -> Path:
     """A field on the bin grid as an image (paper Figs. 2a and 3).
 
     Parameters
@@ -104,10 +104,17 @@ def field_map(x, y, field, path, *, label, title, provenance, target_ratio,
         Logarithmic colour scale (non-positive values blank).
     symmetric : bool
         Colour scale symmetric about zero (for signed fields).
+    absolute : bool
+        Show the absolute value.
+    floor : float, optional
+        A noise floor: its level is drawn as a dotted contour (bins inside it hold no
+        signal above the noise).
     """
     from matplotlib.colors import LogNorm
 
     f = np.array(field, float)
+    if absolute:
+        f = np.abs(f)
     fig, ax = plt.subplots(figsize=(5.5, 5.5))
     finite = f[np.isfinite(f)]
     norm = None
@@ -124,12 +131,41 @@ def field_map(x, y, field, path, *, label, title, provenance, target_ratio,
     im = ax.imshow(f, origin="lower", extent=extent, cmap=cmap, norm=norm,
                    vmin=None if norm else vmin, vmax=None if norm else vmax,
                    interpolation="nearest")
+    if floor is not None and np.isfinite(f).sum() > 3:
+        ax.contour(x, y, np.ma.masked_invalid(np.abs(f)), levels=[floor], colors="w",
+                   linestyles="dotted", linewidths=1.0)
     _target(ax, target_ratio, thickness_ratio, half=half)
     ax.set_aspect("equal")
     ax.set_xlabel("x / D_jet")
     ax.set_ylabel("y / D_jet")
-    ax.set_title(title)
-    fig.colorbar(im, ax=ax, label=label, shrink=0.8)
+    ax.set_title(title, fontsize=9)
+    cb = fig.colorbar(im, ax=ax, label=label, shrink=0.8)
+    if floor is not None:
+        cb.ax.axhline(floor, color="w", ls=":", lw=1.5)
+    return _save(fig, path, provenance)
+
+
+def target_pressure(x, pressure, err, euler, path, *, title, provenance) -> Path:
+    """The pressure on the target against x (DEM with block errors; exact Euler).
+
+    Parameters
+    ----------
+    x : sequence of float
+        Strip centres, in D_jet (|x|, from the target's centre).
+    pressure, err, euler : sequence of float
+        DEM pressure, its error and the Euler plate pressure, in rho_jet U0^2.
+    """
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    ax.errorbar(x, pressure, yerr=err, fmt="o", ms=4, capsize=2,
+                label="DEM: target contact forces")
+    xe = np.asarray(x, float)
+    ax.plot(xe, euler, "--", color="k", label="Euler plate pressure")
+    ax.set_xlabel("|x| / D_jet")
+    ax.set_ylabel("p / (rho_jet U0^2)")
+    ax.set_ylim(bottom=0)
+    ax.set_title(title, fontsize=8)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout(rect=(0, 0.03, 1, 1))
     return _save(fig, path, provenance)
 
 

@@ -38,7 +38,8 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     directory is assembled under a temporary name and renamed at the end, so a failure
     never leaves a half-prepared run behind.
     """
-    from .packing import check_not_jammed, make_packing, write_lammps_data
+    from .packing import check_not_jammed, packing_for, pieces, write_lammps_data
+    from .target import strip_edges
 
     run_dir = Path(run_dir)
     if run_dir.exists() and not run_dir.is_dir():
@@ -59,14 +60,19 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     try:
-        packing = make_packing(cfg.jet.width, cfg.tile_length, cfg.jet.packing_fraction,
-                               cfg.jet.polydispersity, cfg.seed, progress=_progress_print)
+        packing = packing_for(cfg, progress=_progress_print)
         stats = packing.stats()
         check_not_jammed(stats["max_overlap"], cfg.jet.packing_fraction)
-        write_lammps_data(packing, tmp / "tile.data")
+        # The jet is fed in pieces of the periodic packing, in turn (decks.Feed)
+        tiles = []
+        for k, piece in enumerate(pieces(packing, cfg.tile_length)):
+            write_lammps_data(piece, tmp / decks.tile_file(k))
+            mass = decks.GRAIN_DENSITY * np.pi * (0.5 * piece.diameter) ** 2
+            tiles.append(dict(file=decks.tile_file(k), n=piece.n, mass=float(mass.sum())))
+        tile_length = packing.length / len(tiles)
         contact = decks.contact(cfg)
         steps = decks.steps(cfg)
-        tile_mass = float(np.sum(decks.GRAIN_DENSITY * np.pi * (0.5 * packing.diameter) ** 2))
+        flux_line = cfg.domain.gap + cfg.domain.upstream * cfg.jet.width
         meta = dict(
             engine=cfg.run.engine, status="prepared", dt=contact.dt,
             time_unit=cfg.time_unit, steps=steps,
@@ -78,9 +84,15 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
             jet_density=decks.GRAIN_DENSITY * packing.packing_fraction,
             jet_width=cfg.jet.width, target_width=cfg.target_width,
             target_thickness=cfg.target.thickness, box=list(decks.box(cfg)),
-            flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
-            tile_mass=tile_mass, tile_length=cfg.tile_length, contact=contact.to_dict(),
-            provenance=provenance.record(cfg),
+            flux_line=flux_line,
+            # what the rigid feed should not disturb: the Euler pressure at the flux line
+            euler_pressure_at_flux_line=_euler_centre_pressure(cfg, flux_line),
+            tiles=tiles, tile_length=tile_length, repeat_length=packing.length,
+            # edges (d) of the strips of target.csv, the target's pressure profile
+            target_strips=strip_edges(cfg.target_width, cfg.analysis.bin_size,
+                                      folded=False).tolist(),
+            tile_mass=float(np.mean([t["mass"] for t in tiles])),
+            contact=contact.to_dict(), provenance=provenance.record(cfg),
         )
         (tmp / "config.toml").write_text(cfg.to_toml())
         (tmp / "in.jet.lmp").write_text(decks.lammps_deck(cfg))
@@ -91,6 +103,14 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return run_dir
+
+
+def _euler_centre_pressure(cfg: config_mod.Config, y: float) -> float:
+    """Euler pressure on the jet's axis at height ``y`` (d), over p_max = rho U0^2/2."""
+    from .euler import JetImpact
+
+    jet = JetImpact(cfg.target.width_ratio)
+    return float(jet.pressure(0.0, y / cfg.jet.width)) / 0.5
 
 
 def _remove_stale_preparations(parent: Path, name: str) -> None:
@@ -197,18 +217,32 @@ def simulation_summary(run_dir: Path) -> dict:
     return dict(
         steps=int(led["step"][-1]), simulated_time=float(led["time"][-1]),
         grains_max=int(led["atoms"].max()), grains_steady_mean=float(led["atoms"][steady].mean()),
-        grains_inserted=int(round(led["inserted_mass"][-1] / meta["tile_mass"]
-                                  * meta["packing"]["n"])),
+        grains_inserted=_grains_inserted(meta, led["inserted_mass"][-1]),
         # LIGGGHTS fills pair overlaps from the dumps, so rows without a frame are NaN
         max_pair_overlap=float(np.nanmax(led["pair_overlap"])),
         max_wall_overlap=float(led["wall_overlap"].max()),
         max_pair_overlap_steady=float(np.nanmax(led["pair_overlap"][steady])),
+        max_wall_overlap_steady=float(led["wall_overlap"][steady].max()),
         max_overlap_bound=meta["provenance"]["config"]["grains"]["max_overlap"],
         grains_inside_target_max=int(led["in_target"].max()),
         engine_seconds=wall, atom_steps=float(led["atom_steps"][-1]),
         atom_steps_per_second=float(led["atom_steps"][-1]) / wall if wall > 0 else float("nan"),
         packing=meta["packing"], **flux,
     )
+
+
+def _grains_inserted(meta: dict, inserted_mass: float) -> int:
+    """Grains the feed inserted, from the mass it inserted (pieces are fed in turn)."""
+    tiles = meta["tiles"]
+    cycle_mass = sum(t["mass"] for t in tiles)
+    cycles, rest = divmod(float(inserted_mass), cycle_mass)
+    n = int(cycles) * sum(t["n"] for t in tiles)
+    for t in tiles:
+        if rest < 0.5 * t["mass"]:
+            break
+        n += t["n"]
+        rest -= t["mass"]
+    return n
 
 
 def write_summary(run_dir: Path, extra: dict) -> dict:
@@ -331,6 +365,11 @@ def warn_if_disk_short(run_dir: Path, meta: dict) -> None:
 
 def run_cli(args) -> int:
     """``granjet run``: print where things went and the headline numbers."""
+    if getattr(args, "replicas", None):
+        return _replicas_cli(args)
+    if getattr(args, "jobs", None):
+        raise ConfigError(f"--jobs = {args.jobs}: only with --replicas (one run uses --np "
+                          "for its MPI ranks)")
     run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
                   resume=args.resume, overwrite=getattr(args, "overwrite", False),
                   analyze=not args.no_analyze)
@@ -340,8 +379,10 @@ def run_cli(args) -> int:
     print(f"  grains: {sim['grains_inserted']} inserted, {sim['grains_max']} at most at once")
     if "flux_balance" in sim:
         print(f"  mass flux out/in (steady): {sim['flux_balance']:.4f}")
-    print(f"  largest overlap: {sim['max_pair_overlap']:.2e} d between grains, "
-          f"{sim['max_wall_overlap']:.2e} d with the target (bound {sim['max_overlap_bound']:g} d)")
+    print(f"  largest overlap in the window: {sim['max_pair_overlap_steady']:.2e} d between "
+          f"grains, {sim['max_wall_overlap_steady']:.2e} d with the target (bound "
+          f"{sim['max_overlap_bound']:g} d; in the start-up impact {sim['max_pair_overlap']:.2e}"
+          f" and {sim['max_wall_overlap']:.2e} d)")
     print(f"  engine: {sim['engine_seconds']:.1f} s, "
           f"{sim['atom_steps_per_second'] / 1e6:.1f} M atom-steps/s on {sim['ranks']} rank(s)")
     if not args.no_analyze:
@@ -352,4 +393,28 @@ def run_cli(args) -> int:
         print(f"  fields: {analysis.get('fields_file', run_dir / 'fields.h5')}")
         for fig in analysis.get("figures", []):
             print(f"  figure: {fig}")
+    return 0
+
+
+def _replicas_cli(args) -> int:
+    """``granjet run CONFIG --replicas N [--jobs J] [--out DIR]``."""
+    from .replicas import NUMBERS, SIM_NUMBERS, run_replicas
+
+    given = [name for name, value in (("--resume", args.resume), ("--np", args.np),
+                                      ("--engine", args.engine),
+                                      ("--no-analyze", args.no_analyze),
+                                      ("--overwrite", args.overwrite)) if value]
+    if given:
+        raise ConfigError(f"--replicas = {args.replicas}: must not be combined with "
+                          f"{', '.join(given)} (each replica is a serial run of the config; "
+                          "run the same command again to resume them)")
+    jobs = args.jobs or os.cpu_count() or 1
+    result = run_replicas(args.config, args.replicas, args.out, jobs=jobs,
+                          progress=_progress_print)
+    print(f"replicas: {result['replicas']} seeds {result['seeds']}")
+    for key in SIM_NUMBERS + NUMBERS:
+        if key in result:
+            print(f"  {key:<24}: {result[key]:.4g} +- {result[key + '_err']:.2g} "
+                  f"(one run: seed sd {result[key + '_seed_sd']:.2g}, block error "
+                  f"{result[key + '_block_err']:.2g})")
     return 0

@@ -62,7 +62,11 @@ BAD_VALUES = [
     ({"run": {"ranks": INF}}, "run.ranks = inf: must be an integer; must be in [1, 4096]"),
     # unknown keys and sections
     ({"jet": {"widht": 20}}, "jet.widht: unknown setting; allowed in [jet]: packing_fraction, "
-                             "polydispersity, tile_length, width"),
+                             "polydispersity, repeat_length, tile_length, width"),
+    ({"jet": {"packing_fraction": 0.5}},
+     "jet.packing_fraction = 0.5: must be 0 (just jammed) or in [0.7, 0.845)"),
+    ({"jet": {"packing_fraction": 0.845}},
+     "jet.packing_fraction = 0.845: must be in [0, 0.845)"),
     ({"colour": "red"}, "colour: unknown setting; allowed in [top level]: analysis, domain"),
     ({"jets": {"width": 20.0}}, "jets: unknown setting; allowed in [top level]: analysis"),
     # contradictory settings
@@ -86,7 +90,7 @@ BAD_VALUES = [
      "target or increase domain.below"),
     ({"output": {"checkpoint_interval": 20.0}},
      "output.checkpoint_interval = 20: must be at most the run length, time.transient + "
-     "time.average = 12"),
+     "time.average = 15"),
     ({"output": {"checkpoint_interval": 0.01}},
      "output.checkpoint_interval = 0.01: must be at least output.log_interval = 0.05"),
     ({"output": {"log_interval": 1e-6}},

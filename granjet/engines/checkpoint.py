@@ -48,21 +48,24 @@ def has_checkpoint(run_dir: Path) -> bool:
 
 
 def truncate_after(run_dir: Path, step: int) -> None:
-    """Forget the ledger rows and dumps a stopped run wrote after its last checkpoint.
+    """Forget the ledger (and target.csv) rows and dumps a stopped run wrote after its
+    last checkpoint.
 
     ``step = -1`` forgets them all (a run that stopped before its first checkpoint).
     A row cut short by a kill has too few fields and goes too, whatever its step.
     """
     run_dir = Path(run_dir)
-    ledger = run_dir / "ledger.csv"
-    if ledger.exists():
-        lines = ledger.read_text(errors="replace").splitlines(keepends=True)
+    for name in ("ledger.csv", "target.csv"):  # one row per chunk, the step first
+        table = run_dir / name
+        if not table.exists():
+            continue
+        lines = table.read_text(errors="replace").splitlines(keepends=True)
         if lines:
             width = lines[0].count(",")
             keep = [lines[0]] + [ln for ln in lines[1:] if ln.endswith("\n")
                                  and ln.count(",") == width and ln.split(",")[0].isdigit()
                                  and int(ln.split(",")[0]) <= step]
-            write_text_atomic(ledger, "".join(keep))
+            write_text_atomic(table, "".join(keep))
     for dump in (run_dir / "dumps").glob("dump.*.txt"):
         if int(dump.name.split(".")[1]) > step:
             dump.unlink()

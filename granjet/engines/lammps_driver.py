@@ -34,7 +34,12 @@ from .lammps_lib import open_lammps
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
-                  "in_target", "wall_overlap", "pair_overlap", "wall_seconds", "atom_steps")
+                  "in_target", "wall_overlap", "pair_overlap", "target_force", "feed_force",
+                  "wall_seconds", "atom_steps")
+"""One row per chunk. ``target_force``: the y force the target exerts on the grains,
+``feed_force``: the y force holding the feed rigid takes (what ``fix setforce`` removes
+above the flux line), both averaged over every step of the chunk, in grain mass x U0^2 / d
+(positive upward)."""
 
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
@@ -76,7 +81,7 @@ class LammpsDriver:
         self.run_dir = Path(run_dir).resolve()
         self.cfg = config_mod.load(self.run_dir / "config.toml")
         self.meta = json.loads((self.run_dir / "run.json").read_text())
-        self.feed = decks.feed(self.cfg)
+        self.feed = decks.feed(self.cfg, self.meta["tile_length"])
         self.resume = resume
         self.show_progress = progress
         self.lmp = None
@@ -128,14 +133,16 @@ class LammpsDriver:
 
     # -- the feed ---------------------------------------------------------------------
     def _add_tiles(self, step: int, state: dict) -> None:
-        """Put new tiles on top of the jet while they fit."""
+        """Put the next pieces of jet on top while they fit (pieces in turn, see Feed)."""
         last = (state["tile_bottom"], state["tile_step"]) if state["tiles"] else None
         bottoms = self.feed.due(last, step)
+        tiles = self.meta["tiles"]
         for bottom in bottoms:
-            self.commands(decks.lammps_feed("tile.data", bottom), "feed")
+            piece = tiles[state["tiles"] % len(tiles)]
+            self.commands(decks.lammps_feed(piece["file"], bottom), "feed")
             state["tiles"] += 1
             state["tile_bottom"], state["tile_step"] = bottom, step
-            state["inserted_mass"] += self.meta["tile_mass"]
+            state["inserted_mass"] += piece["mass"]
 
     # -- the loop ---------------------------------------------------------------------
     def run(self) -> dict:
@@ -161,6 +168,9 @@ class LammpsDriver:
             if self.rank == 0:
                 truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
                 (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
+                strips = len(self.meta["target_strips"]) - 1
+                (self.run_dir / "target.csv").write_text(
+                    ",".join(["step"] + [f"strip{k}" for k in range(strips)]) + "\n")
             self._add_tiles(0, state)
         elif self.rank == 0:
             truncate_after(self.run_dir, state["step"])
@@ -259,15 +269,21 @@ class LammpsDriver:
         x = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("x", 1, 3)).reshape(n, 3)
         r = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("radius", 1, 1))
         m = np.ctypeslib.as_array(self.lmp.gather_atoms_concat("rmass", 1, 1))
+        # chunk means of fix ave/time (the same on every rank: global values)
+        forces = [float(self.lmp.extract_fix("forces", 0, 1, i)) for i in range(2)]
+        profile = list(self.lmp.extract_variable("profile", None, 2))  # LMP_VAR_VECTOR
         if self.rank != 0:
             return
         g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta["flux_line"],
                            0.5 * self.meta["target_width"], self.meta["target_thickness"])
         row = (step, step * self.meta["dt"] / self.meta["time_unit"], n, g["mass"],
                g["mass_above"], state["inserted_mass"], g["in_target"], g["wall_overlap"],
-               g["pair_overlap"], state["wall_seconds"], state["atom_steps"])
+               g["pair_overlap"], forces[0], forces[1], state["wall_seconds"],
+               state["atom_steps"])
         with open(self.run_dir / "ledger.csv", "a") as fh:
             fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row) + "\n")
+        with open(self.run_dir / "target.csv", "a") as fh:
+            fh.write(",".join([str(step)] + [f"{v:.10g}" for v in profile]) + "\n")
 
     def _checkpoint(self, state: dict) -> None:
         step = state["step"]

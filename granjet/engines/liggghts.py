@@ -187,33 +187,37 @@ def _matrix(pair: float, wall: float) -> str:
 class Schedule:
     """Every step-count decision of a run, made up front (as the LAMMPS driver makes them).
 
-    ``feeds`` maps a step to the bottom edges of the tiles added at its end (step 0: the
-    initial column), ``checkpoints`` lists the checkpoint steps, ``inserted_mass`` the
-    total mass inserted up to and including each feed step.
+    ``feeds`` maps a step to the pieces added at its end (step 0: the initial column), as
+    (bottom edge, piece index) pairs; ``checkpoints`` lists the checkpoint steps,
+    ``inserted_mass`` the total mass inserted up to and including each feed step.
     """
 
     end: int
     log_every: int
-    feeds: dict[int, list[float]]
+    feeds: dict[int, list[tuple[float, int]]]
     checkpoints: list[int]
-    tile_mass: float
+    tile_masses: tuple[float, ...]
 
     def inserted_mass(self, step: int) -> float:
-        return self.tile_mass * sum(len(b) for s, b in self.feeds.items() if s <= step)
+        return sum(self.tile_masses[k] for s, added in self.feeds.items() if s <= step
+                   for _, k in added)
 
 
 def schedule(cfg: config_mod.Config, meta: dict) -> Schedule:
     s = meta["steps"]
-    feed = decks.feed(cfg)
+    feed = decks.feed(cfg, meta["tile_length"])
+    n_pieces = len(meta["tiles"])
     end, log_every, ck = s["end"], s["log_every"], s["checkpoint_every"]
-    feeds: dict[int, list[float]] = {}
+    feeds: dict[int, list[tuple[float, int]]] = {}
     last = None
+    count = 0
 
     def add(step):
-        nonlocal last
+        nonlocal last, count
         bottoms = feed.due(last, step)
         if bottoms:
-            feeds[step] = bottoms
+            feeds[step] = [(b, (count + i) % n_pieces) for i, b in enumerate(bottoms)]
+            count += len(bottoms)
             last = (bottoms[-1], step)
 
     add(0)
@@ -225,7 +229,7 @@ def schedule(cfg: config_mod.Config, meta: dict) -> Schedule:
         if step % ck == 0 or step == end:
             checkpoints.append(step)
     return Schedule(end=end, log_every=log_every, feeds=feeds, checkpoints=checkpoints,
-                    tile_mass=meta["tile_mass"])
+                    tile_masses=tuple(t["mass"] for t in meta["tiles"]))
 
 
 # -- files the deck reads -----------------------------------------------------------------
@@ -255,23 +259,23 @@ def read_tile(path: str | Path) -> dict[str, np.ndarray]:
     return dict(diameter=table[order, 2], x=table[order, 4], y=table[order, 5])
 
 
-def write_feed_dump(path: Path, tile: dict, sched: Schedule, box, after: int = -1) -> None:
+def write_feed_dump(path: Path, tiles: list[dict], sched: Schedule, box,
+                    after: int = -1) -> None:
     """One dump snapshot per feed step later than ``after``, grains shifted into place."""
     xlo, xhi, ylo, yhi = box
-    n = len(tile["x"])
     with atomic_file(path) as tmp, open(tmp, "w") as f:
         for step in sorted(sched.feeds):
             if step <= after:
                 continue
-            bottoms = sched.feeds[step]
-            m = n * len(bottoms)
+            added = [(b, tiles[k]) for b, k in sched.feeds[step]]
+            m = sum(len(t["x"]) for _, t in added)
             f.write(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{m}\n"
                     f"ITEM: BOX BOUNDS ff ff pp\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n"
                     f"{-ZHALF:g} {ZHALF:g}\nITEM: ATOMS id type x y vx vy radius\n")
             ids = FEED_ID_BASE + np.arange(1, m + 1)
-            y = np.concatenate([tile["y"] + b for b in bottoms])
-            x = np.tile(tile["x"], len(bottoms))
-            r = np.tile(0.5 * tile["diameter"], len(bottoms))
+            y = np.concatenate([t["y"] + b for b, t in added])
+            x = np.concatenate([t["x"] for _, t in added])
+            r = np.concatenate([0.5 * t["diameter"] for _, t in added])
             table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, np.zeros(m),
                                      np.full(m, -decks.U0), r])
             np.savetxt(f, table, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.17g"])
@@ -356,8 +360,8 @@ def write_inputs(run_dir: Path, cfg: config_mod.Config, meta: dict, start: int =
     run_dir = Path(run_dir)
     (run_dir / "plate.stl").write_text(plate_stl(0.5 * cfg.target_width, cfg.target.thickness))
     sched = schedule(cfg, meta)
-    tile = read_tile(run_dir / "tile.data")
-    write_feed_dump(run_dir / "feed.dump", tile, sched, decks.box(cfg),
+    tiles = [read_tile(run_dir / t["file"]) for t in meta["tiles"]]
+    write_feed_dump(run_dir / "feed.dump", tiles, sched, decks.box(cfg),
                     after=start if start > 0 else -1)
     if cfg.target.kind == "stick":
         (run_dir / "stick.liggghts").write_text(liggghts_stick())
@@ -467,7 +471,7 @@ def fill_pair_overlap(run_dir: Path) -> int:
 
 # -- running ------------------------------------------------------------------------------
 
-_LEDGER = re.compile(r"^GRANJET ledger (\S+) (\S+) (\S+) (\S+) (\S+) (\S+) (\S+)")
+_LEDGER = re.compile(r"^GRANJET ledger" + r" (\S+)" * 9)
 _CHECKPOINT = re.compile(r"^GRANJET checkpoint (\d+) (\S+)")
 
 
@@ -561,16 +565,20 @@ class LiggghtsRun:
         return load_state(self.run_dir, "liggghts") if self.resume else None
 
     def _fed(self, step: int) -> tuple[int, float, float]:
-        """Grains, mass and mass above the flux line of the tiles fed at ``step``."""
-        bottoms = self.sched.feeds.get(step, [])
-        if not bottoms:
+        """Grains, mass and mass above the flux line of the pieces fed at ``step``."""
+        added = self.sched.feeds.get(step, [])
+        if not added:
             return 0, 0.0, 0.0
-        if not hasattr(self, "_tile"):
-            self._tile = read_tile(self.run_dir / "tile.data")
-        t = self._tile
-        m = decks.GRAIN_DENSITY * np.pi * (0.5 * t["diameter"]) ** 2
-        above = sum(float(m[t["y"] + b > self.meta["flux_line"]].sum()) for b in bottoms)
-        return len(t["x"]) * len(bottoms), float(m.sum()) * len(bottoms), above
+        if not hasattr(self, "_tiles"):
+            self._tiles = [read_tile(self.run_dir / t["file"]) for t in self.meta["tiles"]]
+        n, mass, above = 0, 0.0, 0.0
+        for b, k in added:
+            t = self._tiles[k]
+            m = decks.GRAIN_DENSITY * np.pi * (0.5 * t["diameter"]) ** 2
+            n += len(t["x"])
+            mass += float(m.sum())
+            above += float(m[t["y"] + b > self.meta["flux_line"]].sum())
+        return n, mass, above
 
     # -- the command line ------------------------------------------------------------------
     def argv(self, deck: Path) -> list[str]:
@@ -629,7 +637,8 @@ class LiggghtsRun:
             m = _LEDGER.match(line)
             if m:
                 step, atoms = int(float(m.group(1))), int(float(m.group(2)))
-                mass, above, nin, wall, stray = (float(m.group(i)) for i in range(3, 8))
+                mass, above, nin, wall, stray, f_target, f_feed = (
+                    float(m.group(i)) for i in range(3, 10))
                 atoms -= int(round(stray))
                 now = time.perf_counter()
                 n = step - last["step"]
@@ -643,7 +652,8 @@ class LiggghtsRun:
                 atoms, mass, above = atoms + fed_n, mass + fed_mass, above + fed_above
                 row = (step, step * self.meta["dt"] / self.meta["time_unit"], atoms, mass, above,
                        self.sched.inserted_mass(step), int(round(nin)), max(0.0, wall),
-                       float("nan"), state["wall_seconds"], state["atom_steps"])
+                       float("nan"), f_target, f_feed, state["wall_seconds"],
+                       state["atom_steps"])
                 ledger_fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v)
                                          for v in row) + "\n")
                 ledger_fh.flush()
