@@ -42,7 +42,7 @@ def seed_dirs(out: Path, seeds) -> list[Path]:
 
 
 def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
-                 progress=print) -> dict:
+                 progress=lambda msg: print(f"granjet: {msg}")) -> dict:
     """Run ``config`` with ``n`` seeds into ``out`` and combine them (see the module).
 
     Parameters
@@ -90,7 +90,7 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
         while todo or running:
             while todo and len(running) < max(1, jobs):
                 seed, cmd = todo.pop(0)
-                progress(f"granjet: replica seed {seed}: {' '.join(cmd[3:])}")
+                progress(f"replica seed {seed}: {' '.join(cmd[3:])}")
                 log = open(out / f"seed-{seed}.log", "ab")
                 running.append((seed, subprocess.Popen(cmd, stdout=log, stderr=log),
                                 time.perf_counter()))
@@ -103,7 +103,7 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
                 if proc.returncode != 0:
                     failed.append((seed, proc.returncode))
                 else:
-                    progress(f"granjet: replica seed {seed} done in "
+                    progress(f"replica seed {seed} done in "
                              f"{time.perf_counter() - t0:.0f} s")
     except KeyboardInterrupt:
         for _, proc, _ in running:
