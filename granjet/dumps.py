@@ -319,7 +319,11 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "mdanalysis",
         if not all(np.isfinite(data[key]).all() for key in WALL_COLUMNS):
             raise InputFileError(f"{where}: non-finite values in the wall columns")
         wall = np.column_stack([data["wfx"], data["wfy"]]).astype(float)
-        virial += wall_virial(pos, wall, np.column_stack([data["wcx"], data["wcy"]]))
+        # a grain stuck to a stick target (type 2) is frozen in its overlap: its wall
+        # force is a constant spring, not a load, so it gets no wall term
+        moving = (data["type"] != 2)[:, None]
+        virial += wall_virial(pos, np.where(moving, wall, 0.0),
+                              np.column_stack([data["wcx"], data["wcy"]]))
     else:
         wall = np.zeros((len(data["id"]), 2))
     return Frame(

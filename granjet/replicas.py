@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+import tomllib
 import sys
 import time
 from pathlib import Path
@@ -75,7 +76,13 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
     todo = []
     for seed, run_dir in zip(seeds, seed_dirs(out, seeds)):
         path = out / f"seed-{seed}.toml"
-        path.write_text(cfg.replace(seed=seed, **{"run.ranks": 1}).to_toml())
+        text = cfg.replace(seed=seed, **{"run.ranks": 1}).to_toml()
+        if (run_dir / "config.toml").exists() and \
+                config_mod.load(run_dir / "config.toml") != config_mod.from_dict(
+                    tomllib.loads(text)):
+            raise ConfigError(f"--out {out}: {run_dir} holds a run of another config; "
+                              "pick another --out for this one")
+        path.write_text(text)
         summary = run_dir / "summary.json"
         if summary.exists() and "analysis" in read_json(summary, "summary file"):
             continue
@@ -91,9 +98,9 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
             while todo and len(running) < max(1, jobs):
                 seed, cmd = todo.pop(0)
                 progress(f"replica seed {seed}: {' '.join(cmd[3:])}")
-                log = open(out / f"seed-{seed}.log", "ab")
-                running.append((seed, subprocess.Popen(cmd, stdout=log, stderr=log),
-                                time.perf_counter()))
+                with open(out / f"seed-{seed}.log", "ab") as log:
+                    proc = subprocess.Popen(cmd, stdout=log, stderr=log)
+                running.append((seed, proc, time.perf_counter()))
             time.sleep(1.0)
             for item in list(running):
                 seed, proc, t0 = item

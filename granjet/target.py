@@ -1,10 +1,12 @@
 """The load on the target: its pressure profile, total force and the momentum balance.
 
-The LAMMPS deck sums the target's contact forces on the grains over strips of its top
-face and averages them over every step of every chunk (``fix ave/chunk``); the driver
-writes them to ``target.csv``, one row per chunk. Averaged over the window and divided by
-the strips' lengths they are the pressure the jet exerts on the target as a function of
-x, and their sum is the force on its top face. (The dumps hold the same forces per grain,
+The LAMMPS deck sums the target's force on the grains (its contacts, and on a stick
+target what holds the stuck grains) over strips of x across the target, and averages
+them over every step of every chunk (``fix ave/chunk``); the driver writes them to
+``target.csv``, one row per chunk. Averaged over the window and divided by the strips'
+lengths they are the pressure the jet exerts on the target as a function of x, and their
+sum is the force on the target from the grains above its bottom face (all of it but
+grazing contacts on its sides). (The dumps hold the same forces per grain,
 ``wfx wfy``, but a snapshot rarely catches a contact: they last a collision time, and the
 grains on the target are few.) The ledger holds the total force on the target averaged
 over every step (``target_force``), and the force holding the rigid feed takes

@@ -81,6 +81,10 @@ class LammpsDriver:
         self.run_dir = Path(run_dir).resolve()
         self.cfg = config_mod.load(self.run_dir / "config.toml")
         self.meta = json.loads((self.run_dir / "run.json").read_text())
+        if "tiles" not in self.meta or "target_strips" not in self.meta:
+            raise InputFileError(
+                f"run file {self.run_dir / 'run.json'}: prepared by an older granjet (no "
+                "jet pieces or target strips); start the run over with --overwrite")
         self.feed = decks.feed(self.cfg, self.meta["tile_length"])
         self.resume = resume
         self.show_progress = progress
@@ -272,6 +276,12 @@ class LammpsDriver:
         # chunk means of fix ave/time (the same on every rank: global values)
         forces = [float(self.lmp.extract_fix("forces", 0, 1, i)) for i in range(2)]
         profile = list(self.lmp.extract_variable("profile", None, 2))  # LMP_VAR_VECTOR
+        strips = len(self.meta["target_strips"]) - 1
+        if len(profile) != strips:
+            raise EngineError("run", "variable profile vector f_strips[3]",
+                              f"LAMMPS made {len(profile)} strips over the target where "
+                              f"granjet expects {strips} (target.strip_edges); choose an "
+                              "analysis.bin_size that divides D_tar/2", run_dir=self.run_dir)
         if self.rank != 0:
             return
         g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta["flux_line"],

@@ -555,6 +555,10 @@ class LiggghtsRun:
         self.run_dir = Path(run_dir).resolve()
         self.cfg = config_mod.load(self.run_dir / "config.toml")
         self.meta = json.loads((self.run_dir / "run.json").read_text())
+        if "tiles" not in self.meta:
+            raise InputFileError(
+                f"run file {self.run_dir / 'run.json'}: prepared by an older granjet (no jet "
+                "pieces); start the run over with --overwrite")
         self.ranks = int(ranks)
         self.resume = resume
         self.show_progress = progress
