@@ -56,4 +56,4 @@ def test_bad_replica_commands_give_one_line(tmp_path, args, message):
                            str(tmp_path / "r")], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     assert message in proc.stderr and "Traceback" not in proc.stderr
-    assert not (tmp_path / "r" / "seed-12345").exists()
+    assert not (tmp_path / "r" / "seed-12347").exists()  # the default seed
