@@ -91,7 +91,6 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
             # edges (d) of the strips of target.csv, the target's pressure profile
             target_strips=strip_edges(cfg.target_width, cfg.analysis.bin_size,
                                       folded=False).tolist(),
-            tile_mass=float(np.mean([t["mass"] for t in tiles])),
             contact=contact.to_dict(), provenance=provenance.record(cfg),
         )
         (tmp / "config.toml").write_text(cfg.to_toml())

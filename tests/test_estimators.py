@@ -13,17 +13,7 @@ from granjet.errors import GranjetError
 from granjet.euler import JetImpact
 from granjet.fields import (SUMS, CoarseGrain, Grid, bin_sums, derive, edge_region,
                             fold_half, noise_floor)
-
-
-def _lattice(grid, per_side=2):
-    """per_side^2 grains per bin, placed symmetrically about each bin centre, so each
-    bin's mean grain position is its centre exactly."""
-    offsets = (np.arange(per_side) + 0.5) / per_side - 0.5
-    ox, oy = np.meshgrid(offsets * grid.bin_size, offsets * grid.bin_size)
-    X, Y = grid.mesh()
-    x = (X.ravel()[:, None] + ox.ravel()[None, :]).ravel()
-    y = (Y.ravel()[:, None] + oy.ravel()[None, :]).ravel()
-    return np.column_stack([x, y])
+from test_fields import _lattice  # the shared symmetric lattice of grains per bin
 
 
 def _sums(grid, pos, vel, mass=None):

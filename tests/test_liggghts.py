@@ -41,7 +41,7 @@ def fake_meta(cfg: config_mod.Config, tile_mass: float = 118.08, pieces: int = 3
     s = decks.steps(cfg)
     tiles = [dict(file=decks.tile_file(k), n=150, mass=tile_mass) for k in range(pieces)]
     return dict(steps=s, avg_start_step=s["avg_start"], dt=decks.contact(cfg).dt,
-                time_unit=cfg.time_unit, tile_mass=tile_mass, tiles=tiles,
+                time_unit=cfg.time_unit, tiles=tiles,
                 tile_length=cfg.tile_length,
                 flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width)
 
