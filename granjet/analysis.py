@@ -100,8 +100,37 @@ def _regions(grid: Grid, fields: dict, info: dict) -> dict:
     interior = compare.dem_jet(fields["packing_fraction"], float(info["packing_fraction"]),
                                grid, erode=1,
                                solid=compare.target_bins(grid, D_tar, thickness))
+    # the axis: bins within D_tar/8 of x = 0 (at least the column beside it), above the target
+    axis = (np.abs(X) < max(0.125 * D_tar, 0.5 * grid.bin_size + 1e-9)) & (Y > 0)
     return {"warm": valid & (np.abs(X) < 0.5 * D_tar) & (Y > 0) & (Y < 0.25 * D_tar),
-            "hot": valid & edge, "near": valid & near & interior}
+            "hot": valid & edge, "near": valid & near & interior,
+            "axis": axis, "axis_y": Y[:, 0], "D_tar": D_tar}
+
+
+#: the speed (U0) below which the flow on the axis counts as the dead zone
+DEAD_SPEED = 0.1
+
+
+def dead_zone_height(speed, axis, y, D_tar: float, threshold: float = DEAD_SPEED) -> float:
+    """Height above the target (in D_tar) at which the mean speed on the axis first
+    reaches ``threshold`` U0, linear between bin centres and from speed 0 at the target's
+    stagnation point (NaN if no bin is that fast); ``axis`` selects the bins, ``y`` the
+    rows' centres."""
+    cols = np.where(axis, speed, np.nan)
+    rows = np.isfinite(cols).any(axis=1)
+    if not rows.any():
+        return math.nan
+    with np.errstate(all="ignore"):
+        profile = np.nanmean(cols[rows], axis=1)
+    heights = np.asarray(y)[rows]
+    fast = np.flatnonzero(profile >= threshold)
+    if not fast.size:
+        return math.nan
+    k = fast[0]
+    # the axis meets the target at a stagnation point: speed 0 at y = 0 on either target
+    y0, s0 = (heights[k - 1], profile[k - 1]) if k else (0.0, 0.0)
+    y1, s1 = heights[k], profile[k]
+    return float((y0 + (threshold - s0) * (y1 - y0) / (s1 - s0)) / D_tar)
 
 
 def _stat(values, how):
@@ -118,6 +147,8 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
         "temperature_warm": _stat(fields["temperature"][regions["warm"]], "mean"),
         "temperature_hot": _stat(fields["temperature"][regions["hot"]], "mean"),
         "p_max": fields["p_max"],
+        "dead_zone_height": dead_zone_height(fields["speed"], regions["axis"] & fields["valid"],
+                                             regions["axis_y"], regions["D_tar"]),
     }
     for name in ("divergence", "vorticity"):
         a = np.abs(fields[name][regions["near"]])
@@ -215,7 +246,10 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
                exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
-               euler_bins=int(region.sum()))
+               euler_bins=int(region.sum()),
+               dead_zone_height_euler=dead_zone_height(
+                   euler["euler_speed"], regions["axis"] & euler["euler_inside"].astype(bool),
+                   regions["axis_y"], D_tar))
     floors = fields_mod.noise_floor(r.block_fields, grid, regions["near"], D_tar,
                                     frames=r.block_frames, wall=cfg.target.kind)
     out.update({f"{key}_floor": floors[key] for key in
@@ -246,7 +280,8 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
                "target_centre_pressure": "rho_jet U0^2", "euler_pressure": "rho_jet U0^2",
                "divergence": "U0/D_tar", "vorticity": "U0/D_tar", "euler_speed": "U0",
                "euler_p": "p/p_max", "psi0": "deg from the downward jet axis",
-               "free_surface_offset": "D_jet", "window_time": "D_tar/U0"},
+               "free_surface_offset": "D_jet", "window_time": "D_tar/U0",
+               "dead_zone_height": "D_tar"},
         definitions=_DEFINITIONS)
 
     prov = record(cfg)
@@ -312,6 +347,9 @@ _DEFINITIONS = {
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
                            "1.5 D_jet of the target (and more than one bin from it, where "
                            "the contour traces the wall) to the Euler free streamlines",
+    "dead_zone_height": "height above the target, in D_tar, at which the mean speed on "
+                        "the axis (bins within D_tar/8 of it) first reaches 0.1 U0; _euler: "
+                        "the same of the Euler field on the same bins",
     "errors": "_err: std over blocks / sqrt(blocks - 1)",
 }
 

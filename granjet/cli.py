@@ -94,6 +94,27 @@ def _cmd_report(args) -> int:
     return report_cli(args)
 
 
+def _cmd_sweep(args) -> int:
+    from .sweep import sweep_cli
+
+    return sweep_cli(args)
+
+
+def _cmd_paper(args) -> int:
+    from .paper import make_paper
+    from .sweep import default_jobs
+
+    result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
+                        progress=lambda m: print(f"granjet: {m}", file=sys.stderr, flush=True),
+                        run=not args.no_run)
+    if args.scale != "paper":
+        out = Path(args.out or f"paper-{args.scale}")
+        print(f"{result['points_done']} runs, {result['engine_seconds'] / 60:.0f} core-min in "
+              f"the engine; figures: {', '.join(sorted(result['figures']))}")
+        print(f"index: {out / 'index.html'}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="granjet", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
@@ -135,6 +156,35 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--complete-frames", action="store_true",
                    help="skip broken dump frames instead of failing, and say how many")
     a.set_defaults(func=_cmd_analyze)
+
+    sw = sub.add_parser("sweep", help="run a grid of configs (the product of --set lists, "
+                                      "times --seeds), resumable, into one table")
+    sw.add_argument("config", nargs="?", help="base TOML config (default: the built-in "
+                                              "default)")
+    sw.add_argument("--set", action="append", metavar="KEY=V1,V2,...",
+                    help="a dotted config key and its values (repeatable)")
+    sw.add_argument("--seeds", type=_positive_int("--seeds"), default=1, metavar="N",
+                    help="seeds per grid point: the config's seed, seed+1, ... (default 1)")
+    sw.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
+                    help="points run at once, one core each (default: the machine's cores)")
+    sw.add_argument("--out", required=True, help="directory of the sweep")
+    sw.add_argument("--plan", action="store_true",
+                    help="print the grid and its predicted cost; run nothing")
+    sw.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
+                    help="with --plan: one job's engine throughput (default: measured here)")
+    sw.set_defaults(func=_cmd_sweep)
+
+    pp = sub.add_parser("paper", help="every figure of the paper, with an index page "
+                                      "(runs its studies; resumable)")
+    pp.add_argument("--scale", choices=("quick", "full", "paper"), default="quick",
+                    help="quick: minutes (default); full: about 2 h on 2 cores, D_jet up to "
+                         "40 d; paper: write the D_jet = 200 d cluster job, run nothing")
+    pp.add_argument("--out", help="output directory (default ./paper-<scale>)")
+    pp.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
+                    help="runs at once, one core each (default: the machine's cores)")
+    pp.add_argument("--no-run", action="store_true",
+                    help="make the figures and the index from the runs already done")
+    pp.set_defaults(func=_cmd_paper)
 
     rp = sub.add_parser("report", help="all figures of an analysed run")
     rp.add_argument("run_dir")

@@ -15,10 +15,6 @@ to ``OUT/replicas.json``.
 from __future__ import annotations
 
 import math
-import subprocess
-import tomllib
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +42,8 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
                  progress=lambda msg: print(f"granjet: {msg}")) -> dict:
     """Run ``config`` with ``n`` seeds into ``out`` and combine them (see the module).
 
+    A sweep that varies nothing (:mod:`granjet.sweep`), then :func:`combine`.
+
     Parameters
     ----------
     config : path, Config or None
@@ -62,6 +60,8 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
     dict
         What :func:`combine` returns; also written to ``OUT/replicas.json``.
     """
+    from .sweep import grid, run_points
+
     if n < 2:
         raise ConfigError(f"--replicas = {n}: must be at least 2 (one run has no seed "
                           "scatter)")
@@ -71,59 +71,14 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
         cfg = config_mod.load(config)
         name = Path(config).stem if config else "default"
     out = Path(out) if out else Path("runs") / f"{name}-replicas"
-    out.mkdir(parents=True, exist_ok=True)
     seeds = [cfg.seed + k for k in range(n)]
-    todo = []
-    for seed, run_dir in zip(seeds, seed_dirs(out, seeds)):
-        path = out / f"seed-{seed}.toml"
-        text = cfg.replace(seed=seed, **{"run.ranks": 1}).to_toml()
-        if (run_dir / "config.toml").exists() and \
-                config_mod.load(run_dir / "config.toml") != config_mod.from_dict(
-                    tomllib.loads(text)):
-            raise ConfigError(f"--out {out}: {run_dir} holds a run of another config; "
-                              "pick another --out for this one")
-        path.write_text(text)
-        summary = run_dir / "summary.json"
-        if summary.exists() and "analysis" in read_json(summary, "summary file"):
-            continue
-        if (run_dir / "run.json").exists():
-            cmd = ["run", "--resume", str(run_dir)]
-        else:
-            cmd = ["run", str(path), "--out", str(run_dir)]
-        todo.append((seed, [sys.executable, "-m", "granjet.cli", *cmd]))
-    running: list[tuple[int, subprocess.Popen, float]] = []
-    failed = []
-    try:
-        while todo or running:
-            while todo and len(running) < max(1, jobs):
-                seed, cmd = todo.pop(0)
-                progress(f"replica seed {seed}: {' '.join(cmd[3:])}")
-                with open(out / f"seed-{seed}.log", "ab") as log:
-                    proc = subprocess.Popen(cmd, stdout=log, stderr=log)
-                running.append((seed, proc, time.perf_counter()))
-            time.sleep(1.0)
-            for item in list(running):
-                seed, proc, t0 = item
-                if proc.poll() is None:
-                    continue
-                running.remove(item)
-                if proc.returncode != 0:
-                    failed.append((seed, proc.returncode))
-                else:
-                    progress(f"replica seed {seed} done in "
-                             f"{time.perf_counter() - t0:.0f} s")
-    except KeyboardInterrupt:
-        for _, proc, _ in running:
-            proc.send_signal(2)
-        for _, proc, _ in running:
-            proc.wait()
-        raise
+    failed = run_points(cfg, grid({}, seeds), out, jobs=jobs, progress=progress,
+                        label="replica")
     if failed:
-        seed, code = failed[0]
-        raise EngineError("replicas", f"granjet run (seed {seed})",
-                          f"{len(failed)} replica(s) failed; see {out}/seed-{seed}.log; run "
-                          "the same command again to resume them", run_dir=out,
-                          returncode=code)
+        point, log = failed[0]
+        raise EngineError("replicas", f"granjet run (seed {point.seed})",
+                          f"{len(failed)} replica(s) failed; see {log}; run the same "
+                          "command again to resume them", run_dir=out, returncode=1)
     result = combine(seed_dirs(out, seeds))
     write_json_atomic(out / "replicas.json", result)
     return result

@@ -1,0 +1,253 @@
+"""Sweeps and the paper's studies: grids, tables, fits, a killed and resumed sweep, a
+failed point reported, and the paper command's figures and index page."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from granjet import config, studies
+from granjet.analysis import dead_zone_height
+from granjet.errors import ConfigError
+from granjet.sweep import Point, average, grid, parse_set
+
+# A jet small and short enough for a test: D_jet = 10 d for 2 D_tar/U0 (about 20 s a run).
+TINY = """seed = 7
+[jet]
+width = 10.0
+[time]
+transient = 1.0
+average = 1.0
+[output]
+checkpoint_interval = 0.5
+[analysis]
+blocks = 2
+"""
+
+
+def _granjet(*args, cwd=None, timeout=600):
+    return subprocess.run([sys.executable, "-m", "granjet.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+# -- the grid --------------------------------------------------------------------------
+
+def test_grid_is_the_product_times_the_seeds():
+    points = grid({"jet.width": [10, 12], "grains.friction": [0.0, 0.5]}, [1, 2])
+    assert len(points) == 8
+    assert points[0] == Point((("jet.width", 10), ("grains.friction", 0.0)), 1)
+    assert points[1].seed == 2 and points[1].values == points[0].values
+    assert points[-1].slug == "jet.width=12,grains.friction=0.5"
+    assert points[-1].run_dir("S").as_posix() == "S/jet.width=12,grains.friction=0.5/seed-2"
+    # nothing varied: the replicas' layout
+    assert grid({}, [3])[0].run_dir("S").as_posix() == "S/seed-3"
+
+
+def test_points_that_are_one_config_share_a_name():
+    base = config.load()
+    a = Point((("jet.width", 14.0), ("target.width_ratio", 1.0)), 1).canonical(base)
+    b = Point((("grains.friction", 0.2), ("jet.width", 14.0)), 1).canonical(base)
+    assert a == b == Point((("jet.width", 14.0),), 1)
+    assert a.config(base) == Point((("jet.width", 14.0),), 1).config(base)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("jet.width", "must be KEY=V1,V2"),
+    ("jet.widht=10", "jet.widht: unknown setting"),
+    ("nosuch.key=1", "--set nosuch.key: unknown setting"),
+    ("jet.width=2", "jet.width = 2: must be in [4, 2000]"),
+    ("target.kind=slip,glue", "target.kind = 'glue': must be one of"),
+    ("jet.width=10,10", "listed twice"),
+    ("seed=1,2", "seeds come from --seeds"),
+])
+def test_bad_set_names_the_setting(text, message):
+    with pytest.raises(ConfigError, match=None) as exc:
+        parse_set(text, config.load())
+    assert message in str(exc.value)
+
+
+def test_parse_set_types_the_values():
+    assert parse_set("jet.width=10,12.5", config.load()) == ("jet.width", [10, 12.5])
+    assert parse_set("target.kind=slip,stick", config.load())[1] == ["slip", "stick"]
+
+
+# -- tables and fits on numbers with a known answer ---------------------------------------
+
+def test_average_over_seeds():
+    rows = [{"k": 1, "seed": s, "status": "done", "psi0_deg": v, "psi0_err_deg": 0.1,
+             "target_width": 10.0, "grain_to_target": 0.1, "psi0_euler_deg": 54.0}
+            for s, v in ((1, 50.0), (2, 52.0), (3, 51.0))]
+    rows.append({"k": 1, "seed": 4, "status": "failed"})
+    rows.append({"k": 2, "seed": 1, "status": "todo"})
+    g = average(rows, ["k"])
+    assert [p["k"] for p in g] == [1, 2]
+    assert g[0]["seeds"] == [1, 2, 3] and g[0]["failed"] == [4] and g[1]["missing"] == [1]
+    assert g[0]["psi0_deg"] == pytest.approx(51.0)
+    assert g[0]["psi0_deg_seed_sd"] == pytest.approx(1.0)  # sample sd of 50, 52, 51
+    assert g[0]["psi0_deg_err"] == pytest.approx(1.0 / math.sqrt(3))
+    assert "psi0_deg" not in g[1]
+
+
+def test_linear_fit_recovers_a_line_and_its_scatter():
+    x = np.array([0.025, 0.05, 0.07, 0.1])
+    fit = studies.linear_fit(x, 54.0 - 30.0 * x, np.full(4, 0.1))
+    assert fit["a"] == pytest.approx(54.0) and fit["b"] == pytest.approx(-30.0)
+    # Gaussian noise of known sd: the intercept's error matches the scatter of repeats
+    rng = np.random.default_rng(1)
+    a = [studies.linear_fit(x, 54.0 - 30.0 * x + rng.normal(0, 0.2, 4), np.full(4, 0.2))["a"]
+         for _ in range(2000)]
+    expected = studies.linear_fit(x, 54.0 - 30.0 * x, np.full(4, 0.2))["a_err"]
+    assert np.std(a) == pytest.approx(expected, rel=0.05)  # 2000 repeats: ~2 % noise
+
+
+def test_power_fit_recovers_the_exponent():
+    x = np.array([0.025, 0.05, 0.1])
+    fit = studies.power_fit(x, 0.3 * x ** 1.5, 0.01 * 0.3 * x ** 1.5)
+    assert fit["k"] == pytest.approx(1.5) and fit["A"] == pytest.approx(0.3)
+
+
+def test_dead_zone_height_of_a_known_profile():
+    y = np.array([1.25, 3.75, 6.25, 8.75])
+    axis = np.ones((4, 1), bool)
+    # a stagnation flow, speed 0.02 per d: 0.1 U0 at y = 5 d, 0.25 D_tar for D_tar = 20
+    assert dead_zone_height((0.02 * y)[:, None], axis, y, 20.0) == pytest.approx(0.25)
+    # a dead zone: at rest up to 3.75 d, then 0.2 U0 at 6.25: 0.1 U0 at 5 d
+    speed = np.array([0.0, 0.0, 0.2, 0.4])[:, None]
+    assert dead_zone_height(speed, axis, y, 20.0) == pytest.approx(0.25)
+    assert math.isnan(dead_zone_height(np.zeros((4, 1)), axis, y, 20.0))
+
+
+# -- a real sweep -----------------------------------------------------------------------
+
+def _wait_for(predicate, proc, timeout=300):
+    t0 = time.time()
+    while not predicate():
+        assert proc.poll() is None, proc.communicate()
+        assert time.time() - t0 < timeout
+        time.sleep(0.2)
+
+
+def test_sweep_killed_resumes_and_reports_a_failed_point(tmp_path):
+    (tmp_path / "tiny.toml").write_text(TINY)
+    out = tmp_path / "S"
+    cmd = [sys.executable, "-m", "granjet.cli", "sweep", "tiny.toml", "--set",
+           "grains.friction=0.2,0.5", "--jobs", "2", "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    first = out / "grains.friction=0.2" / "seed-7"
+    _wait_for(lambda: (first / "checkpoints" / "state.json").exists(), proc)
+    proc.send_signal(signal.SIGTERM)  # a scheduler's kill: the points checkpoint and stop
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err
+    assert json.loads((first / "run.json").read_text())["status"] != "complete"
+    assert not (out / "sweep.csv").exists()
+
+    done = _granjet(*cmd[3:], cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = list(csv.DictReader((out / "sweep.csv").open()))
+    assert [(r["grains.friction"], r["status"]) for r in rows] == [("0.2", "done"),
+                                                                     ("0.5", "done")]
+    table = json.loads((out / "sweep.json").read_text())
+    for r in table["rows"]:
+        # the resumed run is one run: steps strictly increase through the kill
+        led = np.genfromtxt(f"{r['run_dir']}/ledger.csv", delimiter=",", names=True)
+        assert np.all(np.diff(led["step"]) > 0)
+        for key in ("psi0_deg", "psi0_err_deg", "exit_speed", "temperature_warm",
+                    "euler_speed_rms", "euler_pressure_rms", "engine_seconds", "atom_steps"):
+            assert math.isfinite(r[key]), key
+        # a jet at D_tar/D_grain = 10 sheds its ejecta between 35 and 65 deg from the
+        # axis (Euler: 54; measured here 50-53, block errors ~4 deg)
+        assert 35 < r["psi0_deg"] < 65
+    assert table["base_config"]["seed"] == 7
+    assert "versions" in table and table["keys"] == ["grains.friction"]
+    # the killed points were resumed from their checkpoints, not started again
+    assert "point grains.friction=0.2 seed 7: resuming" in done.stderr
+
+    # figures from the table
+    path, numbers = studies.parameter(table, "grains.friction", tmp_path / "f.png",
+                                      "friction")
+    assert path.stat().st_size > 10_000 and len(numbers["psi0_deg"]["values"]) == 2
+
+    # a point whose run directory is broken fails; the others stand, and it is named
+    bad = out / "grains.friction=0.3" / "seed-7"
+    bad.mkdir(parents=True)
+    base = config.load(tmp_path / "tiny.toml")
+    (bad / "config.toml").write_text(base.replace(**{"grains.friction": 0.3}).to_toml())
+    (bad / "run.json").write_text("{ not json")
+    again = _granjet("sweep", "tiny.toml", "--set", "grains.friction=0.2,0.3", "--out", out,
+                     cwd=tmp_path)
+    assert again.returncode != 0
+    assert "point grains.friction=0.3 seed 7" in again.stderr
+    assert "seed-7.log" in again.stderr and "Traceback" not in again.stderr
+    rows = {r["grains.friction"]: r for r in csv.DictReader((out / "sweep.csv").open())}
+    assert rows["0.2"]["status"] == "done" and rows["0.3"]["status"] == "failed"
+    assert rows["0.3"]["log"].endswith("seed-7.log")
+
+
+def test_sweep_plan_runs_nothing(tmp_path):
+    proc = _granjet("sweep", "--set", "jet.width=10,40", "--seeds", "2", "--plan", "--out",
+                    tmp_path / "S")
+    assert proc.returncode == 0, proc.stderr
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("jet.width=")]
+    assert len(lines) == 4
+    # cost grows as D_jet^3: the 40 d points are ~64x the 10 d ones (grains ~ D^2, steps ~ D)
+    cost = [float(ln.split()[4]) for ln in lines]
+    assert 50 < cost[2] / cost[0] < 80
+    assert not (tmp_path / "S").exists()
+
+
+def test_paper_command_makes_every_figure_and_the_index(tmp_path, monkeypatch):
+    from granjet import paper
+
+    tiny = {"about": "test: D_jet = 10-12 d, 2 D_tar/U0",
+            "base": {"seed": 7, "time.transient": 1.0, "time.average": 1.0,
+                     "output.checkpoint_interval": 0.5, "analysis.blocks": 2},
+            "studies": (
+                paper.Study("grain_size", (({"jet.width": [10.0, 12.0]}, (7,)),),
+                            "jet.width"),
+                paper.Study("stick", (({"jet.width": [10.0],
+                                        "target.kind": ["slip", "stick"]}, (7,)),),
+                            "target.kind"))}
+    monkeypatch.setitem(paper.SCALES, "tiny", tiny)
+    out = tmp_path / "P"
+    result = paper.make_paper("tiny", out, jobs=2, progress=lambda m: None)
+    assert result["points"] == result["points_done"] == 3  # slip 10 d is in both studies
+    for fig in ("1b", "1c", "2a", "2b", "3a", "3b", "4a", "4b"):
+        assert (out / result["figures"][fig]).stat().st_size > 10_000, fig
+    page = (out / "index.html").read_text()
+    for fig, _, claim, number in paper.FIGURES:
+        assert f"<b>{fig}</b>" in page and number in page
+    text = paper.measured(result)
+    assert "D_jet = 12 d" in text["Psi0"] and "Euler 54.24" in text["Psi0"]
+    assert "stick target" in text["1b"]
+    # the stick target holds a dead zone taller than the slip target's stagnation region
+    runs = result["numbers"]["runs"]
+    assert runs["stick"]["dead_zone_height"] > runs["slip"]["dead_zone_height"]
+    for study in ("grain_size", "stick"):
+        rows = list(csv.DictReader((out / study / "sweep.csv").open()))
+        assert rows and all(r["status"] == "done" for r in rows)
+    # again: nothing left to run, the page is rebuilt, the wall time accumulates
+    again = paper.make_paper("tiny", out, jobs=2, progress=lambda m: None)
+    assert again["invocations"] == 2 and again["engine_seconds"] == result["engine_seconds"]
+
+
+def test_paper_scale_writes_a_cluster_job(tmp_path):
+    proc = _granjet("paper", "--scale", "paper", "--out", tmp_path / "job")
+    assert proc.returncode == 0, proc.stderr
+    plan = json.loads((tmp_path / "job" / "plan.json").read_text())
+    assert plan["config"]["jet"]["width"] == 200.0
+    # ~3e5 grains for 2.5e7 steps: the estimate's geometry (plan.py), 5x the 1.5e12 once
+    # quoted in paper.toml
+    assert 3e12 < plan["atom_steps"] < 2e13 and plan["predicted_seconds"] > 0
+    script = (tmp_path / "job" / "job.sh").read_text()
+    assert "granjet run --resume run" in script and "#SBATCH --ntasks=256" in script
+    assert not (tmp_path / "job" / "run").exists()
