@@ -169,6 +169,9 @@ def test_sweep_killed_resumes_and_reports_a_failed_point(tmp_path):
         assert 35 < r["psi0_deg"] < 65
     assert table["base_config"]["seed"] == 7
     assert "versions" in table and table["keys"] == ["grains.friction"]
+    # a point's log is a batch log: plain progress lines, not a redrawn bar
+    log = (out / "grains.friction=0.2" / "seed-7.log").read_text()
+    assert "\r" not in log and len(log.splitlines()) < 200
     # the killed points were resumed from their checkpoints, not started again
     assert "point grains.friction=0.2 seed 7: resuming" in done.stderr
 

@@ -262,10 +262,9 @@ class LammpsDriver:
     def _progress(self, start: int, end: int):
         if self.rank != 0 or not self.show_progress:
             return None
-        from tqdm import tqdm
+        from ..progress import bar
 
-        return tqdm(total=end, initial=start, unit="step", unit_scale=True, dynamic_ncols=True,
-                    desc=f"{self.cfg.target.kind} jet", file=sys.stderr, mininterval=1.0)
+        return bar(end, start, f"{self.cfg.target.kind} jet")
 
     def _log(self, step: int, state: dict) -> None:
         # gather_atoms_concat is collective: every rank calls it, rank 0 uses it

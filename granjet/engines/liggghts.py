@@ -729,11 +729,9 @@ class LiggghtsRun:
     def _progress(self, start: int, end: int):
         if not self.show_progress:
             return None
-        from tqdm import tqdm
+        from ..progress import bar
 
-        return tqdm(total=end, initial=start, unit="step", unit_scale=True, dynamic_ncols=True,
-                    desc=f"{self.cfg.target.kind} jet (LIGGGHTS)", file=sys.stderr,
-                    mininterval=1.0)
+        return bar(end, start, f"{self.cfg.target.kind} jet (LIGGGHTS)")
 
 
 def run_liggghts(run_dir: str | Path, ranks: int = 1, resume: bool = False,
