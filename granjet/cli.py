@@ -100,6 +100,12 @@ def _cmd_sweep(args) -> int:
     return sweep_cli(args)
 
 
+def _cmd_plan(args) -> int:
+    from .plan import plan_cli
+
+    return plan_cli(args)
+
+
 def _cmd_paper(args) -> int:
     from .paper import make_paper
     from .sweep import default_jobs
@@ -173,6 +179,16 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
                     help="with --plan: one job's engine throughput (default: measured here)")
     sw.set_defaults(func=_cmd_sweep)
+
+    pl = sub.add_parser("plan", help="what a run will cost: grains, steps, atom-steps, dump "
+                                     "volume and predicted time, before anything starts")
+    pl.add_argument("config", nargs="?", help="TOML config (default: the built-in default)")
+    pl.add_argument("--np", type=_positive_int("--np"), dest="np",
+                    help="MPI ranks (default run.ranks)")
+    pl.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
+                    help="one rank's engine throughput (default: measured here)")
+    pl.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    pl.set_defaults(func=_cmd_plan)
 
     pp = sub.add_parser("paper", help="every figure of the paper, with an index page "
                                       "(runs its studies; resumable)")

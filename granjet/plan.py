@@ -29,6 +29,7 @@ THROUGHPUT = 5.5e6
 def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
     """Grains, steps, atom-steps and the predicted engine seconds of ``cfg``."""
     from .decks import contact
+    from .run import DUMP_BYTES_PER_GRAIN
 
     a = cfg.jet.polydispersity
     mean_area = math.pi / 4 * (1 + a * a / 3)  # <d^2> of diameters uniform in [1-a, 1+a]
@@ -40,5 +41,33 @@ def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
     dt = contact(cfg).dt
     steps = math.ceil((cfg.time.transient + cfg.time.average) * cfg.time_unit / dt)
     atom_steps = grains * steps
+    frames = math.floor(cfg.time.average / cfg.output.dump_interval + 1e-9) + 1
     return {"grains": round(grains), "steps": steps, "atom_steps": atom_steps,
+            "dump_frames": frames, "dump_bytes": frames * grains * DUMP_BYTES_PER_GRAIN,
             "throughput": throughput, "predicted_seconds": atom_steps / throughput}
+
+
+def plan_cli(args) -> int:
+    """``granjet plan [CONFIG] [--np N] [--throughput X] [--json]``."""
+    import json
+
+    cfg = config_mod.load(args.config)
+    ranks = args.np or cfg.run.ranks
+    per_rank = args.throughput or THROUGHPUT
+    est = estimate(cfg, per_rank * ranks)
+    est.update(ranks=ranks, throughput_per_rank=per_rank,
+               throughput_source="given (--throughput)" if args.throughput else
+               "measured here: one serial default run beside another (plan.THROUGHPUT)")
+    if args.json:
+        print(json.dumps(est, indent=2))
+        return 0
+    print(f"grains in the box : {est['grains']} (steady state, estimated)")
+    print(f"steps             : {est['steps']}")
+    print(f"atom-steps        : {est['atom_steps']:.3g}")
+    print(f"dumps             : {est['dump_frames']} frames, about "
+          f"{est['dump_bytes'] / 2**20:.0f} MiB")
+    hours = est["predicted_seconds"] / 3600
+    print(f"predicted         : {est['predicted_seconds'] / 60:.1f} min ({hours:.2f} h) on "
+          f"{ranks} rank(s) at {per_rank / 1e6:.1f} M atom-steps/s per rank, "
+          f"{est['throughput_source']}; assumes perfect scaling over ranks")
+    return 0

@@ -254,3 +254,22 @@ def test_paper_scale_writes_a_cluster_job(tmp_path):
     script = (tmp_path / "job" / "job.sh").read_text()
     assert "granjet run --resume run" in script and "#SBATCH --ntasks=256" in script
     assert not (tmp_path / "job" / "run").exists()
+
+
+def test_plan_predicts_the_small_jets_cost(small_run):
+    """The geometric estimate (plan.py, calibrated at D_jet = 20 and 40 d on the default
+    geometry) against a jet it was not calibrated on: the small example, D_jet = 12 d."""
+    from granjet import plan
+
+    run_dir, summary = small_run
+    est = plan.estimate(config.load(run_dir / "config.toml"))
+    sim = summary["simulation"]
+    assert est["steps"] == pytest.approx(sim["steps"], rel=1e-3)
+    # the estimate counts steady grains over the whole run; the start-up holds fewer, and
+    # the calibration's residual was 5 %: within 15 %
+    assert est["atom_steps"] == pytest.approx(sim["atom_steps"], rel=0.15)
+    assert est["grains"] == pytest.approx(sim["grains_steady_mean"], rel=0.15)
+    proc = _granjet("plan", run_dir / "config.toml", "--json", "--np", "2",
+                    "--throughput", "1e7")
+    numbers = json.loads(proc.stdout)
+    assert numbers["predicted_seconds"] == pytest.approx(numbers["atom_steps"] / 2e7)
