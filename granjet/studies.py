@@ -132,7 +132,8 @@ def grain_size(table, path) -> tuple[Path, dict]:
             y, e = _col(pts, key), _col(pts, key + "_err")
             fit = linear_fit(x, y, e)
             numbers[key] = {"values": y.tolist(), "errors": e.tolist(), "linear": fit,
-                            "continuum": fit["a"], "continuum_err": fit["a_err"]}
+                            "continuum": fit["a"], "continuum_err": fit["a_err"],
+                            "at_200": fit["a"] + fit["b"] / 200}
             ax.errorbar(x, y, yerr=e, fmt=mark, color=colour, capsize=3, label=label)
             if math.isfinite(fit["a"]):
                 ax.plot(xl, fit["a"] + fit["b"] * xl, "--", color=colour, lw=1,
