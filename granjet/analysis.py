@@ -492,65 +492,145 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
     info = load_run_info(run_dir)
     x, y, f, attrs = read_fields(run_dir / "fields.h5")
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
-    ratio, thick = D_tar / D_jet, float(info["target_thickness"]) / D_jet
+    thickness = float(info["target_thickness"])
+    ratio, thick = D_tar / D_jet, thickness / D_jet
     half = bool(attrs.get("folded", 1))
     prov = plots.provenance_line(run_dir.name, attrs.get("seed"), attrs.get("versions", {}))
     out_dir = run_dir / "figures"
     xs, ys = x / D_jet, y / D_jet
+    feed = flux_line(info, attrs)
     geo = dict(target_ratio=ratio, thickness_ratio=thick)
+    grid = _grid_from_centres(x, y, half)
+    # the colour limits come from the jet's interior: one bin inside the half-packing
+    # contour, so the few grains of a free-surface bin do not set the range
+    interior = f["valid"] & compare.dem_jet(f["packing_fraction"],
+                                            float(info["packing_fraction"]), grid, erode=1,
+                                            solid=compare.target_bins(grid, D_tar, thickness))
+    numbers = attrs.get("analysis") if isinstance(attrs.get("analysis"), dict) else {}
     paths = []
+
+    def save(ax, name):
+        paths.append(plots.save(ax, out_dir / f"{name}.png", prov))
 
     if "snapshot" in wanted:
         frame = _last_frame(run_dir, float(info["dt"]), complete_frames)
         t = frame.time / float(info.get("time_unit", D_tar))
-        paths.append(plots.snapshot(
-            frame.pos, frame.vel, frame.radius, frame.types, out_dir / "snapshot.png",
-            jet_width=D_jet, title=f"step {frame.step}, t = {t:.2f} D_tar/U0",
-            provenance=prov, **geo))
-    numbers = attrs.get("analysis") if isinstance(attrs.get("analysis"), dict) else {}
-    maps = (("temperature", "T_G / (rho_jet U0^2)", "granular temperature",
-             dict(log=True, cmap="magma")),
-            ("divergence", "D_tar |div<u>| / U0", "divergence",
-             dict(log=True, cmap="viridis", absolute=True)),
-            ("vorticity", "D_tar |curl<u>| / U0", "vorticity", dict(log=True, cmap="viridis")))
-    for name, label, title, style in maps:
+        save(plots.snapshot(frame.pos, frame.vel, frame.radius, frame.types,
+                            jet_width=D_jet, flux_line=feed,
+                            title=f"step {frame.step}, t = {t:.2f} D_tar/U0", **geo),
+             "snapshot")
+    if "temperature" in wanted:
+        save(plots.field_map(xs, ys, f["temperature"], label="T_G / (rho_jet U0^2)",
+                             title="granular temperature", log=True, cmap="magma",
+                             interior=interior, flux_line=feed, half=half, **geo),
+             "temperature")
+    # divergence and vorticity on one scale, so that "both are small" can be judged
+    small = {"divergence": np.abs(f["divergence"]), "vorticity": np.abs(f["vorticity"])}
+    below = ys[:, None] <= (np.inf if feed is None else feed)
+    norm = plots.shared_log_norm(small.values(), [interior & below] * 2,
+                                 marks=list(plots.SMALL.values())
+                                 + [numbers.get(f"{k}_median_floor") for k in small])
+    for name, symbol in (("divergence", "div"), ("vorticity", "curl")):
         if name in wanted:
+            small_pc = f"{100 * plots.SMALL[name]:g} %"
+            levels = [(plots.SMALL[name], small_pc, f"the paper's small, {small_pc}", "solid")]
             floor = numbers.get(f"{name}_median_floor")
             if floor is not None:
-                title += f" (dotted: noise floor {floor:.2g})"
-            paths.append(plots.field_map(xs, ys, f[name], out_dir / f"{name}.png", label=label,
-                                         title=title, provenance=prov, half=half, floor=floor,
-                                         **style, **geo))
+                levels.append((floor, "floor", "noise floor of the median", "dotted"))
+            save(plots.field_map(
+                xs, ys, small[name], label=f"D_tar |{symbol}<u>| / U0", log=True,
+                norm=norm, cmap="viridis", levels=levels, interior=interior,
+                flux_line=feed, half=half,
+                title=f"{name} (one colour scale with the "
+                      f"{'vorticity' if name == 'divergence' else 'divergence'})", **geo),
+                name)
     if "target_pressure" in wanted and numbers.get("target_profile"):
         tp = numbers["target_profile"]
-        paths.append(plots.target_pressure(
+        save(plots.target_pressure(
             tp["x"], tp["pressure"], tp["pressure_err"], tp["euler"],
-            out_dir / "target_pressure.png", provenance=prov,
             title=f"pressure on the target (force {_fmt(numbers.get('target_force'))}, "
-                  f"Euler {_fmt(numbers.get('target_force_euler'))} rho_jet U0^2 D_jet)"))
+                  f"Euler {_fmt(numbers.get('target_force_euler'))} rho_jet U0^2 D_jet)"),
+            "target_pressure")
 
     jet = _jet_impact(ratio)
     surfaces = compare.euler_free_surfaces(jet)
-    grid = _grid_from_centres(x, y, half)
     # fields.h5 holds the DEM fields and the Euler ones (euler_*) side by side
     prof = compare.centerline(f, f, grid, D_jet)
+    prof_err = _centreline_errors(run_dir, f, grid, info, attrs)
     for key, levels, label, name in (
             ("speed", plots.SPEED_LEVELS, "|u| / U0", "speed_contours"),
             ("p_over_pmax", plots.PRESSURE_LEVELS, "p / p_max", "pressure_contours")):
         if name in wanted:
-            paths.append(plots.contours(
-                xs, ys, f[key], f[f"euler_{key}"], out_dir / f"{name}.png", levels=levels,
-                label=label, title=label, provenance=prov, half=half, free_surface=surfaces,
-                profile={"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"]},
-                **geo))
+            fig, (a1, a2) = _map_and_profile(xs, ys, f[key], feed, ratio, thick, half)
+            plots.contours(xs, ys, f[key], f[f"euler_{key}"], levels=levels, half=half,
+                           free_surface=surfaces, flux_line=feed, ax=a1,
+                           title=f"{label}: DEM solid, Euler dashed", **geo)
+            plots.centreline({"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"],
+                              "dem_err": prof_err.get(key)}, label=label, flux_line=feed,
+                             ax=a2)
+            save(fig, name)
     if "free_surface" in wanted:
         dem_lines = compare.dem_free_surface(f["packing_fraction"], grid,
                                              float(info["packing_fraction"]), D_jet, D_tar,
-                                             float(info["target_thickness"]))
-        paths.append(plots.free_surface(
-            dem_lines, surfaces, out_dir / "free_surface.png", title="free surface",
-            provenance=prov, half=half, **geo))
+                                             thickness)
+        # near the target only (as compared in the analysis): not the jet's top edge
+        dem_lines = plots.near_target(dem_lines, **geo)
+        save(plots.free_surface(dem_lines, surfaces, half=half, **geo,
+                                title="free surface within 1.5 D_jet of the target"),
+             "free_surface")
     return paths
+
+
+def flux_line(info: dict, attrs: dict | None = None):
+    """Height of the flux line (the rigid feed's lower edge) in D_jet: run.json's
+    ``flux_line`` (d), else the config's ``domain.upstream``; None if neither is known."""
+    if info.get("flux_line") is not None:
+        return float(info["flux_line"]) / float(info["jet_width"])
+    cfg = (attrs or {}).get("config")
+    upstream = cfg.get("domain", {}).get("upstream") if isinstance(cfg, dict) else None
+    return None if upstream is None else float(upstream)
+
+
+def _map_and_profile(xs, ys, dem, feed, ratio, thick, half):
+    """A figure for a contour map (sized to the jet) beside its centre-line profile."""
+    from . import plots
+
+    width = 2 * xs[-1] if half else xs[-1] - xs[0]
+    top = ys[np.isfinite(dem).any(axis=1)].max() if np.isfinite(dem).any() else ys[-1]
+    height = (feed + 0.5 if feed is not None and feed < ys[-1] else top) - min(ys[0], -thick)
+    map_w = plots.map_size((0, width, 0, height), extra=0.9)[0]
+    return plots.figure(1, 2, figsize=(map_w + 3.6, 5.4),
+                        gridspec_kw={"width_ratios": [map_w, 3.4]})
+
+
+def _centreline_errors(run_dir: Path, f: dict, grid: Grid, info: dict, attrs: dict) -> dict:
+    """Block errors of the centre-line profiles (``speed``, ``p_over_pmax``), each shape
+    (n,) as :func:`granjet.compare.centerline`'s rows; {} without block sums.
+
+    Each block's fields are derived from its raw sums on the window's bins; p/p_max of a
+    block divides by the window's p_max (its own error is a common scale, quoted with
+    the numbers), so the band is the scatter of the pressure field itself."""
+    from .h5io import read_block_sums
+
+    sums, frames = read_block_sums(run_dir / "fields.h5")
+    if sums is None:
+        return {}
+    cfg = attrs.get("config") if isinstance(attrs.get("config"), dict) else {}
+    wall = cfg.get("target", {}).get("kind")
+    p_max = float(attrs.get("p_max") or math.nan)
+    profiles = []
+    for s, n in zip(sums, frames):
+        if n <= 0:
+            continue
+        b = fields_mod.derive(s, int(n), grid, rho_jet=float(info["jet_density"]),
+                              target_width=float(info["target_width"]), valid=f["valid"],
+                              wall=wall)
+        b["p_over_pmax"] = b["pressure"] / p_max
+        profiles.append(compare.centerline(b, f, grid, float(info["jet_width"])))
+    if len(profiles) < 2:
+        return {}
+    return {key: np.array([block_error(v) for v in np.array([p[key] for p in profiles]).T])
+            for key in ("speed", "p_over_pmax")}
 
 
 def load_analysis(run_dir) -> tuple[dict, dict]:

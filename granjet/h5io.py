@@ -163,3 +163,25 @@ def _decode(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def read_block_sums(path):
+    """The raw per-block sums of a fields.h5, for error bars of anything derived.
+
+    Returns
+    -------
+    sums : ndarray, shape (blocks, len(granjet.fields.SUMS), ny, nx), or None
+        In the order of :data:`granjet.fields.SUMS` (the first eleven only, for a file
+        written before the local-fit moments); None if the file holds no block sums.
+    frames_per_block : ndarray, shape (blocks,), or None
+    """
+    from .fields import SUMS
+
+    with h5py.File(path, "r") as f:
+        names = [n for n in SUMS if f"sums_{n}" in f]
+        if not names or "frames_per_block" not in f:
+            return None, None
+        if names != list(SUMS[:len(names)]):
+            return None, None  # a gap: not a layout derive() can read
+        sums = np.stack([f[f"sums_{n}"][()] for n in names], axis=1)
+        return sums, f["frames_per_block"][()]
