@@ -55,14 +55,15 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_euler(args) -> int:
     from .euler_report import euler_report
 
-    numbers = euler_report(args.target_ratio, Path(args.out))
+    numbers = euler_report(args.target_ratio, plot=args.plot)
     if args.json:
         print(json.dumps(numbers, indent=2))
     else:
         print(f"D_tar/D_jet          = {numbers['target_ratio']:g}")
         print(f"ejecta angle Psi0    = {numbers['ejecta_angle_deg']:.4f} deg (from the jet axis)")
         print(f"plate force F/(rho U0^2 D_jet) = {numbers['plate_force']:.6f}")
-        print(f"figure               : {numbers['figure']}")
+        if numbers["figure"]:
+            print(f"figure               : {numbers['figure']}")
     return 0
 
 
@@ -123,7 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     e = sub.add_parser("euler", help="the exact 2D perfect-fluid jet impact solution")
     e.add_argument("--target-ratio", type=_ratio, default=1.0, metavar="R",
                    help="D_tar/D_jet, in [0.05, 20] (default 1)")
-    e.add_argument("--out", default="euler", help="directory for the figure (default ./euler)")
+    e.add_argument("--plot", metavar="PATH",
+                   help="write the speed and pressure fields as a PNG figure to PATH "
+                        "(default: no figure)")
     e.add_argument("--json", action="store_true", help="print the numbers as JSON")
     e.set_defaults(func=_cmd_euler)
 

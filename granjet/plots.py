@@ -61,9 +61,12 @@ def provenance_line(name: str, seed, versions: dict) -> str:
 
 
 def save(fig, path, provenance: str | None = None, dpi: int = 130) -> Path:
-    """Write ``fig`` (a Figure, or an Axes: its figure) to ``path`` as PNG, atomically
-    (a temporary file in the same directory, then a rename); returns the path."""
-    fig = getattr(fig, "figure", fig)
+    """Write ``fig`` (a Figure, an Axes or an array of Axes: their figure) to ``path``
+    as PNG, atomically (a temporary file in the same directory, then a rename); returns
+    the path."""
+    if not isinstance(fig, Figure):
+        fig = np.ravel(fig)[0].figure if isinstance(fig, (list, tuple, np.ndarray)) \
+            else fig.figure
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     if provenance:
@@ -235,7 +238,8 @@ def field_map(x, y, field, *, label, target_ratio, thickness_ratio, half=True,
     norm : matplotlib.colors.Normalize, optional
         Use these colour limits (e.g. one scale shared by two maps) instead.
     levels : sequence of (value, tag, text, linestyle)
-        Marked levels (``tag`` short, on the contour; ``text`` in the legend): lines on the colour bar, and labelled contours on the map of the
+        Marked levels (``tag`` short, on the contour; ``text`` in the legend): lines
+        on the colour bar, and labelled contours on the map of the
         interior's field smoothed over one bin (:func:`_level_field`: a bin-to-bin noisy
         field crosses a level in a froth of one-bin loops; the image itself is raw).
     """
@@ -244,7 +248,6 @@ def field_map(x, y, field, *, label, target_ratio, thickness_ratio, half=True,
     if flux_line is not None:
         feed = (np.asarray(y)[:, None] > flux_line) & np.ones(f.shape, bool)
         f[feed] = np.nan
-        inner = inner & ~feed
     if log:
         f[f <= 0] = np.nan
     if norm is None:

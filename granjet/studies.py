@@ -20,7 +20,6 @@ import numpy as np
 from . import plots
 from .files import read_json
 
-plt = plots.plt
 
 # In a table's averaged points every number ``k`` has ``k_err``, the error of the mean
 # over seeds (sweep.average), which the figures draw and the fits weigh with.
@@ -96,7 +95,7 @@ def grain_size(table, path) -> tuple[Path, dict]:
     pts = _points(table, "grain_to_target")
     x = _col(pts, "grain_to_target")
     numbers: dict = {"grain_to_target": x.tolist()}
-    fig, axes = plt.subplots(2, 2, figsize=(10, 8))
+    fig, axes = plots.figure(2, 2, figsize=(10, 8))
     ax = axes[0, 0]
     xf = np.geomspace(min(x.min(), 1 / 200) if x.size else 1e-3, x.max() * 1.2 if x.size
                       else 1, 50)
@@ -147,8 +146,7 @@ def grain_size(table, path) -> tuple[Path, dict]:
         ax.set_title(title)
         ax.legend(fontsize=7)
     fig.suptitle(f"grain size (D_tar = D_jet); {_seeds_note(pts)}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.97))
-    return plots._save(fig, path, _prov(table, "grain-size sweep")), numbers
+    return plots.save(fig, path, _prov(table, "grain-size sweep")), numbers
 
 
 def target_width(table, path) -> tuple[Path, dict]:
@@ -159,7 +157,7 @@ def target_width(table, path) -> tuple[Path, dict]:
     r = _col(pts, "target.width_ratio")
     y, e = _col(pts, "psi0_deg"), _col(pts, "psi0_deg_err")
     euler = [math.degrees(JetImpact(v).ejecta_angle) for v in r]
-    fig, ax = plt.subplots(figsize=(6, 4.5))
+    fig, ax = plots.figure(figsize=(6, 4.5))
     rr = np.geomspace(0.25, 4, 80)
     ax.plot(rr, [math.degrees(JetImpact(v).ejecta_angle) for v in rr], "-", color="k",
             lw=1, label="Euler (exact)")
@@ -172,10 +170,9 @@ def target_width(table, path) -> tuple[Path, dict]:
     ax.set_ylabel("Psi0 (deg from the jet axis)")
     ax.set_title(f"ejecta angle against target width; {_seeds_note(pts)}")
     ax.legend(fontsize=8)
-    fig.tight_layout(rect=(0, 0.03, 1, 1))
     numbers = {"ratio": r.tolist(), "psi0_deg": y.tolist(), "psi0_err_deg": e.tolist(),
                "psi0_euler_deg": euler, "deficit_deg": (np.array(euler) - y).tolist()}
-    return plots._save(fig, path, _prov(table, "target-width sweep")), numbers
+    return plots.save(fig, path, _prov(table, "target-width sweep")), numbers
 
 
 def parameter(table, key, path, label) -> tuple[Path, dict]:
@@ -183,7 +180,7 @@ def parameter(table, key, path, label) -> tuple[Path, dict]:
     with the change across the swept range and its error."""
     pts = _points(table, key)
     x = _col(pts, key)
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4.2))
+    fig, (a1, a2) = plots.figure(1, 2, figsize=(10, 4.2))
     numbers: dict = {key: x.tolist()}
     for ax, names in ((a1, (("psi0_deg", "Psi0 (deg)", "o", "k"),)),
                       (a2, (("temperature_warm", "T_G warm", "+", "tab:blue"),
@@ -203,8 +200,7 @@ def parameter(table, key, path, label) -> tuple[Path, dict]:
     widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
     fig.suptitle(f"{label}; D_jet = D_tar = {', '.join(f'{w:g}' for w in widths)} d; "
                  f"{_seeds_note(pts)}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.95))
-    return plots._save(fig, path, _prov(table, f"{key} sweep")), numbers
+    return plots.save(fig, path, _prov(table, f"{key} sweep")), numbers
 
 
 def stick_slip(table, path) -> tuple[Path, dict]:
@@ -212,7 +208,7 @@ def stick_slip(table, path) -> tuple[Path, dict]:
     speed on the axis reaching 0.1 U0), beside Euler's."""
     pts = _points(table, "target.kind")
     kinds = [p["target.kind"] for p in pts]
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 4))
+    fig, (a1, a2) = plots.figure(1, 2, figsize=(9, 4))
     numbers: dict = {}
     for ax, name, err, ref, title in (
             (a1, "psi0_deg", "psi0_deg_err", "psi0_euler_deg", "Psi0 (deg)"),
@@ -231,5 +227,4 @@ def stick_slip(table, path) -> tuple[Path, dict]:
     widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
     fig.suptitle(f"stick against slip target, D_jet = {', '.join(f'{w:g}' for w in widths)} d;"
                  f" {_seeds_note(pts)}", fontsize=9)
-    fig.tight_layout(rect=(0, 0.03, 1, 0.94))
-    return plots._save(fig, path, _prov(table, "target-kind sweep")), numbers
+    return plots.save(fig, path, _prov(table, "target-kind sweep")), numbers

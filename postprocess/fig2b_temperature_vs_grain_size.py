@@ -17,11 +17,11 @@ if __name__ == "__main__":
     runs = [load_analysis(d) for d in sys.argv[1:]]
     size = [1.0 / info["target_width"] for info, _ in runs]  # D_grain/D_tar, d = 1
     keys = ("temperature_warm", "temperature_hot")
-    print(plots.series(
-        size, [[a[k] for _, a in runs] for k in keys], [[a[f"{k}_err"] for _, a in runs]
-                                                        for k in keys],
-        "fig2b_temperature_vs_grain_size.png", xlabel="D_grain / D_tar",
+    ax = plots.series(
+        size, [[a[k] for _, a in runs] for k in keys],
+        [[a[f"{k}_err"] for _, a in runs] for k in keys], xlabel="D_grain / D_tar",
         ylabel="T_G / (rho_jet U0^2)", title="granular temperature vs grain size",
         labels=["warm region above the target", "hottest spot (target edge)"],
-        provenance=plots.provenance_line(f"{len(runs)} runs", "-", versions()),
-        logx=True, logy=True))
+        logx=True, logy=True)
+    print(plots.save(ax, "fig2b_temperature_vs_grain_size.png",
+                     plots.provenance_line(f"{len(runs)} runs", "-", versions())))

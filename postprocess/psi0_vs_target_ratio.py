@@ -21,8 +21,9 @@ if __name__ == "__main__":
     ratio = [info["target_width"] / info["jet_width"] for info, _ in runs]
     r = np.geomspace(0.1, 10, 200)
     euler = [math.degrees(JetImpact(v).ejecta_angle) for v in r]
-    print(plots.series(
+    ax = plots.series(
         ratio, [[a["psi0_deg"] for _, a in runs]], [[a["psi0_err_deg"] for _, a in runs]],
-        "psi0_vs_target_ratio.png", xlabel="D_tar / D_jet", ylabel="Psi0 (deg)",
-        title="ejecta angle", labels=["DEM"], curve=(r, euler, "Euler"),
-        provenance=plots.provenance_line(f"{len(runs)} runs", "-", versions()), logx=True))
+        xlabel="D_tar / D_jet", ylabel="Psi0 (deg)", title="ejecta angle", labels=["DEM"],
+        curve=(r, euler, "Euler"), logx=True)
+    print(plots.save(ax, "psi0_vs_target_ratio.png",
+                     plots.provenance_line(f"{len(runs)} runs", "-", versions())))

@@ -249,12 +249,13 @@ def _cli(*args):
 
 
 def test_cli_euler_json(tmp_path):
-    out = _cli("euler", "--target-ratio", "1", "--json", "--out", str(tmp_path / "e"))
+    plot = tmp_path / "e" / "f.png"
+    out = _cli("euler", "--target-ratio", "1", "--json", "--plot", str(plot))
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     assert abs(data["ejecta_angle_deg"] - 54.24) < 0.005
     assert abs(data["plate_force"] - (1 - math.cos(data["ejecta_angle_rad"]))) < 1e-12
-    assert (tmp_path / "e").is_dir()
+    assert data["figure"] == str(plot)
     with open(data["figure"], "rb") as fh:
         assert fh.read(8) == b"\x89PNG\r\n\x1a\n"
     assert "granjet" in data["versions"]
@@ -262,7 +263,7 @@ def test_cli_euler_json(tmp_path):
 
 @pytest.mark.parametrize("bad", ["-1", "nan", "abc"])
 def test_cli_euler_bad_ratio(bad, tmp_path):
-    out = _cli("euler", f"--target-ratio={bad}", "--out", str(tmp_path))
+    out = _cli("euler", f"--target-ratio={bad}", "--plot", str(tmp_path / "e.png"))
     assert out.returncode != 0
     assert "Traceback" not in out.stderr
     errors = [line for line in out.stderr.splitlines() if "error" in line]
