@@ -257,3 +257,30 @@ def test_euler_writes_a_figure_only_when_asked(tmp_path):
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "f" / "e.png").read_bytes()[:4] == b"\x89PNG"
     assert "f/e.png" in out.stdout
+
+
+# -- the studies' figures (made from a sweep table) ---------------------------------------
+
+def test_study_figures_from_a_synthetic_table(tmp_path):
+    from granjet import studies
+
+    def point(**kw):
+        p = {"seeds": [1, 2], "jet.width": 20.0, "psi0_euler_deg": 54.24}
+        for k in ("psi0_deg", "temperature_warm", "temperature_hot", "exit_speed",
+                  "euler_speed_rms", "euler_pressure_rms", "dead_zone_height"):
+            p[k], p[k + "_err"] = 1e-3 * (1 + len(kw)) + 0.01 * kw.get("v", 1), 1e-4
+        p["psi0_deg_err"] = 0.1
+        p.update(kw)
+        return p
+
+    table = {"versions": {}, "points": [
+        point(grain_to_target=g, **{"target.width_ratio": r, "grains.friction": f,
+                                    "target.kind": k, "v": v})
+        for g, r, f, k, v in ((0.05, 1.0, 0.1, "slip", 1), (0.025, 2.0, 0.3, "stick", 2),
+                              (0.0125, 0.5, 0.5, "slip", 3))]}
+    for make in (lambda p: studies.grain_size(table, p),
+                 lambda p: studies.target_width(table, p),
+                 lambda p: studies.parameter(table, "grains.friction", p, "friction"),
+                 lambda p: studies.stick_slip(table, p)):
+        path, numbers = make(tmp_path / "s.png")
+        assert path.stat().st_size > 20_000 and numbers
