@@ -573,8 +573,11 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
         dem_lines = compare.dem_free_surface(f["packing_fraction"], grid,
                                              float(info["packing_fraction"]), D_jet, D_tar,
                                              thickness)
-        # near the target only (as compared in the analysis): not the jet's top edge
-        dem_lines = plots.near_target(dem_lines, **geo)
+        # near the target only (as compared in the analysis): not the jet's top edge,
+        # nor where the contour follows the domain's side or bottom (grains leave there)
+        h, box = grid.bin_size, [float(v) for v in info["box"]]
+        inner = ((box[0] + h) / D_jet, (box[1] - h) / D_jet, (box[2] + h) / D_jet, np.inf)
+        dem_lines = plots.near_target(dem_lines, box=inner, **geo)
         save(plots.free_surface(dem_lines, surfaces, half=half, **geo,
                                 title="free surface within 1.5 D_jet of the target"),
              "free_surface")

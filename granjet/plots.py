@@ -453,16 +453,20 @@ def free_surface(dem_lines, euler_lines, *, target_ratio, thickness_ratio, half=
     return ax
 
 
-def near_target(lines, *, target_ratio, thickness_ratio, within=1.5):
+def near_target(lines, *, target_ratio, thickness_ratio, within=1.5, box=None):
     """The pieces of (x, y) lines (D_jet) within ``within`` D_jet of the target block,
     split where they leave it: the free surface the comparison is about, without the
-    jet's top edge."""
+    jet's top edge. ``box = (x0, x1, y0, y1)``: keep only points inside it too (e.g. the
+    grid less one bin, where the contour follows the domain's edge)."""
     from .compare import distance_to_target
 
     out = []
     for line in lines:
         near = distance_to_target(line[:, 0], line[:, 1], target_ratio,
                                   thickness_ratio) <= within
+        if box is not None:
+            near &= ((line[:, 0] >= box[0]) & (line[:, 0] <= box[1])
+                     & (line[:, 1] >= box[2]) & (line[:, 1] <= box[3]))
         breaks = np.flatnonzero(np.diff(near.astype(int)) != 0) + 1
         for piece, keep in zip(np.split(line, breaks), np.split(near, breaks)):
             if keep[0] and len(piece) > 1:

@@ -172,6 +172,11 @@ def test_free_surface_near_target_drops_the_jet_top():
     pieces = plots.near_target([np.concatenate([side, top])], **GEO)
     pts = np.concatenate(pieces)
     assert pts[:, 1].max() < 1.6 and len(pieces) == 1
+    # and where the contour runs along the domain's side (x = 1.2 here), cut at a box
+    sheet = np.column_stack([np.linspace(0.5, 1.2, 20), np.linspace(0, -0.5, 20)])
+    wall = np.column_stack([np.full(10, 1.2), np.linspace(-0.5, 0.2, 10)])
+    pieces = plots.near_target([np.concatenate([sheet, wall])], box=(-9, 1.1, -9, 9), **GEO)
+    assert np.concatenate(pieces)[:, 0].max() <= 1.1
 
 
 # -- the report of an analysed run ----------------------------------------------------
