@@ -5,7 +5,8 @@ figure when ``ax`` is None) and returns the Axes; :func:`save` writes a figure (
 Axes' figure) to a PNG, atomically, with a provenance line at its foot. Figures are
 :class:`matplotlib.figure.Figure` objects made without pyplot, so importing this module
 or drawing with it never touches pyplot's global state or switches a notebook's backend.
-Lengths on the axes are in D_jet.
+Lengths on the axes are in D_jet. In a notebook, draw into your own Axes
+(``fig, ax = plt.subplots(); plots.field_map(..., ax=ax)``) or show ``ax.figure``.
 
 Conventions shared by every map and profile:
 
