@@ -192,6 +192,10 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
         For a missing or broken input; a broken dump names its file and step.
     """
     run_dir = Path(run_dir)
+    load_run_info(run_dir)
+    from .deck import import_deck_run  # a `granjet deck` run: its own ledger -> ledger.csv
+
+    import_deck_run(run_dir)
     info = load_run_info(run_dir)
     cfg = load_config(run_dir / "config.toml")
     an = cfg.analysis

@@ -82,6 +82,12 @@ def _cmd_run(args) -> int:
     return run_cli(args)
 
 
+def _cmd_deck(args) -> int:
+    from .deck import deck_cli
+
+    return deck_cli(args)
+
+
 def _cmd_analyze(args) -> int:
     from .analysis import analyze_cli
 
@@ -150,6 +156,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --replicas: replicas run at once, one core each (default: "
                         "the machine's cores)")
     r.set_defaults(func=_cmd_run)
+
+    d = sub.add_parser("deck", help="write a run directory that needs only the engine "
+                                    "(deck, tiles, run.json, batch script); run nothing")
+    d.add_argument("config", nargs="?", help="TOML config (default: the built-in default)")
+    d.add_argument("--out", help="run directory (default runs/<config name>)")
+    d.add_argument("--engine", choices=("lammps", "liggghts"), help="overrides run.engine")
+    d.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
+    d.set_defaults(func=_cmd_deck)
 
     a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")
     a.add_argument("run_dir")
