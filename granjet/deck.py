@@ -203,6 +203,7 @@ def _write_liggghts(run_dir: Path, cfg: config_mod.Config, meta: dict) -> list[s
     checkpoint step (LIGGGHTS's deck is rendered for the step it starts from)."""
     from .engines import liggghts
 
+    (run_dir / DECK).unlink(missing_ok=True)  # prepare's LAMMPS set-up deck: not this run's
     deck = liggghts.write_inputs(run_dir, cfg, meta)
     files = [deck.name, "plate.stl", "feed.dump"]
     resume = run_dir / "resume"
@@ -319,14 +320,14 @@ def import_deck_run(run_dir: str | Path) -> bool:
     """
     from .engines.lammps_driver import LEDGER_COLUMNS
     from .engines.liggghts import fill_pair_overlap
-    from .run import simulation_summary, write_summary
-    from . import provenance
 
     run_dir = Path(run_dir)
     path = run_dir / LEDGER
+    meta = read_json(run_dir / "run.json", "run file")
+    if meta.get("deck", {}).get("engine") == "liggghts":
+        return _import_liggghts(run_dir, meta)
     if not path.exists():
         return False
-    meta = read_json(run_dir / "run.json", "run file")
     cfg = config_mod.load(run_dir / "config.toml")
     start_atoms, rows = read_deck_ledger(path)
     if not rows:
@@ -352,14 +353,81 @@ def import_deck_run(run_dir: str | Path) -> bool:
     write_text_atomic(run_dir / "ledger.csv", "\n".join(out) + "\n")
     write_text_atomic(run_dir / "target.csv", "\n".join(table) + "\n")
     fill_pair_overlap(run_dir)
-    last = rows[-1]["step"]
-    version, ranks = _log_facts(run_dir)
+    _finish(run_dir, meta, cfg, rows[-1]["step"], *_log_facts(run_dir))
+    return True
+
+
+def _finish(run_dir: Path, meta: dict, cfg, last: int, version: str, ranks: int) -> None:
+    """run.json's status and ranks, and summary.json's simulation part, of a deck run."""
+    from . import provenance
+    from .run import simulation_summary, write_summary
+
     meta.update(status="complete" if last >= meta["end_step"] else f"stopped at step {last}",
                 ranks=ranks)
     write_json_atomic(run_dir / "run.json", meta)
     sim = simulation_summary(run_dir)
     sim.update(ranks=ranks, runner="deck")
     write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, version)))
+
+
+_LOOP = re.compile(r"^Loop time of (\S+)")
+
+
+def _import_liggghts(run_dir: Path, meta: dict) -> bool:
+    """The LIGGGHTS deck's ``GRANJET ledger`` lines (in every ``log*.liggghts``, later
+    invocations replacing what an earlier one did after the step they resumed from) into
+    ledger.csv, as :class:`granjet.engines.liggghts.LiggghtsRun` writes it; wall seconds
+    from LIGGGHTS's ``Loop time`` lines; dump headers made LAMMPS's."""
+    from .engines.lammps_driver import LEDGER_COLUMNS
+    from .engines.liggghts import (_LEDGER, LiggghtsRun, fill_pair_overlap, finish_dumps,
+                                   liggghts_version)
+
+    logs = sorted(run_dir.glob("log*.liggghts"), key=lambda p: p.stat().st_mtime)
+    if not logs:
+        return False
+    lig = LiggghtsRun(run_dir, progress=False)
+    rows: dict[int, tuple] = {}
+    for log in logs:
+        loop, offset, first = 0.0, None, True
+        for line in log.read_text(errors="replace").splitlines():
+            m = _LOOP.match(line)
+            if m:
+                loop += float(m.group(1))
+                continue
+            m = _LEDGER.match(line)
+            if not m:
+                continue
+            step, atoms = int(float(m.group(1))), int(float(m.group(2)))
+            mass, above, nin, wall, stray, f_target, f_feed = (float(m.group(i))
+                                                                for i in range(3, 10))
+            if first:  # this invocation started at the chunk before its first row
+                start = step - meta["steps"]["log_every"]
+                for s in [s for s in rows if s > start]:
+                    del rows[s]
+                offset = rows[start][1] if start in rows else 0.0
+                first = False
+            fed_n, fed_mass, fed_above = lig._fed(step)
+            rows[step] = (atoms - int(round(stray)), offset + loop, mass + fed_mass,
+                          above + fed_above, lig.sched.inserted_mass(step), int(round(nin)),
+                          max(0.0, wall), f_target, f_feed, fed_n)
+    if not rows:
+        return False
+    dt, unit = float(meta["dt"]), float(meta["time_unit"])
+    out = [",".join(LEDGER_COLUMNS)]
+    previous_step, previous_atoms, atom_steps = 0, None, 0.0
+    for step in sorted(rows):
+        end_atoms, wall_s, mass, above, inserted, nin, wall, f_t, f_f, fed_n = rows[step]
+        start_atoms = previous_atoms if previous_atoms is not None else end_atoms
+        atom_steps += 0.5 * (start_atoms + end_atoms) * (step - previous_step)
+        previous_step, previous_atoms = step, end_atoms + fed_n
+        row = (step, step * dt / unit, end_atoms + fed_n, mass, above, inserted, nin, wall,
+               float("nan"), f_t, f_f, wall_s, atom_steps)
+        out.append(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row))
+    write_text_atomic(run_dir / "ledger.csv", "\n".join(out) + "\n")
+    cfg = lig.cfg
+    finish_dumps(run_dir, meta["avg_start_step"], stick=cfg.target.kind == "stick")
+    fill_pair_overlap(run_dir)
+    _finish(run_dir, meta, cfg, max(rows), liggghts_version(), 1)
     return True
 
 

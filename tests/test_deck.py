@@ -272,3 +272,24 @@ def test_mpi_deck_resumed_by_hand_is_the_mpi_driver(deck_mpi, driver_mpi, deck_s
                                                                b["psi0_err_deg"]) + 2.0
     # the checkpoint it resumed from is gone once a newer one was written
     assert [p.name for p in (out / "checkpoints").iterdir()] == [f"restart.{s['end']}.bin"]
+
+
+@pytest.mark.liggghts
+def test_liggghts_deck_by_plain_liggghts_is_the_liggghts_engine(tmp_path, liggghts_available,
+                                                                lammps_available):
+    """``granjet deck --engine liggghts``, run by ``liggghts -in`` and analysed, gives the
+    frames and the ledger of ``granjet run --engine liggghts`` (the same deck, run from
+    Python): the deck already carried LIGGGHTS's loop; what is new is reading its log."""
+    out = deck.write_deck(tiny(), out=tmp_path / "deck", engine="liggghts")
+    assert not (out / deck.DECK).exists()
+    subprocess.run(["liggghts", "-in", "in.jet.liggghts", "-log", "log.liggghts"], cwd=out,
+                   check=True, capture_output=True)
+    granjet("analyze", out)
+    ref = run.run(tiny(), out=tmp_path / "engine", engine="liggghts", analyze=False)
+    assert frames(out) == frames(ref) and len(frames(out)) == 11
+    a, b = run.read_ledger(out), run.read_ledger(ref)
+    for name in a:
+        if name != "wall_seconds":
+            np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    summary = json.loads((out / "summary.json").read_text())
+    assert "LIGGGHTS" in summary["versions"]["engine"] and "psi0_deg" in summary["analysis"]
