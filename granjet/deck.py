@@ -129,7 +129,7 @@ def batch_script(run_dir: Path, cfg: config_mod.Config, meta: dict) -> str:
         'cd "${SLURM_SUBMIT_DIR:-$(dirname "$0")}"',
         'LMP="${LMP:-lmp}"                       # your LAMMPS binary',
         'RANKS="${SLURM_NTASKS:-1}"',
-        'MPIRUN="${MPIRUN:-mpirun -n $RANKS}"    # or srun; "" for a serial run',
+        'MPIRUN="${MPIRUN-mpirun -n $RANKS}"     # or srun; MPIRUN= for a serial run',
         "if ls checkpoints/restart.*.bin >/dev/null 2>&1; then",
         "    # resume from the newest checkpoint; its own log, so log.lammps is kept",
         f'    $MPIRUN "$LMP" -in {RESUME} -log "log.resume.$(date +%s).lammps"',
@@ -138,8 +138,8 @@ def batch_script(run_dir: Path, cfg: config_mod.Config, meta: dict) -> str:
         "fi",
         "# Afterwards, wherever granjet is installed (copy this directory there if need be):",
         "#     granjet analyze .     # fields, Euler comparison, summary.json, figures/",
-        "# A half-written checkpoint is named restart.partial and never read; if the newest",
-        "# restart.<step>.bin is damaged (a full disk), delete it and the older one is used.",
+        "# A checkpoint is written as checkpoints/restart.partial and renamed once whole, so a",
+        "# stop or a full disk while writing it leaves the previous one to resume from.",
     ]
     return "\n".join(lines) + "\n"
 
