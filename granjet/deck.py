@@ -17,10 +17,12 @@ is made cumulative, the work (atom-steps) is summed as the driver sums it, and t
 largest grain-grain overlap, which no cheap LAMMPS command gives, is taken from the dump
 frames (NaN on rows without a frame, as for LIGGGHTS runs).
 
-Run by the same LAMMPS on one rank, the deck issues the driver's command sequence (same
-set-up deck, same ``run N pre yes post no`` chunks, same feed commands with the same
-numbers, same stray removal and checkpoints), so its dumps are the driver's, byte for
-byte (``tests/test_deck.py``).
+Run by the same LAMMPS on the same number of ranks, the deck issues the driver's command
+sequence (same set-up deck, same ``run N pre yes post no`` chunks, same feed commands with
+the same numbers, same stray removal and checkpoints), so its dumps are the driver's, byte
+for byte, also after a stop and a resume by hand (``tests/test_deck.py``). What the deck
+adds (a ``fix ave/time`` sampling reduce computes at the chunk ends, ``print``, group
+functions, ``shell mv``) reads the state and changes none of it.
 """
 
 from __future__ import annotations
@@ -174,6 +176,10 @@ def write_deck(config=None, out: str | Path | None = None, engine: str | None = 
     if engine is not None:
         cfg = cfg.replace(**{"run.engine": engine})
     run_dir = Path(out) if out else Path("runs") / name
+    if (run_dir / "run.json").exists() and not overwrite:
+        raise InputFileError(f"--out {run_dir}: already holds a run; resume a deck run with "
+                             f"`lmp -in {RESUME}` there, or pass --overwrite, or pick another "
+                             "--out")
     prepare(cfg, run_dir, overwrite=overwrite)
     meta = read_json(run_dir / "run.json", "run file")
     (run_dir / "dumps").mkdir(exist_ok=True)
@@ -251,6 +257,10 @@ def read_deck_ledger(path: Path) -> tuple[int, list[dict]]:
     except OSError as exc:
         raise InputFileError(f"deck ledger {path}: unreadable ({exc.strerror})") from None
     for number, line in enumerate(lines, start=1):
+        if "# start" in line[1:]:
+            # a row cut short by a kill, with the resumed invocation's marker appended to it:
+            # the row is after the checkpoint the marker names, so it is dropped anyway
+            line = line[line.index("# start", 1):]
         if line.startswith("# start"):
             try:
                 step, atoms = (int(float(v)) for v in line.split()[2:4])
@@ -278,8 +288,10 @@ def read_deck_ledger(path: Path) -> tuple[int, list[dict]]:
             v = [float(p) for p in parts]
             profile = [float(p) for p in tail[:-1].split(",")] if tail[:-1] else []
         except ValueError:
+            if number == len(lines):
+                break  # the last row of a run that was stopped while writing it
             raise InputFileError(f"deck ledger {path}: line {number}: not a ledger row (the "
-                                 "file is corrupt or was cut short)") from None
+                                 "file is corrupt)") from None
         if not all(math.isfinite(x) for x in v + profile):
             raise InputFileError(f"deck ledger {path}: line {number}: not finite numbers")
         step = int(v[0])
@@ -333,10 +345,11 @@ def import_deck_run(run_dir: str | Path) -> bool:
     if not rows:
         raise InputFileError(f"deck ledger {path}: no chunk finished yet")
     strips = len(meta["target_strips"]) - 1
-    bad = [r["step"] for r in rows if len(r["profile"]) != strips]
+    bad = [r for r in rows if len(r["profile"]) != strips]
     if bad:
-        raise InputFileError(f"deck ledger {path}: step {bad[0]}: {len(rows[0]['profile'])} "
-                             f"target strips where run.json has {strips}")
+        raise InputFileError(f"deck ledger {path}: step {bad[0]['step']}: "
+                             f"{len(bad[0]['profile'])} target strips where run.json has "
+                             f"{strips}; choose an analysis.bin_size that divides D_tar/2")
     dt, unit = float(meta["dt"]), float(meta["time_unit"])
     out = [",".join(LEDGER_COLUMNS)]
     table = [",".join(["step"] + [f"strip{k}" for k in range(strips)])]

@@ -118,9 +118,15 @@ def test_ledger_of_a_resumed_deck_run(tmp_path):
 
 def test_corrupt_deck_ledger_names_the_line(tmp_path):
     path = tmp_path / deck.LEDGER
-    path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5\n")
+    path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5\n" + _row(30, 2.0))
     with pytest.raises(InputFileError, match=r"deck.ledger.csv: line 3: not a ledger row"):
         deck.read_deck_ledger(path)
+    # a last row cut short by a kill is no row yet; so is one a resumed run wrote after
+    path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5")
+    assert [r["step"] for r in deck.read_deck_ledger(path)[1]] == [10]
+    path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5# start 10 100\n"
+                    + _row(20, 0.5))
+    assert [r["wall_seconds"] for r in deck.read_deck_ledger(path)[1]] == [1.0, 1.5]
     path.write_text("# start 0 90\n" + _row(10, 1.0) + "# start 20 100\n")
     with pytest.raises(InputFileError, match="resumed at step 20"):
         deck.read_deck_ledger(path)
@@ -293,3 +299,10 @@ def test_liggghts_deck_by_plain_liggghts_is_the_liggghts_engine(tmp_path, ligggh
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
     summary = json.loads((out / "summary.json").read_text())
     assert "LIGGGHTS" in summary["versions"]["engine"] and "psi0_deg" in summary["analysis"]
+
+
+def test_deck_refuses_a_directory_holding_a_run(tmp_path):
+    (tmp_path / "run.json").write_text("{}")
+    with pytest.raises(InputFileError, match=r"already holds a run; resume a deck run with "
+                                             r"`lmp -in in.resume.lmp`"):
+        deck.write_deck(tiny(), out=tmp_path)
