@@ -257,7 +257,7 @@ def read_deck_ledger(path: Path) -> tuple[int, list[dict]]:
     except OSError as exc:
         raise InputFileError(f"deck ledger {path}: unreadable ({exc.strerror})") from None
     for number, line in enumerate(lines, start=1):
-        if "# start" in line[1:]:
+        if not line.startswith("#") and "# start" in line:
             # a row cut short by a kill, with the resumed invocation's marker appended to it:
             # the row is after the checkpoint the marker names, so it is dropped anyway
             line = line[line.index("# start", 1):]
