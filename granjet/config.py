@@ -21,11 +21,11 @@ from typing import Any
 
 import tomli_w
 
+from . import shipped
 from .errors import ConfigError, InputFileError
+from .shipped import EXAMPLES, INPUTS, REPO  # noqa: F401 - this module's public names
 
-REPO = Path(__file__).resolve().parent.parent
-INPUTS = REPO / "inputs"
-EXAMPLES = INPUTS / "examples"
+#: the built-in default config (``granjet run`` with no CONFIG)
 DEFAULT_CONFIG = EXAMPLES / "default.toml"
 
 
@@ -331,16 +331,51 @@ def _check_consistency(cfg: Config) -> None:
             "run.engine = 'lammps'")
 
 
-def load(path: str | Path | None = None) -> Config:
-    """Load and validate a TOML config; ``None`` loads the built-in default."""
-    path = DEFAULT_CONFIG if path is None else Path(path)
+def locate(source=None):
+    """The config file ``source`` means: None is the built-in default, an existing file is
+    itself, a bare name (``small``) is the shipped example of that name.
+
+    Returns a :class:`~pathlib.Path`, or for a shipped example an
+    :mod:`importlib.resources` Traversable (a Path in any ordinary install).
+    """
+    if source is None:
+        return DEFAULT_CONFIG
+    if not isinstance(source, (str, Path)):
+        return source  # a Traversable: already located
+    path = Path(source)
+    if not path.exists() and not path.is_symlink() and len(path.parts) == 1:
+        example = shipped.example_path(str(source))
+        if example is not None:
+            return example
+    return path
+
+
+def config_name(source=None) -> str:
+    """The name a run of ``source`` gets by default (``runs/<name>``)."""
+    return "default" if source is None else Path(str(source)).name.removesuffix(".toml")
+
+
+def load(path=None) -> Config:
+    """Load and validate a TOML config.
+
+    Parameters
+    ----------
+    path : path, str or None
+        A TOML file, the name of a shipped example (``"small"``; ``granjet examples``
+        lists them), or None for the built-in default.
+    """
+    path = locate(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        if path.is_symlink():
+        if isinstance(path, Path) and path.is_symlink():
             raise InputFileError(f"config file {path}: not found (a dangling symbolic link "
                                  f"to {path.readlink()})") from None
-        raise InputFileError(f"config file {path}: not found") from None
+        hint = ""
+        if isinstance(path, Path) and len(path.parts) == 1:
+            hint = ("; nor is it a shipped example (one of: "
+                    + ", ".join(shipped.example_names()) + ")")
+        raise InputFileError(f"config file {path}: not found{hint}") from None
     except IsADirectoryError:
         raise InputFileError(f"config file {path}: is a directory, expected a TOML file") from None
     except (PermissionError, OSError) as exc:

@@ -19,7 +19,8 @@ from functools import lru_cache
 import jinja2
 
 from . import __version__
-from .config import INPUTS, Config
+from .config import Config
+from .shipped import template_source
 
 #: mass per area of the grain material (a disk of radius r weighs pi r^2 of it)
 GRAIN_DENSITY = 1.0
@@ -30,7 +31,7 @@ U0 = 1.0
 @lru_cache(maxsize=None)
 def _environment() -> jinja2.Environment:
     return jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(INPUTS)),
+        loader=jinja2.FunctionLoader(template_source),  # granjet.inputs, via importlib.resources
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
         trim_blocks=True,

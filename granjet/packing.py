@@ -53,7 +53,7 @@ import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
 from .files import atomic_file, write_text_atomic
-from .config import INPUTS
+from .shipped import template_source
 from .errors import ConfigError, EngineError
 
 #: Bump whenever the generation protocol or its parameters change: it is part of the
@@ -569,7 +569,7 @@ def render_deck(**params) -> str:
     """Render the packing setup deck from its template (a pure function of its parameters)."""
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(INPUTS)),
+    env = jinja2.Environment(loader=jinja2.FunctionLoader(template_source),
                              undefined=jinja2.StrictUndefined, keep_trailing_newline=True)
     return env.get_template(TEMPLATE).render(**params)
 

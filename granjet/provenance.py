@@ -12,8 +12,10 @@ from . import __version__
 
 @lru_cache(maxsize=None)
 def _git_commit() -> str:
-    from .config import REPO
+    from .shipped import REPO
 
+    if not (REPO / "pyproject.toml").is_file() or not (REPO / ".git").exists():
+        return "unknown"  # an installed package, not a checkout: no commit of ours to name
     try:
         out = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"],
                              capture_output=True, text=True, timeout=10)
