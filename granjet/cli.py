@@ -16,6 +16,7 @@ import signal
 import sys
 from pathlib import Path
 
+from . import log
 from .errors import GranjetError, Stopped
 
 
@@ -76,6 +77,17 @@ def _cmd_config(args) -> int:
     return 0
 
 
+def _cmd_examples(args) -> int:
+    from .shipped import EXAMPLES, examples
+
+    shown = examples()
+    width = max(map(len, shown), default=0)
+    for name, about in shown.items():
+        print(f"{name:<{width}}  {about}")
+    print(f"(run one with `granjet run NAME`; the files are in {EXAMPLES})")
+    return 0
+
+
 def _cmd_run(args) -> int:
     from .run import run_cli
 
@@ -105,7 +117,7 @@ def _cmd_paper(args) -> int:
     from .sweep import default_jobs
 
     result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
-                        progress=lambda m: print(f"granjet: {m}", file=sys.stderr, flush=True),
+                        progress=log.info,
                         run=not args.no_run)
     if args.scale != "paper":
         out = Path(args.out or f"paper-{args.scale}")
@@ -129,12 +141,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     c = sub.add_parser("config", help="print every setting with its default and range, "
                                       "or the resolved form of a config file")
-    c.add_argument("file", nargs="?", help="a TOML config to validate and print")
+    c.add_argument("file", nargs="?", help="a TOML config (or the name of a shipped "
+                                           "example) to validate and print")
     c.set_defaults(func=_cmd_config)
+
+    x = sub.add_parser("examples", help="list the shipped example configs "
+                                        "(`granjet run NAME` runs one)")
+    x.set_defaults(func=_cmd_examples)
 
     r = sub.add_parser("run", help="simulate a jet (no CONFIG: the built-in default), "
                                    "then analyse it")
-    r.add_argument("config", nargs="?", help="TOML config (default: the built-in default)")
+    r.add_argument("config", nargs="?", help="TOML config, or the name of a shipped example "
+                                             "(`granjet examples`; default: the built-in "
+                                             "default)")
     r.add_argument("--out", help="run directory (default runs/<config name>)")
     r.add_argument("--np", type=_positive_int("--np"), dest="np",
                    help="MPI ranks (overrides run.ranks)")
@@ -199,6 +218,7 @@ def _stop_on_sigterm(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    log.cli_handler()  # the library logs to "granjet"; the command prints it on stderr
     # SIGTERM (a scheduler's warning before it kills) stops granjet as Ctrl-C does
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:

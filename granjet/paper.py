@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import config as config_mod
+from . import log
 from .sweep import Point, grid
 
 
@@ -156,7 +157,7 @@ def _snapshot_point(scale: str, base, kind: str) -> Point:
 
 
 def make_paper(scale: str = "quick", out=None, jobs: int = 1,
-               progress=lambda msg: print(f"granjet: {msg}"), run: bool = True) -> dict:
+               progress=log.info, run: bool = True) -> dict:
     """Run a scale's studies (resumable) and write every figure and ``index.html``.
 
     ``run = False`` makes the figures and the page from the runs already done (e.g. while
@@ -397,7 +398,7 @@ fi
 """
 
 
-def write_job(out: Path, progress=lambda msg: print(f"granjet: {msg}")) -> dict:
+def write_job(out: Path, progress=log.info) -> dict:
     """The paper-scale job: ``config.toml`` (inputs/examples/paper.toml), ``plan.json``
     (grains, steps, atom-steps, predicted core-hours) and ``job.sh``; nothing runs."""
     from . import plan as plan_mod

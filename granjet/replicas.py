@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
+from . import log
 from .errors import ConfigError, EngineError, InputFileError
 from .files import read_json, write_json_atomic
 
@@ -39,7 +40,7 @@ def seed_dirs(out: Path, seeds) -> list[Path]:
 
 
 def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
-                 progress=lambda msg: print(f"granjet: {msg}")) -> dict:
+                 progress=log.info) -> dict:
     """Run ``config`` with ``n`` seeds into ``out`` and combine them (see the module).
 
     A sweep that varies nothing (:mod:`granjet.sweep`), then :func:`combine`.
@@ -69,7 +70,7 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
         cfg, name = config, "run"
     else:
         cfg = config_mod.load(config)
-        name = Path(config).stem if config else "default"
+        name = config_mod.config_name(config)
     out = Path(out) if out else Path("runs") / f"{name}-replicas"
     seeds = [cfg.seed + k for k in range(n)]
     failed = run_points(cfg, grid({}, seeds), out, jobs=jobs, progress=progress,

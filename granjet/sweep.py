@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from . import config as config_mod
+from . import log
 from . import plan as plan_mod
 from .errors import ConfigError, EngineError
 from .files import read_json, write_json_atomic, write_text_atomic
@@ -169,7 +170,7 @@ def _die_with_parent():
 
 
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
-               progress: Callable[[str], None] = lambda msg: print(f"granjet: {msg}"),
+               progress: Callable[[str], None] = log.info,
                label: str = "point") -> list[tuple[Point, str]]:
     """Run every point not yet analysed, up to ``jobs`` at once; see the module.
 
@@ -344,7 +345,7 @@ def table(base: config_mod.Config, points: list[Point], out: Path,
 
 
 def sweep(base: config_mod.Config, sets: dict[str, list], seeds: list[int], out: Path,
-          jobs: int = 1, progress: Callable[[str], None] = lambda m: print(f"granjet: {m}")
+          jobs: int = 1, progress: Callable[[str], None] = log.info
           ) -> dict:
     """Run the grid (see the module), write its table and return it.
 
@@ -437,7 +438,7 @@ def sweep_cli(args) -> int:
                         jobs=jobs))
         return 0
     result = sweep(base, sets, seeds, out, jobs=jobs,
-                   progress=lambda m: print(f"granjet: {m}", file=sys.stderr, flush=True))
+                   progress=log.info)
     print_table(result)
     print(f"table: {out / 'sweep.csv'}, {out / 'sweep.json'}")
     return 0

@@ -13,6 +13,7 @@ the same number of ranks (seen here); across rank counts results agree statistic
 from __future__ import annotations
 
 import json
+import logging
 import os
 import random
 import shutil
@@ -215,7 +216,7 @@ def test_mpi_run_stopped_by_sigterm_resumes_identical_to_never_stopping(small_mp
     assert_same_run(out, small_mpi_run, "(2 ranks, resumed after SIGTERM)")
 
 
-def test_resume_of_a_finished_run_only_redoes_what_is_missing(small_run, tmp_path, capsys):
+def test_resume_of_a_finished_run_only_redoes_what_is_missing(small_run, tmp_path, caplog):
     copy = shutil.copytree(small_run[0], tmp_path / "copy")
     summary = json.loads((copy / "summary.json").read_text())
     del summary["analysis"]  # as if killed during the analysis
@@ -225,9 +226,10 @@ def test_resume_of_a_finished_run_only_redoes_what_is_missing(small_run, tmp_pat
     run.run(resume=copy)
     assert (copy / "ledger.csv").read_bytes() == ledger  # the engine did not run again
     assert_same_run(copy, small_run)
-    capsys.readouterr()
-    run.run(resume=copy)
-    assert "the run was already complete and analysed" in capsys.readouterr().err
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="granjet"):  # granjet's messages are logged
+        run.run(resume=copy)
+    assert "the run was already complete and analysed" in caplog.text
 
 
 @pytest.fixture
