@@ -20,23 +20,26 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import decks, provenance
+from . import decks, log, provenance
 from .files import read_json, write_json_atomic
 from .engines.checkpoint import has_checkpoint
 from .engines.lammps_driver import LEDGER_COLUMNS
 from .errors import ConfigError, EngineError, InputFileError, Stopped
+from .lock import RunLock, check_free
 
 
 def _progress_print(msg: str) -> None:
-    print(f"granjet: {msg}", file=sys.stderr, flush=True)
+    log.info(msg)
 
 
-def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> Path:
+def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False,
+            lock: RunLock | None = None) -> Path:
     """Create ``run_dir`` with everything the engine needs, or refuse if it holds a run.
 
     Writes ``config.toml``, ``run.json``, ``tile.data`` and the rendered deck. The
     directory is assembled under a temporary name and renamed at the end, so a failure
-    never leaves a half-prepared run behind.
+    never leaves a half-prepared run behind. ``lock``, if given, is taken in the
+    temporary directory, so the run directory is locked from the moment it appears.
     """
     from .packing import check_not_jammed, packing_for, pieces, write_lammps_data
     from .target import strip_edges
@@ -46,10 +49,9 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
         raise InputFileError(f"--out {run_dir}: is a file, not a directory; pick another --out")
     if run_dir.exists():
         if (run_dir / "config.toml").exists() or (run_dir / "run.json").exists():
+            check_free(run_dir)  # never overwrite, nor advise on, a run another process drives
             if not overwrite:
-                raise InputFileError(
-                    f"--out {run_dir}: already holds a run; continue it with "
-                    f"`granjet run --resume {run_dir}`, or pass --overwrite, or pick another --out")
+                raise InputFileError(_holds_a_run(run_dir))
         elif any(run_dir.iterdir()):
             raise InputFileError(f"--out {run_dir}: exists and is not empty (and holds no "
                                  "granjet run); pick another --out")
@@ -59,7 +61,10 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
     tmp = parent / f".{run_dir.name}.preparing.{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
+    done = False
     try:
+        if lock is not None:
+            lock.acquire(tmp)
         packing = packing_for(cfg, progress=_progress_print)
         stats = packing.stats()
         check_not_jammed(stats["max_overlap"], cfg.jet.packing_fraction)
@@ -99,9 +104,33 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False) -> P
         if run_dir.exists():
             shutil.rmtree(run_dir)
         os.replace(tmp, run_dir)
+        done = True
     finally:
+        if lock is not None and not done:
+            lock.release()
         shutil.rmtree(tmp, ignore_errors=True)
     return run_dir
+
+
+def _holds_a_run(run_dir: Path) -> str:
+    """What to say when ``--out`` already holds a run: what state it is in, what to do."""
+    try:
+        status = read_json(run_dir / "run.json", "run file").get("status")
+        summary_path = run_dir / "summary.json"
+        summary = read_json(summary_path, "summary file") if summary_path.exists() else {}
+    except InputFileError:
+        status, summary = None, {}
+    if status == "complete":
+        if "analysis" in summary:
+            return (f"--out {run_dir}: already holds a complete, analysed run (its numbers "
+                    f"are in {run_dir / 'summary.json'}); analyse it again with `granjet "
+                    f"analyze {run_dir}`, or simulate it again with --overwrite, or pick "
+                    "another --out")
+        return (f"--out {run_dir}: already holds a complete run, not yet analysed; analyse "
+                f"it with `granjet analyze {run_dir}`, or simulate it again with --overwrite, "
+                "or pick another --out")
+    return (f"--out {run_dir}: already holds a run that has not finished; continue it with "
+            f"`granjet run --resume {run_dir}`, or pass --overwrite, or pick another --out")
 
 
 def _euler_centre_pressure(cfg: config_mod.Config, y: float) -> float:
@@ -284,14 +313,19 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         if out is not None and Path(out).resolve() != run_dir.resolve():
             raise InputFileError(f"--out {out}: --resume continues the run in {run_dir}; "
                                  "it cannot move it elsewhere (leave out --out)")
-        for tmp in run_dir.rglob(".*.tmp"):  # half-written files of a killed run
-            tmp.unlink()
+        lock = RunLock(run_dir, "granjet run --resume").acquire()
+        try:
+            for tmp in run_dir.rglob(".*.tmp"):  # half-written files of a killed run
+                tmp.unlink()
+        except BaseException:
+            lock.release()
+            raise
     else:
         if isinstance(config, config_mod.Config):
             cfg, name = config, "run"
         else:
             cfg = config_mod.load(config)
-            name = Path(config).stem if config else "default"
+            name = config_mod.config_name(config)
         changes = {}
         if ranks is not None:
             changes["run.ranks"] = ranks
@@ -299,7 +333,17 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
             changes["run.engine"] = engine
         cfg = cfg.replace(**changes) if changes else cfg
         run_dir = Path(out) if out else Path("runs") / name
-        prepare(cfg, run_dir, overwrite=overwrite)
+        lock = RunLock(run_dir, "granjet run")
+        prepare(cfg, run_dir, overwrite=overwrite, lock=lock)
+    try:
+        return _simulate_and_analyse(run_dir, cfg, ranks, resume, analyze)
+    finally:
+        lock.release()
+
+
+def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | None,
+                          resume, analyze: bool) -> Path:
+    """The body of :func:`run` once the run directory exists and is locked."""
     started = time.perf_counter()
     run_dir = run_dir.resolve()
     ranks = ranks or cfg.run.ranks
@@ -357,7 +401,7 @@ def warn_if_disk_short(run_dir: Path, meta: dict) -> None:
     need = estimated_output_bytes(meta)
     free = shutil.disk_usage(run_dir).free
     if need > free:
-        _progress_print(f"warning: this run may write about {need / 2**20:.0f} MiB of dumps "
+        log.warning(f"this run may write about {need / 2**20:.0f} MiB of dumps "
                         f"and {run_dir} has {free / 2**20:.0f} MiB free; if the disk fills, the "
                         "run stops and keeps its last checkpoint")
 
@@ -398,6 +442,7 @@ def run_cli(args) -> int:
 def _replicas_cli(args) -> int:
     """``granjet run CONFIG --replicas N [--jobs J] [--out DIR]``."""
     from .replicas import NUMBERS, SIM_NUMBERS, run_replicas
+    from .fmt import format_error
 
     given = [name for name, value in (("--resume", args.resume), ("--np", args.np),
                                       ("--engine", args.engine),
@@ -413,7 +458,7 @@ def _replicas_cli(args) -> int:
     print(f"replicas: {result['replicas']} seeds {result['seeds']}")
     for key in SIM_NUMBERS + NUMBERS:
         if key in result:
-            print(f"  {key:<24}: {result[key]:.4g} +- {result[key + '_err']:.2g} "
+            print(f"  {key:<24}: {format_error(result[key], result[key + '_err'])} "
                   f"(one run: seed sd {result[key + '_seed_sd']:.2g}, block error "
                   f"{result[key + '_block_err']:.2g})")
     return 0

@@ -1,0 +1,116 @@
+"""One process per run directory (granjet.lock), tested with real processes.
+
+A second ``granjet run --resume``, ``granjet analyze`` or ``run --overwrite`` on a run
+directory that a live process holds refuses with one line naming the holder's pid; after
+the holder is SIGKILLed the kernel has released its ``flock``, so the stale ``.lock``
+file does not block a resume.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from granjet import config, lock, run
+from granjet.lock import RunDirBusy, RunLock
+
+SMALL = config.EXAMPLES / "small.toml"
+
+HOLD = """
+import sys, time
+from granjet.lock import RunLock
+RunLock(sys.argv[1], "test holder").acquire()
+print("locked", flush=True)
+time.sleep(600)
+"""
+
+
+def granjet(*args, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "granjet.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd, timeout=600)
+
+
+def _holder(run_dir: Path) -> subprocess.Popen:
+    proc = subprocess.Popen([sys.executable, "-c", HOLD, str(run_dir)],
+                            stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "locked"
+    return proc
+
+
+def _fake_run_dir(path: Path) -> Path:
+    """A run directory as far as the commands read it before they take the lock."""
+    path.mkdir()
+    (path / "config.toml").write_text(config.load(SMALL).to_toml())
+    (path / "run.json").write_text(
+        '{"status": "running", "dt": 0.01, "avg_start_step": 100, "end_step": 200, '
+        '"jet_density": 0.84, "packing_fraction": 0.84, "jet_width": 12, '
+        '"target_width": 12, "target_thickness": 4, "box": [-21, 21, -15, 63]}')
+    return path
+
+
+def test_a_second_process_is_refused_with_the_holders_pid(tmp_path):
+    run_dir = _fake_run_dir(tmp_path / "run")
+    holder = _holder(run_dir)
+    try:
+        for args in (("run", "--resume", run_dir), ("analyze", run_dir),
+                     ("run", SMALL, "--out", run_dir, "--overwrite")):
+            out = granjet(*args)
+            assert out.returncode == RunDirBusy.exit_code, (args, out.stderr)
+            assert out.stderr.count("\n") == 1 and "Traceback" not in out.stderr, out.stderr
+            assert f"in use by pid {holder.pid} (test holder)" in out.stderr, out.stderr
+        assert lock.holder(run_dir) == f"pid {holder.pid} (test holder)"
+        with pytest.raises(RunDirBusy):
+            RunLock(run_dir, "this test").acquire()
+    finally:
+        holder.kill()
+        holder.wait()
+    # SIGKILL: the kernel released the flock; the stale file names a dead pid, blocks nothing
+    assert (run_dir / ".lock").read_text().startswith(f"{holder.pid} ")
+    assert lock.holder(run_dir) is None
+    with RunLock(run_dir, "this test"):
+        assert lock.holder(run_dir) == f"pid {os.getpid()} (this process)"
+        with RunLock(run_dir, "nested"):  # re-entrant: run() analyses while it holds it
+            pass
+        assert lock.holder(run_dir) == f"pid {os.getpid()} (this process)"
+    assert lock.holder(run_dir) is None
+
+
+@pytest.mark.lammps
+def test_resume_during_a_live_run_is_refused_and_after_sigkill_it_goes_on(
+        tmp_path, lammps_available):
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(config.load(SMALL).replace(**{
+        "time.transient": 2.0, "time.average": 1.0, "output.checkpoint_interval": 0.5,
+    }).to_toml())
+    run_dir = tmp_path / "short"
+    with open(tmp_path / "first.log", "w") as log:
+        first = subprocess.Popen([sys.executable, "-m", "granjet.cli", "run", str(cfg),
+                                  "--out", str(run_dir), "--no-analyze"],
+                                 stdout=log, stderr=log, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300  # the packing, if not cached: ~20 s
+        while not (run_dir / "ledger.csv").exists():
+            assert first.poll() is None, (tmp_path / "first.log").read_text()
+            assert time.monotonic() < deadline, "the first run never started its engine"
+            time.sleep(0.2)
+        for args in (("run", "--resume", run_dir), ("analyze", run_dir)):
+            out = granjet(*args)
+            assert first.poll() is None, "the first run ended before the test was done"
+            assert out.returncode == RunDirBusy.exit_code, (args, out.stderr)
+            assert out.stderr.strip() == (
+                f"granjet: error: {run_dir}: in use by pid {first.pid} (granjet run); one "
+                "granjet process at a time per run directory: wait for it to finish, or "
+                f"stop it (Ctrl-C or kill PID) and then `granjet run --resume {run_dir}`")
+    finally:
+        os.killpg(first.pid, signal.SIGKILL)
+        first.wait()
+    out = granjet("run", "--resume", run_dir, "--no-analyze")
+    assert out.returncode == 0, out.stderr
+    steps = run.read_ledger(run_dir)["step"]
+    assert (steps[1:] > steps[:-1]).all(), "the ledger has duplicate or unordered rows"
