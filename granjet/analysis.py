@@ -45,6 +45,8 @@ from . import fields as fields_mod
 from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from .target import momentum_balance, read_table, target_profile, window_means
 from .h5io import read_fields, write_fields
+from .fmt import format_error
+from .lock import RunLock
 from .provenance import record
 
 RUN_KEYS = ("dt", "avg_start_step", "end_step", "jet_density", "packing_fraction",
@@ -69,6 +71,13 @@ def load_run_info(run_dir) -> dict:
         If run.json is missing, not JSON, or lacks a key.
     """
     run_dir = Path(run_dir)
+    if run_dir.is_file():
+        if run_dir.suffix == ".toml":
+            raise InputFileError(
+                f"{run_dir}: a config file, not a run directory; simulate it first with "
+                f"`granjet run {run_dir}` (which analyses it too, in runs/{run_dir.stem} "
+                "unless --out says otherwise), then `granjet analyze RUN_DIR`")
+        raise InputFileError(f"run directory {run_dir}: is a file, not a directory")
     if not run_dir.is_dir():
         raise InputFileError(f"run directory {run_dir}: not found")
     path = run_dir / "run.json"
@@ -193,6 +202,36 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
     """
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
+    with RunLock(run_dir, "granjet analyze"):
+        _check_window_reached(run_dir, info)
+        return _analyze(run_dir, info, complete_frames, reader, figures)
+
+
+def _check_window_reached(run_dir: Path, info: dict) -> None:
+    """A run stopped before its averaging window has nothing to analyse: say so."""
+    if info.get("status") == "complete":
+        return
+    steps = [s for s, _ in list_dumps(run_dir / "dumps")]
+    if steps and steps[-1] >= int(info["avg_start_step"]):
+        return  # stopped inside the window: analyse the frames it has
+    unit = float(info["dt"]) / float(info.get("time_unit", info["target_width"]))
+    reached = ""
+    state = run_dir / "checkpoints" / "state.json"
+    if state.exists():
+        try:
+            step = int(read_json(state, "checkpoint state").get("step"))
+            reached = f" at t = {step * unit:.3g} D_tar/U0 (its last checkpoint)"
+        except (InputFileError, TypeError, ValueError):
+            reached = ""
+    raise InputFileError(
+        f"run directory {run_dir}: the run stopped{reached} before its averaging window, "
+        f"which starts at t = {int(info['avg_start_step']) * unit:.3g} D_tar/U0; there are "
+        f"no frames to analyse yet: resume it first with `granjet run --resume {run_dir}` "
+        "(which analyses it when it is done)")
+
+
+def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
+             figures: bool) -> dict:
     cfg = load_config(run_dir / "config.toml")
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
@@ -303,10 +342,18 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
         attrs={"config_toml": prov["config_toml"], "config": prov["config"],
                "seed": prov["seed"], "versions": prov["versions"], "run": info,
                "folded": int(grid.folded), "bin_size": grid.bin_size,
+               # lengths here are in d; every figure divides them by D_jet
+               "length_unit": "d (mean grain diameter): x, y, bin_size and every length "
+                              "in this file",
+               "jet_width": D_jet,
+               "figure_length_unit": "D_jet: the figures show x/D_jet and y/D_jet "
+                                     "(divide x and y by the jet_width attribute, in d)",
                "p_max": fields["p_max"], "steps": steps, "analysis": _jsonable(out)})
-    out["fields_file"] = str(h5)
+    # absolute: a relative path would be relative to wherever `analyze` was run from
+    out["fields_file"] = str(Path(h5).resolve())
     if figures:
-        out["figures"] = [str(p) for p in report(run_dir, complete_frames=complete_frames)]
+        out["figures"] = [str(Path(p).resolve())
+                          for p in report(run_dir, complete_frames=complete_frames)]
     out = _jsonable(out)
     update_summary(run_dir / "summary.json", out)
     return out
@@ -583,8 +630,9 @@ def _grid_from_centres(x, y, folded) -> Grid:
 def _fmt(value, err=None, spec=".3g"):
     if value is None:
         return "n/a"
-    text = format(value, spec)
-    return text if err is None else f"{text} +- {format(err, spec)}"
+    if err is not None:
+        return format_error(value, err)
+    return format(value, spec)
 
 
 def print_numbers(a: dict) -> None:

@@ -1,4 +1,4 @@
-"""The ``granjet`` command: a thin layer over library calls.
+"""The granjet command: a thin layer over library calls.
 
 Every subcommand is a function of the package that a notebook can call too; this module
 only parses arguments, prints, and turns :class:`GranjetError` into a one-line message and

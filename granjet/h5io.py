@@ -60,11 +60,13 @@ def write_fields(path, x, y, fields: dict, *, block_sums: dict | None = None,
     with atomic_file(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["granjet_fields_format"] = FORMAT_VERSION
+            f.attrs["length_unit"] = "d"  # callers may say more (analysis does)
             for name, value in (attrs or {}).items():
                 f.attrs[name] = _attr(value)
             sx = f.create_dataset("x", data=x)
             sy = f.create_dataset("y", data=y)
-            for ds, what in ((sx, "bin centre x"), (sy, "bin centre y")):
+            for ds, what in ((sx, "bin centre x, in mean grain diameters d"),
+                             (sy, "bin centre y, in mean grain diameters d")):
                 ds.attrs["long_name"], ds.attrs["units"] = what, "d"
             sx.make_scale("x")
             sy.make_scale("y")

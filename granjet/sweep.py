@@ -37,6 +37,7 @@ from . import log
 from . import plan as plan_mod
 from .errors import ConfigError, EngineError
 from .files import read_json, write_json_atomic, write_text_atomic
+from .fmt import format_error
 
 #: summary["analysis"] numbers of a row, each followed by its block error if it has one
 NUMBERS = ("psi0_deg", "exit_speed", "temperature_warm", "temperature_hot",
@@ -386,9 +387,7 @@ def _fmt(value, err=None) -> str:
         return "-" if value is None or isinstance(value, float) else str(value)
     if err is None or not math.isfinite(err) or err <= 0:
         return f"{value:.3g}"
-    digits = max(0, 1 - math.floor(math.log10(err)))  # two significant digits of the error
-    return f"{value:.{digits}f} +- {err:.{digits}f}" if abs(value) >= 1e-3 or digits < 6 \
-        else f"{value:.2e} +- {err:.1e}"
+    return format_error(value, err)  # two significant digits of the error
 
 
 def print_plan(result: dict) -> None:
