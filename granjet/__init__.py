@@ -1,4 +1,23 @@
 """granjet: dense granular jet impact, simulated (LAMMPS, LIGGGHTS) and compared with the
-exact 2D perfect-fluid solution."""
+exact 2D perfect-fluid solution.
+
+From Python::
+
+    import granjet
+    cfg = granjet.Config.load("small")            # a shipped example, a TOML file, or None
+    run = granjet.simulate(cfg, "runs/small")     # simulate and analyse -> Run
+    run = granjet.open_run("runs/small")          # or open a run made before
+    run.status, run.summary["analysis"]["psi0_deg"]
+    fields = run.fields()                         # named arrays, units, x/y in d and D_jet
+    fields.to_xarray()                            # an xarray.Dataset (xarray optional)
+
+``granjet.examples()`` lists the shipped configs. Messages go to the logger "granjet".
+"""
 
 __version__ = "0.1.0"
+
+from .api import Config, Fields, Run, examples, open_run, simulate  # noqa: E402
+from .errors import ConfigError, EngineError, GranjetError, InputFileError  # noqa: E402
+
+__all__ = ["Config", "ConfigError", "EngineError", "Fields", "GranjetError",
+           "InputFileError", "Run", "__version__", "examples", "open_run", "simulate"]

@@ -178,15 +178,45 @@ class Config:
         return tomli_w.dumps(self.to_dict())
 
     def replace(self, **changes: Any) -> "Config":
-        """A copy with dotted keys changed, validated: ``cfg.replace(**{"run.ranks": 2})``."""
+        """A copy with dotted keys changed, validated: ``cfg.replace(**{"run.ranks": 2})``.
+
+        Raises
+        ------
+        ConfigError
+            For an unknown key or a value out of range, naming the key.
+        """
         data = self.to_dict()
         for key, value in changes.items():
             node = data
             *head, last = key.split(".")
-            for part in head:
+            for k, part in enumerate(head):
+                if part not in node or not isinstance(node[part], dict):
+                    where = ".".join(head[:k + 1])
+                    raise ConfigError(f"{key}: unknown setting ({where} is not a section; "
+                                      "sections: " + ", ".join(_SECTION_CLASSES) + ")")
                 node = node[part]
             node[last] = value
         return from_dict(data)
+
+    @classmethod
+    def load(cls, source=None) -> "Config":
+        """A validated config from a TOML file, the name of a shipped example
+        (``"small"``; :func:`granjet.examples` lists them), or None: the built-in default."""
+        return load(source)
+
+    def validate(self) -> "Config":
+        """Check every setting and how they fit together; return self.
+
+        A config from :meth:`load` or :meth:`replace` is already checked; one built by
+        hand (``Config(seed=0)``) is not until this is called.
+
+        Raises
+        ------
+        ConfigError
+            Naming the first bad setting, its value and what is allowed.
+        """
+        from_dict(self.to_dict())
+        return self
 
 
 _SECTION_CLASSES = {

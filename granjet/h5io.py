@@ -154,6 +154,18 @@ def read_fields(path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
     return x, y, fields, attrs
 
 
+def read_field_attrs(path) -> dict[str, tuple[str, str]]:
+    """``(long_name, units)`` of every dataset of a fields.h5 (as ``field_attrs`` of
+    :func:`write_fields`); read after :func:`read_fields` has checked the file."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        for name, ds in f.items():
+            if isinstance(ds, h5py.Dataset):
+                out[name] = (str(_decode(ds.attrs.get("long_name", name))),
+                             str(_decode(ds.attrs.get("units", "1"))))
+    return out
+
+
 def _decode(value):
     if isinstance(value, bytes):
         value = value.decode()

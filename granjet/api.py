@@ -1,0 +1,265 @@
+"""granjet from Python: configs, runs and their fields as objects.
+
+>>> import granjet
+>>> cfg = granjet.Config.load("small").replace(**{"jet.width": 14})
+>>> run = granjet.simulate(cfg, "runs/w14")        # simulate and analyse  # doctest: +SKIP
+>>> run = granjet.open_run("runs/w14")            # or open one made before  # doctest: +SKIP
+>>> run.summary["analysis"]["psi0_deg"], run.fields().to_xarray()  # doctest: +SKIP
+
+Everything here is a thin layer over the modules the ``granjet`` command uses, so a
+notebook and the command make the same run directory. Messages go to the logger
+``"granjet"`` (:mod:`granjet.log`); nothing is printed and no plotting backend is chosen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config
+from .errors import InputFileError
+from .files import read_json
+
+__all__ = ["Config", "Fields", "Run", "examples", "open_run", "simulate"]
+
+
+def examples() -> dict[str, str]:
+    """The shipped example configs: name -> what it is (``Config.load(name)`` loads one)."""
+    from .shipped import examples as shipped_examples
+
+    return shipped_examples()
+
+
+def simulate(config: Config | str | Path | None = None, out: str | Path | None = None, *,
+             ranks: int | None = None, engine: str | None = None, overwrite: bool = False,
+             analyze: bool = True) -> "Run":
+    """Simulate a jet (and analyse it) into a run directory, as ``granjet run`` does.
+
+    Parameters
+    ----------
+    config : Config, path, example name or None
+        None is the built-in default; ``"small"`` a shipped example.
+    out : path, optional
+        The run directory (default ``runs/<config name>``, or ``runs/run`` for a
+        :class:`Config` object).
+    ranks, engine : optional
+        Override ``run.ranks`` and ``run.engine``.
+    overwrite : bool
+        Replace a run already in ``out``.
+    analyze : bool
+        Coarse-grain and compare with Euler at the end (fields.h5, figures).
+
+    Returns
+    -------
+    Run
+
+    Raises
+    ------
+    GranjetError
+        A bad config, a busy or occupied run directory, an engine failure; the message
+        says which and what to do.
+    """
+    from .run import run
+
+    return Run(run(config, out=out, ranks=ranks, engine=engine, overwrite=overwrite,
+                   analyze=analyze))
+
+
+def open_run(path: str | Path) -> "Run":
+    """The run in a run directory (one that ``granjet run`` or :func:`simulate` made)."""
+    return Run(path)
+
+
+class Run:
+    """A run directory.
+
+    Attributes
+    ----------
+    path : Path
+        The run directory, absolute.
+    """
+
+    def __init__(self, path: str | Path):
+        path = Path(path)
+        if not (path / "run.json").is_file():
+            what = "not found" if not path.exists() else "not a granjet run directory (no run.json)"
+            raise InputFileError(f"run directory {path}: {what}")
+        self.path = path.resolve()
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.path)!r}, status={self.status!r})"
+
+    @cached_property
+    def config(self) -> Config:
+        """The run's resolved config (``config.toml``)."""
+        from .config import load
+
+        return load(self.path / "config.toml")
+
+    @property
+    def info(self) -> dict:
+        """``run.json``: step counts, time step, contact law, packing, provenance."""
+        return read_json(self.path / "run.json", "run file")
+
+    @property
+    def summary(self) -> dict:
+        """``summary.json`` as it is now (``{}`` before the engine has finished)."""
+        path = self.path / "summary.json"
+        return read_json(path, "summary file") if path.exists() else {}
+
+    @property
+    def status(self) -> str:
+        """One of ``"prepared"`` (never started), ``"running"`` (a live process holds the
+        run directory), ``"stopped"`` (started, not finished, nobody running it: resume
+        it), ``"complete"`` (simulated, not analysed) and ``"analysed"``."""
+        from .lock import holder
+
+        state = self.info.get("status")
+        who = holder(self.path)
+        if state != "complete" and who is not None:
+            return "running"
+        if state == "complete":
+            return "analysed" if "analysis" in self.summary else "complete"
+        return "prepared" if state == "prepared" else "stopped"
+
+    def frames(self, window: bool = True, skip_broken: bool = False,
+               reader: str = "mdanalysis") -> Iterator:
+        """The dump frames, in step order, read one at a time.
+
+        Parameters
+        ----------
+        window : bool
+            Only the frames of the averaging window (what the analysis uses), else all.
+        skip_broken : bool
+            Leave out unreadable frames instead of raising.
+        reader : {"mdanalysis", "numpy"}
+
+        Yields
+        ------
+        granjet.dumps.Frame
+            Positions (d), velocities (U0), radii, masses, contact virials of one frame.
+        """
+        from .dumps import DumpSeries
+
+        info = self.info
+        first = int(info["avg_start_step"]) if window else None
+        yield from DumpSeries(self.path / "dumps", dt=float(info["dt"]), first_step=first,
+                              last_step=int(info["end_step"]), skip_broken=skip_broken,
+                              reader=reader)
+
+    def fields(self) -> "Fields":
+        """The coarse-grained fields (``fields.h5``) of an analysed run."""
+        return Fields.read(self.path / "fields.h5")
+
+    def analyze(self, complete_frames: bool = False, figures: bool = True) -> dict:
+        """(Re-)analyse the run, as ``granjet analyze``; returns the numbers."""
+        from .analysis import analyze
+
+        return analyze(self.path, complete_frames=complete_frames, figures=figures)
+
+    def resume(self, ranks: int | None = None, analyze: bool = True) -> "Run":
+        """Continue a stopped run from its last checkpoint, as ``granjet run --resume``."""
+        from .run import run
+
+        run(resume=self.path, ranks=ranks, analyze=analyze)
+        return self
+
+
+@dataclass(frozen=True, eq=False)
+class Fields(Mapping):
+    """Coarse-grained fields on the bin grid: a mapping of name -> array (ny, nx).
+
+    Attributes
+    ----------
+    x, y : ndarray, shape (nx,), (ny,)
+        Bin centres in d (mean grain diameters).
+    jet_width : float
+        D_jet in d; ``x_jet = x / jet_width`` and ``y_jet`` are the centres in D_jet, the
+        unit of the figures.
+    units, long_names : dict of str -> str
+        Each field's unit (``"U0"``, ``"rho_jet U0^2"``, ...) and description.
+    attrs : dict
+        The file's attributes: config, seed, versions, the analysis' numbers, ...
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    data: dict = field(repr=False)
+    units: dict = field(repr=False)
+    long_names: dict = field(repr=False)
+    attrs: dict = field(repr=False)
+    jet_width: float = float("nan")
+    path: Path | None = None
+
+    @classmethod
+    def read(cls, path: str | Path) -> "Fields":
+        """Read a ``fields.h5``."""
+        from .h5io import read_field_attrs, read_fields
+
+        x, y, data, attrs = read_fields(path)
+        described = read_field_attrs(path)
+        width = attrs.get("jet_width") or (attrs.get("run") or {}).get("jet_width")
+        return cls(x=x, y=y, data=data,
+                   units={k: described.get(k, ("", "1"))[1] for k in data},
+                   long_names={k: described.get(k, (k, ""))[0] for k in data},
+                   attrs=attrs, jet_width=float(width) if width else float("nan"),
+                   path=Path(path))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[name]
+        except KeyError:
+            raise KeyError(f"{name!r}: no such field; fields.h5 holds "
+                           + ", ".join(sorted(self.data))) from None
+
+    def __iter__(self):
+        return iter(self.data)
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __repr__(self) -> str:
+        return (f"Fields({len(self.y)} x {len(self.x)} bins of {self.attrs.get('bin_size')} d,"
+                f" D_jet = {self.jet_width:g} d: {', '.join(sorted(self.data))})")
+
+    @property
+    def x_jet(self) -> np.ndarray:
+        """Bin centres x in D_jet."""
+        return self.x / self.jet_width
+
+    @property
+    def y_jet(self) -> np.ndarray:
+        """Bin centres y in D_jet."""
+        return self.y / self.jet_width
+
+    def to_xarray(self):
+        """The fields as an :class:`xarray.Dataset` with dims (y, x) in d, coordinates
+        ``x_jet``, ``y_jet`` in D_jet, and each variable's ``units`` and ``long_name``.
+
+        Raises
+        ------
+        ImportError
+            If xarray is not installed (it is optional: ``pip install xarray``).
+        """
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError("Fields.to_xarray needs xarray, which granjet does not "
+                              "install by itself: pip install xarray (or "
+                              "'granjet[xarray]')") from None
+        coords = {
+            "x": ("x", self.x, {"units": "d", "long_name": "bin centre x"}),
+            "y": ("y", self.y, {"units": "d", "long_name": "bin centre y"}),
+            "x_jet": ("x", self.x_jet, {"units": "D_jet", "long_name": "bin centre x"}),
+            "y_jet": ("y", self.y_jet, {"units": "D_jet", "long_name": "bin centre y"}),
+        }
+        variables = {name: (("y", "x"), value,
+                            {"units": self.units[name], "long_name": self.long_names[name]})
+                     for name, value in self.data.items()}
+        attrs = {k: v for k, v in self.attrs.items()
+                 if isinstance(v, (str, int, float, np.number))}
+        return xr.Dataset(variables, coords=coords, attrs=attrs)
