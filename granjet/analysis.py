@@ -663,9 +663,10 @@ def print_numbers(a: dict) -> None:
     if a.get("target_force") is not None:
         print(f"force on the target  : {_fmt(a['target_force'], a.get('target_force_err'))} "
               f"rho_jet U0^2 D_jet (Euler {_fmt(a['target_force_euler'])})")
-        print(f"feed load            : {_fmt(a['feed_load_fraction'], a.get('feed_load_fraction_err'))}"
-              " of the target force")
-        print(f"momentum closure     : {_fmt(a['momentum_closure'], a.get('momentum_closure_err'))}")
+        feed = _fmt(a["feed_load_fraction"], a.get("feed_load_fraction_err"))
+        print(f"feed load            : {feed} of the target force")
+        closure = _fmt(a["momentum_closure"], a.get("momentum_closure_err"))
+        print(f"momentum closure     : {closure}")
     cp = a.get("centreline_packing") or {}
     if cp:
         print("packing on the axis  : " + ", ".join(

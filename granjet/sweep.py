@@ -409,7 +409,8 @@ def print_table(result: dict) -> None:
                      *(f"{k:>20}" for k in shown)]))
     for g in result["points"]:
         cells = [f"{_show(g[k]):>18}" for k in keys]
-        cells.append(f"{len(g['seeds']):>3}/{len(g['seeds']) + len(g['failed']) + len(g['missing']):<3}")
+        tried = len(g["seeds"]) + len(g["failed"]) + len(g["missing"])
+        cells.append(f"{len(g['seeds']):>3}/{tried:<3}")
         cells += [f"{_fmt(g.get(k, math.nan), g.get(k + '_err')):>20}" for k in shown]
         print("  ".join(cells))
 

@@ -19,7 +19,8 @@ def _check_golden(name: str, text: str) -> None:
     if os.environ.get("GRANJET_REGOLD"):
         path.write_text(text)
     assert path.exists(), f"{path} missing: regenerate with GRANJET_REGOLD=1 pytest {__file__}"
-    assert text == path.read_text(), f"{name} changed: if intended, regenerate with GRANJET_REGOLD=1"
+    assert text == path.read_text(), \
+        f"{name} changed: if intended, regenerate with GRANJET_REGOLD=1"
 
 
 @pytest.mark.parametrize("kind", ["slip", "stick"])

@@ -52,8 +52,8 @@ def _ratio_by_quadrature(alpha):
 def test_ejecta_angle_matches_independent_quadrature():
     for ratio in np.geomspace(0.05, 20, 17):
         # root-find in v = -log(alpha): alpha spans 1.4 down to 2e-13 over the range
-        v = brentq(lambda v: _ratio_by_quadrature(math.exp(-v)) - ratio, -0.45, 200,
-                   xtol=1e-14, rtol=1e-15)
+        v = brentq(lambda v, ratio=ratio: _ratio_by_quadrature(math.exp(-v)) - ratio,
+                   -0.45, 200, xtol=1e-14, rtol=1e-15)
         psi_quad = math.pi / 2 - math.exp(-v)
         # quad's 1e-13 relative error on the width moves Psi0 by < 1e-12 rad (dR/dPsi0 > 0.4)
         assert abs(JetImpact(ratio).ejecta_angle - psi_quad) < 1e-9, ratio
@@ -77,7 +77,8 @@ def test_closed_form_of_design_md():
         assert abs(r - ratio) < 1e-12 * (1 + ratio)  # rounding, amplified by atanh near 1
 
 
-@pytest.mark.parametrize("bad", [-1, 0.0, 0.04, 20.5, float("nan"), float("inf"), "abc", None, True])
+@pytest.mark.parametrize("bad", [-1, 0.0, 0.04, 20.5, float("nan"), float("inf"), "abc", None,
+                                 True])
 def test_bad_ratio_raises_config_error(bad):
     with pytest.raises(ConfigError, match=r"target_ratio = .*\[0\.05, 20\]"):
         JetImpact(bad)

@@ -205,7 +205,7 @@ def test_coarse_grain_blocks_add_up_and_results_raise_until_run():
     frames = _noisy_frames(rng, 10)
     cg = CoarseGrain(frames, (0, 4, 0, 4), bin_size=2.0, fold=False, blocks=3, min_samples=1)
     with pytest.raises(ResultsNotComputed):
-        cg.results
+        cg.results  # noqa: B018 - the access itself must raise
     r = cg.run().results
     assert r.n_frames == 10 and list(r.frames_per_block) == [4, 3, 3]
     direct = sum(bin_sums(r.grid, f.pos, f.vel, f.mass, f.radius, f.virial) for f in frames)

@@ -199,7 +199,7 @@ def test_small_run_dumps_and_physics(small_run):
     assert [st for st, _ in frames] == list(range(s["avg_start"], s["end"] + 1, s["dump_every"]))
     half = 0.5 * meta["target_width"]
     sideways, trace = 0, 0.0
-    for step, path in frames[::5]:
+    for _step, path in frames[::5]:
         fr = read_frame(path, dt=meta["dt"])  # MDAnalysis's DumpReader
         alt = read_frame(path, dt=meta["dt"], reader="numpy")
         np.testing.assert_allclose(fr.pos, alt.pos, rtol=0, atol=1e-6)

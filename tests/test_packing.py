@@ -179,14 +179,16 @@ def test_contact_statistics_count_rattlers_and_isostatic_excess():
 def test_pieces_cut_by_centre_and_shift():
     rng = np.random.default_rng(2)
     p = pk.Packing(width=10.0, length=30.0, polydispersity=0.0, seed=1,
-                   x=rng.uniform(-5, 5, 200), y=np.append(rng.uniform(0, 30, 197), [0.0, 10.0, 29.999]),
+                   x=rng.uniform(-5, 5, 200),
+                   y=np.append(rng.uniform(0, 30, 197), [0.0, 10.0, 29.999]),
                    diameter=np.ones(200))
     parts = pk.pieces(p, 11.0)   # round(30 / 11) = 3 pieces of 10
     assert [q.length for q in parts] == [10.0, 10.0, 10.0]
     assert sum(q.n for q in parts) == p.n
     for k, q in enumerate(parts):
         assert np.all((q.y >= 0) & (q.y < 10.0))
-        np.testing.assert_allclose(np.sort(q.y + 10.0 * k), np.sort(p.y[(p.y >= 10 * k) & (p.y < 10 * (k + 1))]))
+        inside = (p.y >= 10 * k) & (p.y < 10 * (k + 1))
+        np.testing.assert_allclose(np.sort(q.y + 10.0 * k), np.sort(p.y[inside]))
     assert len(pk.pieces(p, 100.0)) == 1
     with pytest.raises(ConfigError):
         pk.pieces(p, 0.0)

@@ -224,7 +224,7 @@ def test_paper_command_makes_every_figure_and_the_index(tmp_path, monkeypatch):
     for fig in ("1b", "1c", "2a", "2b", "3a", "3b", "4a", "4b"):
         assert (out / result["figures"][fig]).stat().st_size > 10_000, fig
     page = (out / "index.html").read_text()
-    for fig, _, claim, number in paper.FIGURES:
+    for fig, _, _claim, number in paper.FIGURES:
         assert f"<b>{fig}</b>" in page and number in page
     text = paper.measured(result)
     assert "D_jet = 12 d" in text["Psi0"] and "Euler 54.24" in text["Psi0"]

@@ -3,8 +3,6 @@ momentum balance, and the contact law's restitution, on inputs with a known answ
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 

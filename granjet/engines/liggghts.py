@@ -315,7 +315,8 @@ def liggghts_variables(cfg: config_mod.Config, meta: dict, start: int = 0,
     xlo, xhi, ylo, yhi = decks.box(cfg)
     s = meta["steps"]
     sched = schedule(cfg, meta)
-    end, log_every, dump_every, avg_start = s["end"], s["log_every"], s["dump_every"], s["avg_start"]
+    end, log_every = s["end"], s["log_every"]
+    dump_every, avg_start = s["dump_every"], s["avg_start"]
     if end % log_every or dump_every % log_every or avg_start % dump_every:
         raise GranjetError(f"run.json steps {s}: end and dump_every must be multiples of "
                            "log_every and avg_start of dump_every")
@@ -334,8 +335,8 @@ def liggghts_variables(cfg: config_mod.Config, meta: dict, start: int = 0,
         friction_matrix=_matrix(lc.friction, 0.0),
         dt=c.dt, skin=c.skin, grain_density=decks.GRAIN_DENSITY, u0=decks.U0,
         flux_line=meta["flux_line"], log_every=log_every, dump_every=dump_every, end=end,
-        feed_steps=[st for st in sorted(sched.feeds) if st >= start and not (st == start and start > 0)]
-        + [sentinel],
+        feed_steps=[st for st in sorted(sched.feeds)
+                    if st >= start and not (st == start and start > 0)] + [sentinel],
         checkpoint_steps=[st for st in sched.checkpoints if st > start] + [sentinel],
         dump_define_step=dump_define, dump_format=DUMP_FORMAT,
         stick_every=decks.stick_every(cfg), stick_include="stick.liggghts",
@@ -666,7 +667,8 @@ class LiggghtsRun:
                     bar.update(n)
                     bar.set_postfix_str(
                         f"t={step * self.meta['dt'] / self.meta['time_unit']:.2f} D_tar/U0, "
-                        f"{atoms} grains, {atoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
+                        f"{atoms} grains, "
+                        f"{atoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
                 return
             m = _CHECKPOINT.match(line)
             if m:
