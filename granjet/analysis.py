@@ -46,7 +46,7 @@ from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_toget
 from .target import momentum_balance, read_table, target_profile, window_means
 from .h5io import read_fields, write_fields
 from .fmt import format_error
-from .lock import RunLock
+from .lock import RunLock, check_free
 from .provenance import record
 
 RUN_KEYS = ("dt", "avg_start_step", "end_step", "jet_density", "packing_fraction",
@@ -202,8 +202,11 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
     """
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
+    # a live run says so first; a run with nothing to analyse fails before the lock file
+    # is made (bad input writes nothing); then the lock itself settles any race
+    check_free(run_dir)
+    _check_window_reached(run_dir, info)
     with RunLock(run_dir, "granjet analyze"):
-        _check_window_reached(run_dir, info)
         return _analyze(run_dir, info, complete_frames, reader, figures)
 
 

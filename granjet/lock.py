@@ -43,6 +43,13 @@ def _describe(path: Path) -> str:
     return f"pid {pid}" + (f" ({what})" if what else "")
 
 
+def _busy(run_dir: Path, who: str) -> RunDirBusy:
+    return RunDirBusy(
+        f"{run_dir}: in use by {who}; one granjet process at a time per run directory: "
+        "wait for it to finish, or stop it (Ctrl-C or kill PID) and then "
+        f"`granjet run --resume {run_dir}`")
+
+
 class RunLock:
     """``with RunLock(run_dir, "granjet analyze"):`` holds the run directory's lock.
 
@@ -72,10 +79,7 @@ class RunLock:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(fd)
-            raise RunDirBusy(
-                f"{self.run_dir}: in use by {_describe(path)}; one granjet process at a time "
-                "per run directory: wait for it to finish, or stop it (Ctrl-C or kill PID) "
-                f"and then `granjet run --resume {self.run_dir}`") from None
+            raise _busy(self.run_dir, _describe(path)) from None
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()} {self.what}\n".encode())
         _held[key] = [fd, 1]
@@ -125,5 +129,4 @@ def check_free(run_dir) -> None:
     """Raise :class:`RunDirBusy` if another live process holds the run directory."""
     who = holder(run_dir)
     if who is not None and "(this process)" not in who:
-        raise RunDirBusy(f"{run_dir}: in use by {who}; wait for it to finish, or stop it "
-                         "(Ctrl-C or kill PID)")
+        raise _busy(Path(run_dir), who)

@@ -213,8 +213,8 @@ CLI_CASES = [
     (["run", "--engine", "gromacs"],
      "granjet run: error: argument --engine: invalid choice: 'gromacs' (choose from"),
     (["run", "--out", "{prior}"],
-     "granjet: error: --out {prior}: already holds a run; continue it with `granjet run "
-     "--resume {prior}`, or pass --overwrite, or pick another --out"),
+     "granjet: error: --out {prior}: already holds a run that has not finished; continue "
+     "it with `granjet run --resume {prior}`, or pass --overwrite, or pick another --out"),
     (["run", "--out", "{not_a_run}"],
      "granjet: error: --out {not_a_run}: exists and is not empty (and holds no granjet run)"),
     (["run", "--resume", "/nonexistent/run"],
