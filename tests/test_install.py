@@ -88,3 +88,31 @@ def test_wheel_in_a_fresh_venv_runs_the_small_jet_from_elsewhere(wheel, tmp_path
     assert summary["analysis"]["frames_used"] > 0
     assert (run_dir / "fields.h5").stat().st_size > 10_000
     assert summary["versions"]["granjet_commit"] == "unknown"  # not this checkout's
+
+    api = _check([py, "-c", "import granjet; r = granjet.open_run('runs/small'); "
+                  "print(r.status, r.fields()['speed'].shape == (len(r.fields().y), "
+                  "len(r.fields().x)))"], cwd=elsewhere, env=env)
+    assert api.stdout.split() == ["analysed", "True"]
+
+
+def test_an_editable_install_maps_inputs_too(tmp_path):
+    # setup.sh's install: `pip install -e .`; granjet.inputs must resolve to inputs/ here.
+    # The dependencies come from this interpreter's site-packages through a .pth line
+    # (a .pth inside a directory added that way is not run, so this environment's own
+    # granjet install does not come along)
+    import site
+
+    venv = tmp_path / "venv"
+    _check([sys.executable, "-m", "venv", str(venv)], env=_clean_env())
+    py = venv / "bin" / "python"
+    _check([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", "--no-deps",
+            "-e", str(REPO)], env=_clean_env())
+    purelib = _check([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"],
+                     env=_clean_env()).stdout.strip()
+    Path(purelib, "zz_dependencies.pth").write_text("\n".join(site.getsitepackages()) + "\n")
+    out = _check([py, "-c", "import importlib.resources as r, granjet, granjet.config as c; "
+                  "print(granjet.__file__); print(r.files('granjet.inputs')); "
+                  "print(c.load('small').jet.width)"], cwd=tmp_path, env=_clean_env())
+    module, inputs, width = out.stdout.split()
+    assert Path(module) == REPO / "granjet" / "__init__.py"
+    assert Path(inputs) == REPO / "inputs" and width == "12.0"
