@@ -117,7 +117,8 @@ def test_the_feed_carries_little_load(small_run):
 
 def test_refuses_to_overwrite_a_run(small_run):
     run_dir, _ = small_run
-    with pytest.raises(InputFileError, match="already holds a run"):
+    with pytest.raises(InputFileError, match="already holds a complete, analysed run .* "
+                                             "analyse it again with `granjet analyze"):
         run.run(SMALL, out=run_dir)
 
 
