@@ -60,11 +60,13 @@ def write_fields(path, x, y, fields: dict, *, block_sums: dict | None = None,
     with atomic_file(path) as tmp:
         with h5py.File(tmp, "w") as f:
             f.attrs["granjet_fields_format"] = FORMAT_VERSION
+            f.attrs["length_unit"] = "d"  # callers may say more (analysis does)
             for name, value in (attrs or {}).items():
                 f.attrs[name] = _attr(value)
             sx = f.create_dataset("x", data=x)
             sy = f.create_dataset("y", data=y)
-            for ds, what in ((sx, "bin centre x"), (sy, "bin centre y")):
+            for ds, what in ((sx, "bin centre x, in mean grain diameters d"),
+                             (sy, "bin centre y, in mean grain diameters d")):
                 ds.attrs["long_name"], ds.attrs["units"] = what, "d"
             sx.make_scale("x")
             sy.make_scale("y")
@@ -150,6 +152,18 @@ def read_fields(path) -> tuple[np.ndarray, np.ndarray, dict, dict]:
         raise InputFileError(f"fields file {path}: corrupt ({type(exc).__name__}: {exc})") \
             from None
     return x, y, fields, attrs
+
+
+def read_field_attrs(path) -> dict[str, tuple[str, str]]:
+    """``(long_name, units)`` of every dataset of a fields.h5 (as ``field_attrs`` of
+    :func:`write_fields`); read after :func:`read_fields` has checked the file."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        for name, ds in f.items():
+            if isinstance(ds, h5py.Dataset):
+                out[name] = (str(_decode(ds.attrs.get("long_name", name))),
+                             str(_decode(ds.attrs.get("units", "1"))))
+    return out
 
 
 def _decode(value):

@@ -33,9 +33,11 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 from . import config as config_mod
+from . import log
 from . import plan as plan_mod
 from .errors import ConfigError, EngineError
 from .files import read_json, write_json_atomic, write_text_atomic
+from .fmt import format_error
 
 #: summary["analysis"] numbers of a row, each followed by its block error if it has one
 NUMBERS = ("psi0_deg", "exit_speed", "temperature_warm", "temperature_hot",
@@ -169,7 +171,7 @@ def _die_with_parent():
 
 
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
-               progress: Callable[[str], None] = lambda msg: print(f"granjet: {msg}"),
+               progress: Callable[[str], None] = log.info,
                label: str = "point") -> list[tuple[Point, str]]:
     """Run every point not yet analysed, up to ``jobs`` at once; see the module.
 
@@ -344,7 +346,7 @@ def table(base: config_mod.Config, points: list[Point], out: Path,
 
 
 def sweep(base: config_mod.Config, sets: dict[str, list], seeds: list[int], out: Path,
-          jobs: int = 1, progress: Callable[[str], None] = lambda m: print(f"granjet: {m}")
+          jobs: int = 1, progress: Callable[[str], None] = log.info
           ) -> dict:
     """Run the grid (see the module), write its table and return it.
 
@@ -385,9 +387,7 @@ def _fmt(value, err=None) -> str:
         return "-" if value is None or isinstance(value, float) else str(value)
     if err is None or not math.isfinite(err) or err <= 0:
         return f"{value:.3g}"
-    digits = max(0, 1 - math.floor(math.log10(err)))  # two significant digits of the error
-    return f"{value:.{digits}f} +- {err:.{digits}f}" if abs(value) >= 1e-3 or digits < 6 \
-        else f"{value:.2e} +- {err:.1e}"
+    return format_error(value, err)  # two significant digits of the error
 
 
 def print_plan(result: dict) -> None:
@@ -409,7 +409,8 @@ def print_table(result: dict) -> None:
                      *(f"{k:>20}" for k in shown)]))
     for g in result["points"]:
         cells = [f"{_show(g[k]):>18}" for k in keys]
-        cells.append(f"{len(g['seeds']):>3}/{len(g['seeds']) + len(g['failed']) + len(g['missing']):<3}")
+        tried = len(g["seeds"]) + len(g["failed"]) + len(g["missing"])
+        cells.append(f"{len(g['seeds']):>3}/{tried:<3}")
         cells += [f"{_fmt(g.get(k, math.nan), g.get(k + '_err')):>20}" for k in shown]
         print("  ".join(cells))
 
@@ -437,7 +438,7 @@ def sweep_cli(args) -> int:
                         jobs=jobs))
         return 0
     result = sweep(base, sets, seeds, out, jobs=jobs,
-                   progress=lambda m: print(f"granjet: {m}", file=sys.stderr, flush=True))
+                   progress=log.info)
     print_table(result)
     print(f"table: {out / 'sweep.csv'}, {out / 'sweep.json'}")
     return 0
