@@ -32,8 +32,6 @@ import math
 import re
 from pathlib import Path
 
-import numpy as np
-
 from . import config as config_mod
 from . import decks
 from .errors import InputFileError
@@ -226,8 +224,9 @@ def _write_liggghts(run_dir: Path, cfg: config_mod.Config, meta: dict) -> list[s
         "#!/bin/bash",
         "# granjet: run the jet of this directory with LIGGGHTS (serial: LIGGGHTS 3.8 crashes",
         "# under MPI when the feed adds grains to a mesh target). Resume by hand from the",
-        "# newest checkpoint checkpoints/restart.<S>.bin with its deck resume/in.resume.<S>.liggghts",
-        "# and a log of its own (the analysis reads every log*.liggghts):",
+        "# newest checkpoint checkpoints/restart.<S>.bin with its deck",
+        "# resume/in.resume.<S>.liggghts and a log of its own (the analysis reads every",
+        "# log*.liggghts):",
         "#     liggghts -in resume/in.resume.<S>.liggghts -log log.resume.<S>.liggghts",
         "set -euo pipefail",
         'cd "${SLURM_SUBMIT_DIR:-$(dirname "$0")}"',

@@ -106,7 +106,8 @@ def _row(step, wall, atoms=100):
 
 def test_ledger_of_a_resumed_deck_run(tmp_path):
     path = tmp_path / deck.LEDGER
-    path.write_text("# header: '# start STEP ATOMS' starts an invocation\n# start 0 90\n" + _row(10, 1.0) + _row(20, 2.0) + _row(30, 3.0)
+    path.write_text("# header: '# start STEP ATOMS' starts an invocation\n# start 0 90\n"
+                    + _row(10, 1.0) + _row(20, 2.0) + _row(30, 3.0)
                     + "# start 20 100\n" + _row(30, 0.5) + _row(40, 1.5))
     start, rows = deck.read_deck_ledger(path)
     assert start == 90

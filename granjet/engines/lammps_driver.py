@@ -213,7 +213,8 @@ class LammpsDriver:
                     bar.update(n)
                     bar.set_postfix_str(
                         f"t={step * self.meta['dt'] / self.meta['time_unit']:.2f} D_tar/U0, "
-                        f"{natoms} grains, {natoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
+                        f"{natoms} grains, "
+                        f"{natoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
                 stop = self._agreed_stop()
                 if step % s["checkpoint_every"] == 0 or step == s["end"] or stop:
                     self._checkpoint(state)
