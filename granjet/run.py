@@ -309,6 +309,11 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         if not (run_dir / "run.json").exists():
             raise InputFileError(f"--resume {run_dir}: not a granjet run directory "
                                  "(no run.json)")
+        if "deck" in read_json(run_dir / "run.json", "run file"):
+            raise InputFileError(
+                f"--resume {run_dir}: written by `granjet deck` for the engine alone; resume it "
+                "with the engine (`lmp -in in.resume.lmp -log log.resume.lammps`, or its "
+                "run.sh), then `granjet analyze` it")
         cfg = config_mod.load(run_dir / "config.toml")
         if out is not None and Path(out).resolve() != run_dir.resolve():
             raise InputFileError(f"--out {out}: --resume continues the run in {run_dir}; "

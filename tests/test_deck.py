@@ -307,3 +307,13 @@ def test_deck_refuses_a_directory_holding_a_run(tmp_path):
     with pytest.raises(InputFileError, match=r"already holds a run; resume a deck run with "
                                              r"`lmp -in in.resume.lmp`"):
         deck.write_deck(tiny(), out=tmp_path)
+
+
+def test_the_driver_refuses_to_resume_a_deck_directory(tmp_path):
+    out = tmp_path / "jet"
+    deck.write_deck(tiny(), out=out)
+    proc = subprocess.run([sys.executable, "-m", "granjet.cli", "run", "--resume", str(out)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "written by `granjet deck`" in proc.stderr and "in.resume.lmp" in proc.stderr
+    assert not (out / "ledger.csv").exists()
