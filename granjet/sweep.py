@@ -172,8 +172,11 @@ def _die_with_parent():
 
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
                progress: Callable[[str], None] = log.info,
-               label: str = "point") -> list[tuple[Point, str]]:
+               label: str = "point", longest_first: bool = True) -> list[tuple[Point, str]]:
     """Run every point not yet analysed, up to ``jobs`` at once; see the module.
+
+    ``longest_first``: start the costliest points first (so the last to finish is a short
+    one); False keeps the order of ``points`` (a priority order).
 
     Returns the points that failed with their log files (the others are done).
     """
@@ -198,8 +201,8 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
         else:
             cmd = ["run", str(path), "--out", str(run_dir)]
         todo.append((p, [sys.executable, "-m", "granjet.cli", *cmd]))
-    # the longest first, so that the last to finish is a short one
-    todo.sort(key=lambda item: -plan_mod.estimate(item[0].config(base))["atom_steps"])
+    if longest_first:
+        todo.sort(key=lambda item: -plan_mod.estimate(item[0].config(base))["atom_steps"])
     if todo:
         progress(f"{len(todo)} of {len(points)} {label}s to run, {min(jobs, len(todo))} at once")
     running: list[tuple[Point, subprocess.Popen, float]] = []
