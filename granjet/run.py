@@ -363,13 +363,15 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
         if resume is not None and fresh:
             _progress_print(f"{run_dir}: no checkpoint yet, starting again from step 0")
         warn_if_disk_short(run_dir, meta)
-        from .plan import THROUGHPUT, estimate
+        if fresh:
+            from .plan import THROUGHPUT, estimate
 
-        est = estimate(cfg, THROUGHPUT * ranks)
-        _progress_print(f"plan: about {est['grains']} grains, {est['steps']} steps, "
-                        f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} "
-                        f"MiB of dumps; predicted {est['predicted_seconds'] / 60:.1f} min on "
-                        f"{ranks} rank(s) (`granjet plan` says how)")
+            est = estimate(cfg, THROUGHPUT * ranks)
+            _progress_print(
+                f"plan: about {est['grains']} grains, {est['steps']} steps, "
+                f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} MiB of "
+                f"dumps; predicted {est['predicted_seconds'] / 60:.1f} min on {ranks} rank(s) "
+                "(`granjet plan` says how)")
         meta.update(status="running", ranks=ranks)
         write_json_atomic(meta_path, meta)
         _engine_run(run_dir, ranks, not fresh, cfg.run.engine)
