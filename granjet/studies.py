@@ -110,9 +110,9 @@ def grain_size(table, path) -> tuple[Path, dict]:
             ax.plot(xf, fit["A"] * xf ** fit["k"], "--", color=colour, lw=1,
                     label=f"fit ~ (D_grain/D_tar)^({fit['k']:.2f} +- {fit['k_err']:.2f})")
     ax.axvline(1 / 200, color="0.6", lw=0.8, ls=":")
-    ax.text(1 / 200, ax.get_ylim()[0], " paper's D_tar/D_grain = 200", fontsize=7,
-            color="0.4", rotation=90, va="bottom")
     ax.set_xscale("log")
+    ax.text(1 / 200, 0.97, " the paper's D_tar/D_grain = 200", fontsize=7, color="0.4",
+            rotation=90, va="top", ha="right", transform=ax.get_xaxis_transform())
     ax.set_yscale("log")
     ax.set_xlabel("D_grain / D_tar")
     ax.set_ylabel("T_G / (rho_jet U0^2)")
