@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import re
 import signal
@@ -21,14 +20,19 @@ from .errors import GranjetError, Stopped
 
 
 def _ratio(text: str) -> float:
+    from .config import allowed, check
+    from .errors import ConfigError
+
+    rule = allowed("target.width_ratio").removeprefix("must be ")  # the range config states
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"--target-ratio = {text!r}: must be a number in [0.05, 20]") from None
-    if not math.isfinite(value) or not 0.05 <= value <= 20.0:
-        raise argparse.ArgumentTypeError(f"--target-ratio = {text}: must be in [0.05, 20]")
-    return value
+            f"--target-ratio = {text!r}: must be a number {rule}") from None
+    try:
+        return check("target.width_ratio", value)
+    except ConfigError:
+        raise argparse.ArgumentTypeError(f"--target-ratio = {text}: must be {rule}") from None
 
 
 def _positive_int(name: str):
@@ -142,13 +146,17 @@ def _cmd_paper(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .config import allowed, setting
+
+    engines = setting("run.engine").metadata["choices"]
     p = _Parser(prog="granjet", description=__doc__.splitlines()[0])
     p.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     e = sub.add_parser("euler", help="the exact 2D perfect-fluid jet impact solution")
     e.add_argument("--target-ratio", type=_ratio, default=1.0, metavar="R",
-                   help="D_tar/D_jet, in [0.05, 20] (default 1)")
+                   help=f"D_tar/D_jet, {allowed('target.width_ratio').removeprefix('must be ')} "
+                        "(default 1)")
     e.add_argument("--plot", metavar="PATH",
                    help="write the speed and pressure fields as a PNG figure to PATH "
                         "(default: no figure)")
@@ -173,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", help="run directory (default runs/<config name>)")
     r.add_argument("--np", type=_positive_int("--np"), dest="np",
                    help="MPI ranks (overrides run.ranks)")
-    r.add_argument("--engine", choices=("lammps", "liggghts"), help="overrides run.engine")
+    r.add_argument("--engine", choices=engines, help="overrides run.engine")
     r.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis at the end")
     r.add_argument("--overwrite", action="store_true",
@@ -190,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
                                     "(deck, tiles, run.json, batch script); run nothing")
     d.add_argument("config", nargs="?", help="TOML config (default: the built-in default)")
     d.add_argument("--out", help="run directory (default runs/<config name>)")
-    d.add_argument("--engine", choices=("lammps", "liggghts"), help="overrides run.engine")
+    d.add_argument("--engine", choices=engines, help="overrides run.engine")
     d.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     d.set_defaults(func=_cmd_deck)
 

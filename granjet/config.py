@@ -22,8 +22,12 @@ from typing import Any
 import tomli_w
 
 from . import shipped
+from .contact import contact
 from .errors import ConfigError, InputFileError
 from .shipped import EXAMPLES, INPUTS, REPO  # noqa: F401 - this module's public names
+
+#: the loosest jet packing allowed besides 0 (just jammed); the densest is the range's top
+LOOSEST_PACKING = 0.70
 
 #: the built-in default config (``granjet run`` with no CONFIG)
 DEFAULT_CONFIG = EXAMPLES / "default.toml"
@@ -234,6 +238,25 @@ def _allowed(meta) -> str:
     return f"must be in {left}{lo:g}, {hi:g}{right}"
 
 
+def setting(key: str) -> dataclasses.Field:
+    """The field of the dotted setting ``key`` (``"target.width_ratio"``): its default,
+    and in ``.metadata`` its doc and allowed range or choices, stated only there."""
+    section, _, name = key.partition(".")
+    fields = {f.name: f for f in dataclasses.fields(_SECTION_CLASSES[section])}
+    return fields[name]
+
+
+def allowed(key: str) -> str:
+    """What setting ``key`` allows, as the config's errors say it: ``must be in [0.05, 20]``."""
+    return _allowed(setting(key).metadata)
+
+
+def check(key: str, value: Any) -> Any:
+    """``value`` validated as setting ``key``; a ConfigError naming ``key`` if not allowed."""
+    f = setting(key)
+    return _check_value(key, value, _TYPES[f.type], f.metadata)
+
+
 def _check_value(key: str, value: Any, ftype: type, meta) -> Any:
     shown = repr(value)
     if ftype is bool:
@@ -317,9 +340,11 @@ def _check_consistency(cfg: Config) -> None:
             f"analysis.bin_size = {cfg.analysis.bin_size:g}: must be at most half the jet "
             f"width ({0.5 * cfg.jet.width:g} d)")
     phi = cfg.jet.packing_fraction
-    if 0.0 < phi < 0.70:
+    if 0.0 < phi < LOOSEST_PACKING:
+        densest = setting("jet.packing_fraction").metadata["hi"]
         raise ConfigError(
-            f"jet.packing_fraction = {phi:g}: must be 0 (just jammed) or in [0.7, 0.845)")
+            f"jet.packing_fraction = {phi:g}: must be 0 (just jammed) or in "
+            f"[{LOOSEST_PACKING:g}, {densest:g})")
     if cfg.tile_length < 10.0:
         raise ConfigError(
             f"jet.tile_length = {cfg.jet.tile_length:g}: the packing tile must be at least "
@@ -346,8 +371,6 @@ def _check_consistency(cfg: Config) -> None:
             f"output.checkpoint_interval = {cfg.output.checkpoint_interval:g}: must be at "
             f"least output.log_interval = {cfg.output.log_interval:g} (checkpoints are taken "
             "between ledger updates)")
-    from .decks import contact  # decks imports this module: import it only when needed
-
     step = contact(cfg).dt / cfg.time_unit
     if cfg.output.log_interval < step:
         raise ConfigError(

@@ -1,9 +1,9 @@
 """Input decks, rendered from the templates in ``inputs/`` (Jinja2, StrictUndefined).
 
 Rendering is a pure function of the config (and, for the feed, of where the next tile of
-packing goes): no engine is touched here. This module also holds the numbers both
-engines share: the contact law chosen from the rigidity, the time step, and the feed
-geometry.
+packing goes): no engine is touched here. This module also holds the feed geometry
+both engines share; the contact law and the time step are :mod:`granjet.contact`'s
+(re-exported here).
 
 Units: LAMMPS ``lj`` with the mean grain diameter d = 1, the jet speed U0 = 1 and the
 grain material's areal density 1, so a disk of radius r has mass pi r^2 and the time unit
@@ -12,20 +12,15 @@ is d/U0.
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from functools import lru_cache
 
 import jinja2
 
 from . import __version__
 from .config import Config
+from .contact import GRAIN_DENSITY, U0, Contact, contact  # noqa: F401 - shared by the decks
 from .shipped import template_source
-
-#: mass per area of the grain material (a disk of radius r weighs pi r^2 of it)
-GRAIN_DENSITY = 1.0
-#: the jet speed; the jet moves in -y
-U0 = 1.0
 
 
 @lru_cache(maxsize=None)
@@ -42,56 +37,6 @@ def _environment() -> jinja2.Environment:
 def render(template: str, **variables) -> str:
     """Render ``inputs/<template>`` with ``variables``; a missing variable is an error."""
     return _environment().get_template(template).render(version=__version__, **variables)
-
-
-@dataclass(frozen=True)
-class Contact:
-    """The contact law and time step granjet derives from the config.
-
-    The normal stiffness is set by the rigidity: a head-on collision of the heaviest
-    grain with the target at U0 (no damping, the worst case) reaches an overlap
-    ``delta = U0 sqrt(m_max / kn)``, so ``kn = m_max U0^2 / max_overlap^2``. The time
-    step resolves the shortest binary collision (two of the lightest grains,
-    ``t_c = pi sqrt(m_eff / kn)``) with ``steps_per_collision`` steps.
-    """
-
-    kn: float
-    kt: float
-    restitution: float
-    friction: float
-    xgammat: float
-    dt: float
-    collision_time: float
-    skin: float
-    mass_min: float
-    mass_max: float
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-
-def contact(cfg: Config) -> Contact:
-    a = cfg.jet.polydispersity
-    r_min, r_max = 0.5 * (1.0 - a), 0.5 * (1.0 + a)
-    m_min = GRAIN_DENSITY * math.pi * r_min**2
-    m_max = GRAIN_DENSITY * math.pi * r_max**2
-    kn = m_max * U0**2 / cfg.grains.max_overlap**2
-    t_c = math.pi * math.sqrt(0.5 * m_min / kn)
-    return Contact(
-        kn=kn,
-        # kt/kn = 1/3 gives the tangential and normal contact oscillations of a disk
-        # (I = m r^2/2, so the tangential effective mass is m/3) the same frequency; the
-        # spheres' 2/7 would follow from I = 2/5 m r^2
-        kt=kn / 3.0,
-        restitution=cfg.grains.restitution,
-        friction=cfg.grains.friction,
-        xgammat=0.5,
-        dt=t_c / cfg.grains.steps_per_collision,
-        collision_time=t_c,
-        skin=0.3,
-        mass_min=m_min,
-        mass_max=m_max,
-    )
 
 
 @dataclass(frozen=True)
