@@ -23,6 +23,7 @@ import tomli_w
 
 from . import shipped
 from .contact import contact
+from .engines import NAMES as ENGINES
 from .errors import ConfigError, InputFileError
 from .shipped import EXAMPLES, INPUTS, REPO  # noqa: F401 - this module's public names
 
@@ -115,7 +116,7 @@ class Output:
 
 @dataclass(frozen=True)
 class Run:
-    engine: str = _spec("lammps", "DEM engine", choices=("lammps", "liggghts"))
+    engine: str = _spec("lammps", "DEM engine", choices=ENGINES)
     ranks: int = _spec(1, "MPI ranks", lo=1, hi=4096)
 
 

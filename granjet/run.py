@@ -1,9 +1,9 @@
 """``granjet run``: from a config to a finished, summarised run directory.
 
 This module is engine-agnostic: it prepares the run directory (resolved config, packing,
-rendered decks, ``run.json``), hands it to an engine driver (serial in this process, or
-under MPI as a subprocess running the same driver on every rank), and summarises the
-ledger the driver wrote (mass flux in and out, overlaps, throughput) into
+rendered decks, ``run.json``), hands it to the engine ``run.engine`` names
+(:func:`granjet.engines.engine`, an :class:`~granjet.engines.base.Engine`), and summarises
+the ledger the engine wrote (mass flux in and out, overlaps, throughput) into
 ``summary.json``.
 """
 
@@ -11,20 +11,17 @@ from __future__ import annotations
 
 import os
 import shutil
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 from . import config as config_mod
-from . import decks, log, provenance
+from . import decks, engines, log, provenance
 from .files import read_json, write_json_atomic
 from .engines.checkpoint import has_checkpoint
 from .engines.lammps_driver import LEDGER_COLUMNS
-from .errors import ConfigError, EngineError, InputFileError, Stopped
+from .errors import ConfigError, InputFileError
 from .lock import RunLock, check_free
 
 
@@ -153,48 +150,6 @@ def _remove_stale_preparations(parent: Path, name: str) -> None:
             shutil.rmtree(old, ignore_errors=True)
         except PermissionError:
             pass  # another user's live process
-
-
-def _engine_run(run_dir: Path, ranks: int, resume: bool, engine: str) -> None:
-    if engine == "liggghts":
-        from .engines.liggghts import run_liggghts
-
-        run_liggghts(run_dir, ranks=ranks, resume=resume)
-        return
-    if ranks == 1:
-        from .engines.lammps_driver import LammpsDriver
-
-        LammpsDriver(run_dir, resume=resume).run()
-        return
-    from .engines.lammps_lib import mpiexec
-
-    cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m", "granjet.engines.lammps_driver",
-           str(run_dir)] + (["--resume"] if resume else [])
-    returncode = _wait_for_ranks(subprocess.Popen(cmd))
-    if returncode - 128 in (signal.SIGINT, signal.SIGTERM):
-        raise Stopped(returncode - 128, told=True)  # rank 0 said where and how to resume
-    if returncode != 0:
-        raise EngineError("run", " ".join(cmd), "the MPI driver failed (its message is above; "
-                          f"LAMMPS's log is {run_dir / 'log.lammps'})", run_dir=run_dir,
-                          returncode=returncode)
-
-
-def _wait_for_ranks(proc: subprocess.Popen) -> int:
-    """Wait for mpiexec, passing it a Ctrl-C or SIGTERM that reaches this process.
-
-    The ranks stop after their current chunk, with a checkpoint; this process waits for
-    that instead of killing them (as ``subprocess.run`` would, 0.25 s after a Ctrl-C).
-    """
-    def forward(signum, frame):
-        if proc.poll() is None:
-            proc.send_signal(signum)
-
-    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        return proc.wait()
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
 
 
 def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:
@@ -357,6 +312,7 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
     summary_path = run_dir / "summary.json"
     summary = read_json(summary_path, "summary file") if summary_path.exists() else {}
     simulated = meta.get("status") == "complete"
+    engine = engines.engine(cfg.run.engine)
     if not simulated:
         # a run killed before its first checkpoint starts again from step 0, in place
         fresh = resume is None or not has_checkpoint(run_dir)
@@ -372,19 +328,15 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
                         f"{ranks} rank(s) (`granjet plan` says how)")
         meta.update(status="running", ranks=ranks)
         write_json_atomic(meta_path, meta)
-        _engine_run(run_dir, ranks, not fresh, cfg.run.engine)
+        engine.run(run_dir, ranks=ranks, resume=not fresh)
         meta.update(status="complete", ranks=ranks)
         write_json_atomic(meta_path, meta)
     if not simulated or "simulation" not in summary:
         sim = simulation_summary(run_dir)
         sim["wall_seconds_this_invocation"] = time.perf_counter() - started
         sim["ranks"] = meta.get("ranks", ranks)
-        if cfg.run.engine == "liggghts":
-            from .engines.liggghts import liggghts_version as engine_version
-        else:
-            from .engines.lammps_lib import lammps_version as engine_version
         summary = write_summary(
-            run_dir, dict(simulation=sim, **provenance.record(cfg, engine_version())))
+            run_dir, dict(simulation=sim, **provenance.record(cfg, engine.version())))
     if analyze and (not simulated or "analysis" not in summary):
         from .analysis import analyze as run_analysis
 

@@ -82,6 +82,7 @@ from .. import config as config_mod
 from .. import decks
 from ..errors import ConfigError, EngineError, GranjetError, InputFileError, Stopped
 from ..files import atomic_file, write_json_atomic, write_text_atomic
+from .base import Engine
 from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_driver import LEDGER_COLUMNS, max_pair_overlap
 
@@ -767,3 +768,17 @@ def liggghts_version() -> str:
                          timeout=30).stdout
     m = re.search(r"\(Version ([^,)]+)", out)
     return f"LIGGGHTS {m.group(1)}" if m else "LIGGGHTS (unknown version)"
+
+
+class LiggghtsEngine(Engine):
+    """LIGGGHTS 3.8 as a subprocess (:class:`LiggghtsRun`); serial only (see the module
+    docstring: its feed crashes under MPI)."""
+
+    name = "liggghts"
+    supports_mpi = False
+
+    def version(self) -> str:
+        return liggghts_version()
+
+    def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
+        run_liggghts(run_dir, ranks=ranks, resume=resume)

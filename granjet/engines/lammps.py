@@ -1,0 +1,62 @@
+"""LAMMPS as an :class:`~granjet.engines.base.Engine`: the driver of
+:mod:`granjet.engines.lammps_driver`, in this process (one rank) or under ``mpiexec``
+(one copy of the driver per rank)."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from ..errors import EngineError, Stopped
+from .base import Engine
+
+
+class LammpsEngine(Engine):
+    """LAMMPS through its Python module; MPI through the wheel's MPICH ``mpiexec``."""
+
+    name = "lammps"
+    supports_mpi = True
+
+    def version(self) -> str:
+        from .lammps_lib import lammps_version
+
+        return lammps_version()
+
+    def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
+        run_dir = Path(run_dir)
+        if ranks == 1:
+            from .lammps_driver import LammpsDriver
+
+            LammpsDriver(run_dir, resume=resume).run()
+            return
+        from .lammps_lib import mpiexec
+
+        cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m",
+               "granjet.engines.lammps_driver", str(run_dir)] + (["--resume"] if resume else [])
+        returncode = _wait_for_ranks(subprocess.Popen(cmd))
+        if returncode - 128 in (signal.SIGINT, signal.SIGTERM):
+            raise Stopped(returncode - 128, told=True)  # rank 0 said where and how to resume
+        if returncode != 0:
+            raise EngineError("run", " ".join(cmd), "the MPI driver failed (its message is "
+                              f"above; LAMMPS's log is {run_dir / 'log.lammps'})",
+                              run_dir=run_dir, returncode=returncode)
+
+
+def _wait_for_ranks(proc: subprocess.Popen) -> int:
+    """Wait for mpiexec, passing it a Ctrl-C or SIGTERM that reaches this process.
+
+    The ranks stop after their current chunk, with a checkpoint; this process waits for
+    that instead of killing them (as ``subprocess.run`` would, 0.25 s after a Ctrl-C).
+    """
+    def forward(signum, frame):
+        if proc.poll() is None:
+            proc.send_signal(signum)
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        return proc.wait()
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
