@@ -236,7 +236,7 @@ def test_engine_error_carries_liggghts_message(tmp_path, liggghts_bin, monkeypat
             "pair_style      gran model hooke/stiffness", "pair_style      gran model hookey"))
         return deck
 
-    monkeypatch.setattr(lg, "write_inputs", broken)
+    monkeypatch.setattr(lg.runner, "write_inputs", broken)  # the name the runner calls
     with pytest.raises(EngineError) as info:
         lg.run_liggghts(run_dir, progress=False)
     err = info.value
@@ -281,10 +281,10 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
                 os.killpg(proc.pid, signal.SIGKILL)
         original(master, proc, wrapped, out)
 
-    monkeypatch.setattr(lg, "_read_lines", killer)
+    monkeypatch.setattr(lg.runner, "_read_lines", killer)
     with pytest.raises(EngineError):
         lg.run_liggghts(run_dir, progress=False)
-    monkeypatch.setattr(lg, "_read_lines", original)
+    monkeypatch.setattr(lg.runner, "_read_lines", original)
     lg.run_liggghts(run_dir, resume=True, progress=False)
     ref, led = read_ledger(small_run), read_ledger(run_dir)
     np.testing.assert_array_equal(led["step"], ref["step"])

@@ -1,0 +1,123 @@
+"""What LIGGGHTS writes, made into granjet's run-directory contract: the ``GRANJET``
+lines of its output (ledger rows, checkpoints), its ERROR lines, and its dump frames
+(headers made LAMMPS's, frames before the window dropped, the ledger's pair overlaps
+filled from them).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ...files import atomic_file, write_text_atomic
+from ..lammps_driver import LEDGER_COLUMNS, max_pair_overlap
+from .deck import _RAW_COLUMNS, DUMP_COLUMNS, TYPE_STUCK
+
+_LEDGER = re.compile(r"^GRANJET ledger" + r" (\S+)" * 9)
+_CHECKPOINT = re.compile(r"^GRANJET checkpoint (\d+) (\S+)")
+
+
+def last_error(text: str) -> str | None:
+    """LIGGGHTS's own last ERROR (or 'ERROR on proc N') line in its output, if any."""
+    found = None
+    for line in text.splitlines():
+        stripped = line.strip()
+        if stripped.startswith("ERROR") or "ERROR:" in stripped:
+            found = stripped
+    return found
+
+
+_RAW_HEADER = "ITEM: ATOMS " + " ".join(_RAW_COLUMNS)
+_HEADER = "ITEM: ATOMS " + " ".join(DUMP_COLUMNS)
+
+
+def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
+    """Make a LIGGGHTS dump frame byte-compatible with LAMMPS's, in place.
+
+    LIGGGHTS 3.8's dump_modify has no ``colname``, so the header says ``c_sa[1] c_sa[2]
+    c_sa[4]`` where LAMMPS's says ``sxx syy sxy`` (the values are the same: both are
+    ``compute stress/atom`` pair parts, -1/2 r_ij (x) F_ij per grain, negative in
+    compression); it also writes the box bounds with %g and ends every atom line with a
+    space. ``zero_stuck_spin``: write omegaz = 0 for grains stuck to a stick target
+    (type 2), which this LIGGGHTS cannot set in the run. Returns whether the file changed.
+    """
+    with open(path) as f:
+        head = [f.readline() for _ in range(9)]
+        if not head[8].startswith(_RAW_HEADER):
+            return False
+        rest = f.read()
+    for i in (5, 6, 7):
+        lo, hi = head[i].split()[:2]
+        head[i] = f"{float(lo):.16e} {float(hi):.16e}\n"
+    head[8] = _HEADER + "\n"
+    with atomic_file(path) as tmp, open(tmp, "w") as f:
+        f.write("".join(head))
+        if zero_stuck_spin:
+            lines = rest.split("\n")
+            for i, line in enumerate(lines):
+                parts = line.split()
+                if len(parts) == len(DUMP_COLUMNS) and parts[1] == str(TYPE_STUCK):
+                    parts[8] = "0"
+                    lines[i] = " ".join(parts)
+                else:
+                    lines[i] = line.rstrip(" ")
+            f.write("\n".join(lines))
+        else:
+            f.write(rest.replace(" \n", "\n"))
+    return True
+
+
+def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
+                 stick: bool = False) -> int:
+    """Fix the headers of finished frames and drop frames before the averaging window.
+
+    ``upto``: only frames at steps <= upto (the frame being written is left alone).
+    Returns the number of frames kept.
+    """
+    kept = 0
+    for path in sorted((Path(run_dir) / "dumps").glob("dump.*.txt")):
+        try:
+            step = int(path.name.split(".")[1])
+        except ValueError:
+            continue
+        if upto is not None and step > upto:
+            continue
+        if step < avg_start:
+            path.unlink()
+            continue
+        fix_dump_header(path, zero_stuck_spin=stick)
+        kept += 1
+    return kept
+
+
+def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
+    """The largest grain-grain overlap of every dump frame, by step."""
+    from ..dumps import list_dumps, read_frame
+
+    out = {}
+    for step, path in list_dumps(Path(run_dir) / "dumps"):
+        fr = read_frame(path, reader="numpy", step=step)
+        out[step] = max_pair_overlap(fr.pos[:, 0], fr.pos[:, 1], fr.radius)
+    return out
+
+
+def fill_pair_overlap(run_dir: Path) -> int:
+    """Fill the ledger's pair_overlap column from the dump frames (rows with a frame).
+
+    The deck cannot compute the largest grain-grain overlap cheaply, so the ledger is
+    written with NaN there; rows at steps with a dump frame (the averaging window) get the
+    value from the frame afterwards. Returns the number of rows filled.
+    """
+    ledger = Path(run_dir) / "ledger.csv"
+    overlaps = pair_overlap_from_dumps(run_dir)
+    lines = ledger.read_text().splitlines()
+    col = LEDGER_COLUMNS.index("pair_overlap")
+    filled = 0
+    for i, line in enumerate(lines[1:], start=1):
+        parts = line.split(",")
+        if parts[0].isdigit() and int(parts[0]) in overlaps:
+            parts[col] = f"{overlaps[int(parts[0])]:.10g}"
+            lines[i] = ",".join(parts)
+            filled += 1
+    write_text_atomic(ledger, "\n".join(lines) + "\n")
+    return filled
