@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from . import compare
-from .files import read_json, write_json_atomic
+from .files import read_json
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
 from .ejecta import EjectaAngle
@@ -48,10 +48,10 @@ from .h5io import read_fields, write_fields
 from .fmt import format_error
 from .lock import RunLock, check_free
 from .provenance import record
+from .rundir import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, FIELDS_FILE,
+                     LEDGER_FILE, RUN_FILE, RUN_KEYS, STATE_FILE, SUMMARY_FILE,
+                     merge_summary_file)
 
-RUN_KEYS = ("dt", "avg_start_step", "end_step", "jet_density", "packing_fraction",
-            "jet_width", "target_width", "target_thickness", "box")
-"""run.json keys the analysis needs."""
 
 FIGURES = ("snapshot", "temperature", "divergence", "vorticity", "speed_contours",
            "pressure_contours", "free_surface", "target_pressure")
@@ -80,7 +80,7 @@ def load_run_info(run_dir) -> dict:
         raise InputFileError(f"run directory {run_dir}: is a file, not a directory")
     if not run_dir.is_dir():
         raise InputFileError(f"run directory {run_dir}: not found")
-    path = run_dir / "run.json"
+    path = run_dir / RUN_FILE
     if not path.exists():
         raise InputFileError(f"run directory {run_dir}: not a granjet run directory "
                              "(no run.json)")
@@ -218,12 +218,12 @@ def _check_window_reached(run_dir: Path, info: dict) -> None:
     """A run stopped before its averaging window has nothing to analyse: say so."""
     if info.get("status") == "complete":
         return
-    steps = [s for s, _ in list_dumps(run_dir / "dumps")]
+    steps = [s for s, _ in list_dumps(run_dir / DUMPS_DIR)]
     if steps and steps[-1] >= int(info["avg_start_step"]):
         return  # stopped inside the window: analyse the frames it has
     unit = float(info["dt"]) / float(info.get("time_unit", info["target_width"]))
     reached = ""
-    state = run_dir / "checkpoints" / "state.json"
+    state = run_dir / CHECKPOINTS_DIR / STATE_FILE
     if state.exists():
         try:
             step = int(read_json(state, "checkpoint state").get("step"))
@@ -239,10 +239,10 @@ def _check_window_reached(run_dir: Path, info: dict) -> None:
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
              figures: bool) -> dict:
-    cfg = load_config(run_dir / "config.toml")
+    cfg = load_config(run_dir / CONFIG_FILE)
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
-    series = DumpSeries(run_dir / "dumps", dt=float(info["dt"]),
+    series = DumpSeries(run_dir / DUMPS_DIR, dt=float(info["dt"]),
                         first_step=int(info["avg_start_step"]), last_step=int(info["end_step"]),
                         skip_broken=complete_frames, reader=reader)
     blocks = min(an.blocks, len(series))
@@ -343,7 +343,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                  euler_inside=("bin centre inside the Euler fluid", "1"),
                  compare_region=("bins where DEM and Euler are compared", "1"))
     h5 = write_fields(
-        run_dir / "fields.h5", grid.x, grid.y, store,
+        run_dir / FIELDS_FILE, grid.x, grid.y, store,
         block_sums={name: r.sums[:, k] for k, name in enumerate(SUMS)},
         frames_per_block=r.frames_per_block, field_attrs=units,
         attrs={"config_toml": prov["config_toml"], "config": prov["config"],
@@ -362,7 +362,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
         out["figures"] = [str(Path(p).resolve())
                           for p in report(run_dir, complete_frames=complete_frames)]
     out = _jsonable(out)
-    update_summary(run_dir / "summary.json", out)
+    update_summary(run_dir / SUMMARY_FILE, out)
     return out
 
 
@@ -448,7 +448,7 @@ def _target_numbers(run_dir: Path, info: dict, load, ejecta, jet, blocks: int) -
         out["target_profile"] = dict(x=xs.tolist(), pressure=load.pressure.tolist(),
                                      pressure_err=load.pressure_err.tolist(),
                                      euler=euler_p.tolist(), units="x: D_jet, p: rho_jet U0^2")
-    if not (run_dir / "ledger.csv").exists():
+    if not (run_dir / LEDGER_FILE).exists():
         return out  # dumps without a run (a synthetic or copied directory)
     ledger = read_ledger(run_dir)
     means = window_means(ledger, int(info["avg_start_step"]), int(info["end_step"]),
@@ -495,18 +495,14 @@ def update_summary(path, analysis: dict) -> Path:
         If an existing summary.json is not a JSON object.
     """
     path = Path(path)
-    data = {}
-    if path.exists():
-        data = read_json(path, "summary file")
-    data["analysis"] = analysis
-    write_json_atomic(path, data)
+    merge_summary_file(path, {ANALYSIS: analysis})
     return path
 
 
 # -- figures --------------------------------------------------------------------------
 
 def _last_frame(run_dir: Path, dt: float, complete_frames: bool):
-    dumps = list_dumps(run_dir / "dumps")
+    dumps = list_dumps(run_dir / DUMPS_DIR)
     if not dumps:
         raise InputFileError(f"dump directory {run_dir / 'dumps'}: no dump.<step>.txt")
     for step, path in reversed(dumps):
@@ -544,7 +540,7 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
                            f"choose from {', '.join(FIGURES)}")
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
-    x, y, f, attrs = read_fields(run_dir / "fields.h5")
+    x, y, f, attrs = read_fields(run_dir / FIELDS_FILE)
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     thickness = float(info["target_thickness"])
     ratio, thick = D_tar / D_jet, thickness / D_jet
@@ -669,7 +665,7 @@ def _centreline_errors(run_dir: Path, f: dict, grid: Grid, info: dict, attrs: di
     the numbers), so the band is the scatter of the pressure field itself."""
     from .h5io import read_block_sums
 
-    sums, frames = read_block_sums(run_dir / "fields.h5")
+    sums, frames = read_block_sums(run_dir / FIELDS_FILE)
     if sums is None:
         return {}
     cfg = attrs.get("config") if isinstance(attrs.get("config"), dict) else {}
@@ -700,9 +696,9 @@ def load_analysis(run_dir) -> tuple[dict, dict]:
     """
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
-    path = run_dir / "summary.json"
+    path = run_dir / SUMMARY_FILE
     summary = read_json(path, "summary file") if path.exists() else {}
-    analysis = summary.get("analysis")
+    analysis = summary.get(ANALYSIS)
     if not isinstance(analysis, dict):
         raise InputFileError(f"summary file {path}: no analysis (run `granjet analyze "
                              f"{run_dir}` first)")
@@ -779,7 +775,7 @@ def report_cli(args) -> int:
     """``granjet report RUN_DIR``."""
     run_dir = Path(args.run_dir)
     load_run_info(run_dir)
-    _, _, _, attrs = read_fields(run_dir / "fields.h5")
+    _, _, _, attrs = read_fields(run_dir / FIELDS_FILE)
     if isinstance(attrs.get("analysis"), dict):
         print_numbers(attrs["analysis"])
     for p in report(run_dir):

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from .config import Config
+from . import rundir
 from .errors import InputFileError
-from .files import read_json
 
 __all__ = ["Config", "Fields", "Run", "examples", "open_run", "simulate"]
 
@@ -85,7 +85,7 @@ class Run:
 
     def __init__(self, path: str | Path):
         path = Path(path)
-        if not (path / "run.json").is_file():
+        if not (path / rundir.RUN_FILE).is_file():
             what = "not found" if not path.exists() else "not a granjet run directory (no run.json)"
             raise InputFileError(f"run directory {path}: {what}")
         self.path = path.resolve()
@@ -98,18 +98,17 @@ class Run:
         """The run's resolved config (``config.toml``)."""
         from .config import load
 
-        return load(self.path / "config.toml")
+        return load(self.path / rundir.CONFIG_FILE)
 
     @property
     def info(self) -> dict:
         """``run.json``: step counts, time step, contact law, packing, provenance."""
-        return read_json(self.path / "run.json", "run file")
+        return rundir.read_run(self.path)
 
     @property
     def summary(self) -> dict:
         """``summary.json`` as it is now (``{}`` before the engine has finished)."""
-        path = self.path / "summary.json"
-        return read_json(path, "summary file") if path.exists() else {}
+        return rundir.read_summary(self.path)
 
     @property
     def status(self) -> str:
@@ -123,7 +122,7 @@ class Run:
         if state != "complete" and who is not None:
             return "running"
         if state == "complete":
-            return "analysed" if "analysis" in self.summary else "complete"
+            return "analysed" if rundir.ANALYSIS in self.summary else "complete"
         return "prepared" if state == "prepared" else "stopped"
 
     def frames(self, window: bool = True, skip_broken: bool = False,
@@ -147,13 +146,13 @@ class Run:
 
         info = self.info
         first = int(info["avg_start_step"]) if window else None
-        yield from DumpSeries(self.path / "dumps", dt=float(info["dt"]), first_step=first,
+        yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=float(info["dt"]), first_step=first,
                               last_step=int(info["end_step"]), skip_broken=skip_broken,
                               reader=reader)
 
     def fields(self) -> "Fields":
         """The coarse-grained fields (``fields.h5``) of an analysed run."""
-        return Fields.read(self.path / "fields.h5")
+        return Fields.read(self.path / rundir.FIELDS_FILE)
 
     def analyze(self, complete_frames: bool = False, figures: bool = True) -> dict:
         """(Re-)analyse the run, as ``granjet analyze``; returns the numbers."""

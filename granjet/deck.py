@@ -33,9 +33,9 @@ import re
 from pathlib import Path
 
 from . import config as config_mod
-from . import decks
+from . import decks, rundir
 from .errors import InputFileError
-from .files import read_json, write_json_atomic, write_text_atomic
+from .files import write_text_atomic
 
 #: the files of a deck run directory
 DECK = "in.jet.lmp"
@@ -174,14 +174,14 @@ def write_deck(config=None, out: str | Path | None = None, engine: str | None = 
     if engine is not None:
         cfg = cfg.replace(**{"run.engine": engine})
     run_dir = Path(out) if out else Path("runs") / name
-    if (run_dir / "run.json").exists() and not overwrite:
+    if (run_dir / rundir.RUN_FILE).exists() and not overwrite:
         raise InputFileError(f"--out {run_dir}: already holds a run; resume a deck run with "
                              f"`lmp -in {RESUME}` there, or pass --overwrite, or pick another "
                              "--out")
     prepare(cfg, run_dir, overwrite=overwrite)
-    meta = read_json(run_dir / "run.json", "run file")
-    (run_dir / "dumps").mkdir(exist_ok=True)
-    (run_dir / "checkpoints").mkdir(exist_ok=True)
+    meta = rundir.read_run(run_dir)
+    (run_dir / rundir.DUMPS_DIR).mkdir(exist_ok=True)
+    (run_dir / rundir.CHECKPOINTS_DIR).mkdir(exist_ok=True)
     if cfg.run.engine == "liggghts":
         files = _write_liggghts(run_dir, cfg, meta)
     else:
@@ -198,7 +198,7 @@ def write_deck(config=None, out: str | Path | None = None, engine: str | None = 
     meta["deck"] = dict(engine=cfg.run.engine, files=files, ledger=LEDGER,
                         run=f"lmp -in {DECK}" if cfg.run.engine == "lammps"
                         else "liggghts -in in.jet.liggghts")
-    write_json_atomic(run_dir / "run.json", meta)
+    rundir.write_run(run_dir, meta)
     return run_dir
 
 
@@ -329,17 +329,16 @@ def import_deck_run(run_dir: str | Path) -> bool:
     reaches the last step), and the ``simulation`` part of ``summary.json``. Does nothing
     (returns False) in a directory without ``deck.ledger.csv``.
     """
-    from .engines.lammps_driver import LEDGER_COLUMNS
     from .engines.liggghts import fill_pair_overlap
 
     run_dir = Path(run_dir)
     path = run_dir / LEDGER
-    meta = read_json(run_dir / "run.json", "run file")
+    meta = rundir.read_run(run_dir)
     if meta.get("deck", {}).get("engine") == "liggghts":
         return _import_liggghts(run_dir, meta)
     if not path.exists():
         return False
-    cfg = config_mod.load(run_dir / "config.toml")
+    cfg = config_mod.load(run_dir / rundir.CONFIG_FILE)
     start_atoms, rows = read_deck_ledger(path)
     if not rows:
         raise InputFileError(f"deck ledger {path}: no chunk finished yet")
@@ -350,8 +349,8 @@ def import_deck_run(run_dir: str | Path) -> bool:
                              f"{len(bad[0]['profile'])} target strips where run.json has "
                              f"{strips}; choose an analysis.bin_size that divides D_tar/2")
     dt, unit = float(meta["dt"]), float(meta["time_unit"])
-    out = [",".join(LEDGER_COLUMNS)]
-    table = [",".join(["step"] + [f"strip{k}" for k in range(strips)])]
+    out = [rundir.ledger_header()]
+    table = [rundir.target_header(strips)]
     previous_step, previous_atoms, atom_steps = 0, start_atoms, 0.0
     for r in rows:
         n = r["step"] - previous_step
@@ -360,10 +359,10 @@ def import_deck_run(run_dir: str | Path) -> bool:
         row = (r["step"], r["step"] * dt / unit, r["atoms"], r["mass"], r["mass_above"],
                r["inserted_mass"], r["in_target"], r["wall_overlap"], float("nan"),
                r["target_force"], r["feed_force"], r["wall_seconds"], atom_steps)
-        out.append(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row))
+        out.append(rundir.ledger_line(row))
         table.append(",".join([str(r["step"])] + [f"{v:.10g}" for v in r["profile"]]))
-    write_text_atomic(run_dir / "ledger.csv", "\n".join(out) + "\n")
-    write_text_atomic(run_dir / "target.csv", "\n".join(table) + "\n")
+    write_text_atomic(run_dir / rundir.LEDGER_FILE, "\n".join(out) + "\n")
+    write_text_atomic(run_dir / rundir.TARGET_FILE, "\n".join(table) + "\n")
     fill_pair_overlap(run_dir)
     _finish(run_dir, meta, cfg, rows[-1]["step"], *_log_facts(run_dir))
     return True
@@ -372,14 +371,14 @@ def import_deck_run(run_dir: str | Path) -> bool:
 def _finish(run_dir: Path, meta: dict, cfg, last: int, version: str, ranks: int) -> None:
     """run.json's status and ranks, and summary.json's simulation part, of a deck run."""
     from . import provenance
-    from .run import simulation_summary, write_summary
+    from .run import simulation_summary
 
     meta.update(status="complete" if last >= meta["end_step"] else f"stopped at step {last}",
                 ranks=ranks)
-    write_json_atomic(run_dir / "run.json", meta)
+    rundir.write_run(run_dir, meta)
     sim = simulation_summary(run_dir)
     sim.update(ranks=ranks, runner="deck")
-    write_summary(run_dir, dict(simulation=sim, **provenance.record(cfg, version)))
+    rundir.merge_summary(run_dir, {rundir.SIMULATION: sim, **provenance.record(cfg, version)})
 
 
 _LOOP = re.compile(r"^Loop time of (\S+)")
@@ -390,7 +389,6 @@ def _import_liggghts(run_dir: Path, meta: dict) -> bool:
     invocations replacing what an earlier one did after the step they resumed from) into
     ledger.csv, as :class:`granjet.engines.liggghts.LiggghtsRun` writes it; wall seconds
     from LIGGGHTS's ``Loop time`` lines; dump headers made LAMMPS's."""
-    from .engines.lammps_driver import LEDGER_COLUMNS
     from .engines.liggghts import (_LEDGER, LiggghtsRun, fill_pair_overlap, finish_dumps,
                                    liggghts_version)
 
@@ -425,7 +423,7 @@ def _import_liggghts(run_dir: Path, meta: dict) -> bool:
     if not rows:
         return False
     dt, unit = float(meta["dt"]), float(meta["time_unit"])
-    out = [",".join(LEDGER_COLUMNS)]
+    out = [rundir.ledger_header()]
     previous_step, previous_atoms, atom_steps = 0, None, 0.0
     for step in sorted(rows):
         end_atoms, wall_s, mass, above, inserted, nin, wall, f_t, f_f, fed_n = rows[step]
@@ -434,8 +432,8 @@ def _import_liggghts(run_dir: Path, meta: dict) -> bool:
         previous_step, previous_atoms = step, end_atoms + fed_n
         row = (step, step * dt / unit, end_atoms + fed_n, mass, above, inserted, nin, wall,
                float("nan"), f_t, f_f, wall_s, atom_steps)
-        out.append(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row))
-    write_text_atomic(run_dir / "ledger.csv", "\n".join(out) + "\n")
+        out.append(rundir.ledger_line(row))
+    write_text_atomic(run_dir / rundir.LEDGER_FILE, "\n".join(out) + "\n")
     cfg = lig.cfg
     finish_dumps(run_dir, meta["avg_start_step"], stick=cfg.target.kind == "stick")
     fill_pair_overlap(run_dir)
@@ -447,7 +445,7 @@ def deck_cli(args) -> int:
     """``granjet deck [CONFIG] --out DIR [--engine lammps|liggghts]``: say how to run it."""
     run_dir = write_deck(args.config, out=args.out, engine=args.engine,
                          overwrite=getattr(args, "overwrite", False))
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = json.loads((run_dir / rundir.RUN_FILE).read_text())
     deck = meta["deck"]
     print(f"run directory: {run_dir}  (nothing was run)")
     print(f"  files: {', '.join(deck['files'])}, tile.*.data, run.json, config.toml")

@@ -252,12 +252,12 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
 
 
 def _run_numbers(point: Point, where: Path, base) -> dict:
-    from .files import read_json
+    from . import rundir
 
-    path = point.run_dir(where) / "summary.json"
-    if not path.exists():
+    run_dir = point.run_dir(where)
+    if not (run_dir / rundir.SUMMARY_FILE).exists():
         return {}
-    a = read_json(path, "summary file").get("analysis", {})
+    a = rundir.read_summary(run_dir).get(rundir.ANALYSIS, {})
     keep = ("psi0_deg", "psi0_err_deg", "psi0_euler_deg", "exit_speed", "exit_speed_err",
             "temperature_warm", "temperature_warm_err", "temperature_hot",
             "temperature_hot_err", "divergence_median", "divergence_median_err",

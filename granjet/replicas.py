@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import log
+from . import log, rundir
 from .errors import ConfigError, EngineError, InputFileError
-from .files import read_json, write_json_atomic
+from .files import write_json_atomic
 
 #: summary["analysis"] numbers that combine (each with its ``_err`` block error if any)
 NUMBERS = ("psi0_deg", "exit_speed", "temperature_warm", "temperature_hot",
@@ -95,11 +95,11 @@ def combine(run_dirs) -> dict:
     """
     summaries = []
     for run_dir in run_dirs:
-        path = Path(run_dir) / "summary.json"
+        path = Path(run_dir) / rundir.SUMMARY_FILE
         if not path.exists():
             raise InputFileError(f"replica {run_dir}: no summary.json (not run yet?)")
-        s = read_json(path, "summary file")
-        if "analysis" not in s:
+        s = rundir.read_summary(run_dir)
+        if rundir.ANALYSIS not in s:
             raise InputFileError(f"replica {run_dir}: not analysed")
         summaries.append(s)
     n = len(summaries)
@@ -113,7 +113,7 @@ def combine(run_dirs) -> dict:
                            "may lie from another",
                "_block_err": "mean within-run block error",
                "_err": "error of the mean: max(seed sd, block err) / sqrt(replicas)"}}
-    for section, keys in (("analysis", NUMBERS), ("simulation", SIM_NUMBERS)):
+    for section, keys in ((rundir.ANALYSIS, NUMBERS), (rundir.SIMULATION, SIM_NUMBERS)):
         for key in keys:
             values = np.array([_num(s[section].get(key)) for s in summaries])
             err_key = _ERR_KEYS.get(key, f"{key}_err")

@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import decks, engines, log, provenance
-from .files import read_json, write_json_atomic
+from . import decks, engines, log, provenance, rundir
 from .engines.checkpoint import has_checkpoint
-from .engines.lammps_driver import LEDGER_COLUMNS
 from .errors import ConfigError, InputFileError
 from .lock import RunLock, check_free
+from .rundir import ANALYSIS, CONFIG_FILE, RUN_FILE, SIMULATION, SUMMARY_FILE, read_ledger
 
 
 def _progress_print(msg: str) -> None:
@@ -45,7 +44,7 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False,
     if run_dir.exists() and not run_dir.is_dir():
         raise InputFileError(f"--out {run_dir}: is a file, not a directory; pick another --out")
     if run_dir.exists():
-        if (run_dir / "config.toml").exists() or (run_dir / "run.json").exists():
+        if (run_dir / CONFIG_FILE).exists() or (run_dir / RUN_FILE).exists():
             check_free(run_dir)  # never overwrite, nor advise on, a run another process drives
             if not overwrite:
                 raise InputFileError(_holds_a_run(run_dir))
@@ -95,9 +94,9 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False,
                                       folded=False).tolist(),
             contact=contact.to_dict(), provenance=provenance.record(cfg),
         )
-        (tmp / "config.toml").write_text(cfg.to_toml())
+        (tmp / CONFIG_FILE).write_text(cfg.to_toml())
         (tmp / "in.jet.lmp").write_text(decks.lammps_deck(cfg))
-        write_json_atomic(tmp / "run.json", meta)
+        rundir.write_run(tmp, meta)
         if run_dir.exists():
             shutil.rmtree(run_dir)
         os.replace(tmp, run_dir)
@@ -112,15 +111,14 @@ def prepare(cfg: config_mod.Config, run_dir: Path, overwrite: bool = False,
 def _holds_a_run(run_dir: Path) -> str:
     """What to say when ``--out`` already holds a run: what state it is in, what to do."""
     try:
-        status = read_json(run_dir / "run.json", "run file").get("status")
-        summary_path = run_dir / "summary.json"
-        summary = read_json(summary_path, "summary file") if summary_path.exists() else {}
+        status = rundir.read_run(run_dir).get("status")
+        summary = rundir.read_summary(run_dir)
     except InputFileError:
         status, summary = None, {}
     if status == "complete":
-        if "analysis" in summary:
+        if ANALYSIS in summary:
             return (f"--out {run_dir}: already holds a complete, analysed run (its numbers "
-                    f"are in {run_dir / 'summary.json'}); analyse it again with `granjet "
+                    f"are in {run_dir / SUMMARY_FILE}); analyse it again with `granjet "
                     f"analyze {run_dir}`, or simulate it again with --overwrite, or pick "
                     "another --out")
         return (f"--out {run_dir}: already holds a complete run, not yet analysed; analyse "
@@ -152,27 +150,6 @@ def _remove_stale_preparations(parent: Path, name: str) -> None:
             pass  # another user's live process
 
 
-def read_ledger(run_dir: Path) -> dict[str, np.ndarray]:
-    """The driver's per-chunk ledger as columns."""
-    path = Path(run_dir) / "ledger.csv"
-    try:
-        data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    except (OSError, ValueError, IndexError) as exc:  # IndexError: a zero-byte file
-        reason = " ".join(str(exc).split()) or "empty file"
-        raise InputFileError(f"ledger {path}: unreadable ({reason})") from None
-    if data.size == 0 or data.dtype.names != LEDGER_COLUMNS:
-        raise InputFileError(f"ledger {path}: empty or not a granjet ledger")
-    columns = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
-    for name, values in columns.items():
-        # LIGGGHTS leaves pair_overlap empty (NaN) on rows without a dump frame
-        bad = ~np.isfinite(values) if name != "pair_overlap" else np.isinf(values)
-        if bad.any():
-            row = int(np.argmax(bad)) + 2
-            raise InputFileError(f"ledger {path}: line {row}: column {name} is not a finite "
-                                 "number (the file is corrupt)")
-    return columns
-
-
 def simulation_summary(run_dir: Path) -> dict:
     """Headline numbers of the simulation, from the ledger and run.json.
 
@@ -182,7 +159,7 @@ def simulation_summary(run_dir: Path) -> dict:
     rho_jet U0 D_jet (so 1 means the jet's nominal flux).
     """
     run_dir = Path(run_dir)
-    meta = read_json(run_dir / "run.json", "run file")
+    meta = rundir.read_run(run_dir)
     led = read_ledger(run_dir)
     window = led["step"] >= meta["avg_start_step"]
     t = led["step"] * meta["dt"]
@@ -228,13 +205,8 @@ def _grains_inserted(meta: dict, inserted_mass: float) -> int:
     return n
 
 
-def write_summary(run_dir: Path, extra: dict) -> dict:
-    """Merge ``extra`` into ``summary.json`` (atomically), keeping what others wrote."""
-    path = Path(run_dir) / "summary.json"
-    summary = read_json(path, "summary file") if path.exists() else {}
-    summary.update(extra)
-    write_json_atomic(path, summary)
-    return summary
+#: merge a section into summary.json (the run directory's contract owns how)
+write_summary = rundir.merge_summary
 
 
 def run(config: str | Path | config_mod.Config | None = None, out: str | Path | None = None,
@@ -261,15 +233,15 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
                 f"--resume {resume}: must not be combined with {', '.join(given)}; a "
                 "resumed run keeps its own config.toml and engine")
         run_dir = Path(resume)
-        if not (run_dir / "run.json").exists():
+        if not (run_dir / RUN_FILE).exists():
             raise InputFileError(f"--resume {run_dir}: not a granjet run directory "
                                  "(no run.json)")
-        if "deck" in read_json(run_dir / "run.json", "run file"):
+        if "deck" in rundir.read_run(run_dir):
             raise InputFileError(
                 f"--resume {run_dir}: written by `granjet deck` for the engine alone; resume it "
                 "with the engine (`lmp -in in.resume.lmp -log log.resume.lammps`, or its "
                 "run.sh), then `granjet analyze` it")
-        cfg = config_mod.load(run_dir / "config.toml")
+        cfg = config_mod.load(run_dir / CONFIG_FILE)
         if out is not None and Path(out).resolve() != run_dir.resolve():
             raise InputFileError(f"--out {out}: --resume continues the run in {run_dir}; "
                                  "it cannot move it elsewhere (leave out --out)")
@@ -307,10 +279,8 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
     started = time.perf_counter()
     run_dir = run_dir.resolve()
     ranks = ranks or cfg.run.ranks
-    meta_path = run_dir / "run.json"
-    meta = read_json(meta_path, "run file")
-    summary_path = run_dir / "summary.json"
-    summary = read_json(summary_path, "summary file") if summary_path.exists() else {}
+    meta = rundir.read_run(run_dir)
+    summary = rundir.read_summary(run_dir)
     simulated = meta.get("status") == "complete"
     engine = engines.engine(cfg.run.engine)
     if not simulated:
@@ -327,24 +297,24 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
                         f"MiB of dumps; predicted {est['predicted_seconds'] / 60:.1f} min on "
                         f"{ranks} rank(s) (`granjet plan` says how)")
         meta.update(status="running", ranks=ranks)
-        write_json_atomic(meta_path, meta)
+        rundir.write_run(run_dir, meta)
         engine.run(run_dir, ranks=ranks, resume=not fresh)
         meta.update(status="complete", ranks=ranks)
-        write_json_atomic(meta_path, meta)
-    if not simulated or "simulation" not in summary:
+        rundir.write_run(run_dir, meta)
+    if not simulated or SIMULATION not in summary:
         sim = simulation_summary(run_dir)
         sim["wall_seconds_this_invocation"] = time.perf_counter() - started
         sim["ranks"] = meta.get("ranks", ranks)
-        summary = write_summary(
-            run_dir, dict(simulation=sim, **provenance.record(cfg, engine.version())))
-    if analyze and (not simulated or "analysis" not in summary):
+        summary = rundir.merge_summary(
+            run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
+    if analyze and (not simulated or ANALYSIS not in summary):
         from .analysis import analyze as run_analysis
 
         _progress_print("analysing the dumps")
         run_analysis(run_dir)
     elif simulated:
         _progress_print(f"{run_dir}: the run was already complete"
-                        + (" and analysed" if "analysis" in summary else ""))
+                        + (" and analysed" if ANALYSIS in summary else ""))
     return run_dir
 
 
@@ -380,8 +350,8 @@ def run_cli(args) -> int:
     run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
                   resume=args.resume, overwrite=getattr(args, "overwrite", False),
                   analyze=not args.no_analyze)
-    summary = read_json(run_dir / "summary.json", "summary file")
-    sim = summary["simulation"]
+    summary = rundir.read_summary(run_dir)
+    sim = summary[SIMULATION]
     print(f"run directory: {run_dir}")
     print(f"  grains: {sim['grains_inserted']} inserted, {sim['grains_max']} at most at once")
     if "flux_balance" in sim:
@@ -395,7 +365,7 @@ def run_cli(args) -> int:
     if not args.no_analyze:
         from .analysis import print_numbers
 
-        analysis = summary["analysis"]
+        analysis = summary[ANALYSIS]
         print_numbers(analysis)
         print(f"  fields: {analysis.get('fields_file', run_dir / 'fields.h5')}")
         for fig in analysis.get("figures", []):

@@ -35,6 +35,7 @@ from typing import Callable, Iterable
 from . import config as config_mod
 from . import log
 from . import plan as plan_mod
+from . import rundir
 from .errors import ConfigError, EngineError
 from .files import read_json, write_json_atomic, write_text_atomic
 from .fmt import format_error
@@ -138,12 +139,11 @@ def grid(sets: dict[str, list], seeds: Iterable[int]) -> list[Point]:
 def status(point: Point, out: Path) -> str:
     """``done`` (analysed), ``stopped`` (has a run.json), ``failed`` or ``todo``."""
     run_dir = point.run_dir(out)
-    summary = run_dir / "summary.json"
-    if summary.exists() and "analysis" in read_json(summary, "summary file"):
+    if rundir.ANALYSIS in rundir.read_summary(run_dir):
         return "done"
     if (run_dir.parent / f"seed-{point.seed}.failed").exists():
         return "failed"
-    return "stopped" if (run_dir / "run.json").exists() else "todo"
+    return "stopped" if (run_dir / rundir.RUN_FILE).exists() else "todo"
 
 
 def plan(base: config_mod.Config, points: list[Point], out: Path,
@@ -185,15 +185,15 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
         run_dir.parent.mkdir(parents=True, exist_ok=True)
         path = run_dir.parent / f"seed-{p.seed}.toml"
         cfg = p.config(base)
-        if (run_dir / "config.toml").exists() and \
-                config_mod.load(run_dir / "config.toml") != cfg:
+        if (run_dir / rundir.CONFIG_FILE).exists() and \
+                config_mod.load(run_dir / rundir.CONFIG_FILE) != cfg:
             raise ConfigError(f"--out {out}: {run_dir} holds a run of another config; pick "
                               "another --out for this sweep")
         write_text_atomic(path, cfg.to_toml())
         (run_dir.parent / f"seed-{p.seed}.failed").unlink(missing_ok=True)
         if status(p, out) == "done":
             continue
-        if (run_dir / "run.json").exists():
+        if (run_dir / rundir.RUN_FILE).exists():
             cmd = ["run", "--resume", str(run_dir)]
         else:
             cmd = ["run", str(path), "--out", str(run_dir)]
@@ -249,8 +249,8 @@ def row(point: Point, out: Path, base: config_mod.Config) -> dict:
         r["log"] = str(point.run_dir(out).parent / f"seed-{point.seed}.log")
     if r["status"] != "done":
         return r
-    s = read_json(point.run_dir(out) / "summary.json", "summary file")
-    a, sim = s["analysis"], s["simulation"]
+    s = rundir.read_summary(point.run_dir(out))
+    a, sim = s[rundir.ANALYSIS], s[rundir.SIMULATION]
     for key in NUMBERS:
         r[key] = _num(a.get(key))
         r[ERR_KEYS.get(key, f"{key}_err")] = _num(a.get(ERR_KEYS.get(key, f"{key}_err")))

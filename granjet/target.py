@@ -36,6 +36,7 @@ import numpy as np
 from pathlib import Path
 
 from .fields import Results, block_error
+from .rundir import TARGET_FILE
 
 
 def strip_edges(target_width: float, bin_size: float, folded: bool = True) -> np.ndarray:
@@ -54,7 +55,7 @@ def read_table(run_dir) -> dict | None:
     steps (engine units); None if the run has no such file (LIGGGHTS runs)."""
     from .errors import InputFileError
 
-    path = Path(run_dir) / "target.csv"
+    path = Path(run_dir) / TARGET_FILE
     if not path.exists():
         return None
     try:

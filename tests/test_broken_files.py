@@ -192,7 +192,7 @@ def test_simulation_summary_with_a_truncated_run_json(analysed, tmp_path):
 
 
 def _ledger(path, how):
-    from granjet.engines.lammps_driver import LEDGER_COLUMNS
+    from granjet.rundir import LEDGER_COLUMNS
 
     header = ",".join(LEDGER_COLUMNS)
     row = ",".join(str(float(k)) for k in range(len(LEDGER_COLUMNS)))

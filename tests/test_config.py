@@ -10,7 +10,7 @@ import pytest
 import tomli_w
 
 from granjet import cli, config, decks
-from granjet.analysis import RUN_KEYS
+from granjet.rundir import RUN_KEYS
 from granjet.errors import ConfigError, InputFileError
 
 

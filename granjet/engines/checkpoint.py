@@ -16,6 +16,7 @@ from pathlib import Path
 
 from ..files import write_text_atomic
 from ..errors import EngineError, GranjetError, InputFileError, OutputError
+from ..rundir import CHECKPOINTS_DIR, DUMPS_DIR, LEDGER_FILE, STATE_FILE, TARGET_FILE
 
 # what LAMMPS and LIGGGHTS print when a write fails for want of space
 _FULL_DISK_MESSAGES = ("No space left on device", "Disk full", "I/O error while writing")
@@ -23,7 +24,7 @@ _FULL_DISK_MESSAGES = ("No space left on device", "Disk full", "I/O error while 
 
 def load_state(run_dir: Path, engine: str) -> dict:
     """The state of the last checkpoint in ``run_dir``, written by ``engine``."""
-    path = Path(run_dir) / "checkpoints" / "state.json"
+    path = Path(run_dir) / CHECKPOINTS_DIR / STATE_FILE
     if not path.exists():
         raise GranjetError(f"--resume {run_dir}: no checkpoint yet ({path} is missing)")
     try:
@@ -37,14 +38,14 @@ def load_state(run_dir: Path, engine: str) -> dict:
     if state.get("engine", "lammps") != engine:
         raise GranjetError(f"checkpoint {path} was written by {state.get('engine', 'lammps')}, "
                            f"not {engine}; resume it with the engine that wrote it")
-    if not (Path(run_dir) / "checkpoints" / str(state["restart"])).exists():
+    if not (Path(run_dir) / CHECKPOINTS_DIR / str(state["restart"])).exists():
         raise InputFileError(f"checkpoint {state['restart']} named by {path} is missing; "
                              "start the run over with --overwrite")
     return state
 
 
 def has_checkpoint(run_dir: Path) -> bool:
-    return (Path(run_dir) / "checkpoints" / "state.json").exists()
+    return (Path(run_dir) / CHECKPOINTS_DIR / STATE_FILE).exists()
 
 
 def truncate_after(run_dir: Path, step: int) -> None:
@@ -55,7 +56,7 @@ def truncate_after(run_dir: Path, step: int) -> None:
     A row cut short by a kill has too few fields and goes too, whatever its step.
     """
     run_dir = Path(run_dir)
-    for name in ("ledger.csv", "target.csv"):  # one row per chunk, the step first
+    for name in (LEDGER_FILE, TARGET_FILE):  # one row per chunk, the step first
         table = run_dir / name
         if not table.exists():
             continue
@@ -66,7 +67,7 @@ def truncate_after(run_dir: Path, step: int) -> None:
                                  and ln.count(",") == width and ln.split(",")[0].isdigit()
                                  and int(ln.split(",")[0]) <= step]
             write_text_atomic(table, "".join(keep))
-    for dump in (run_dir / "dumps").glob("dump.*.txt"):
+    for dump in (run_dir / DUMPS_DIR).glob("dump.*.txt"):
         if int(dump.name.split(".")[1]) > step:
             dump.unlink()
 

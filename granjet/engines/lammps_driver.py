@@ -27,20 +27,14 @@ from .. import config as config_mod
 from .. import decks
 from ..errors import EngineError, GranjetError, InputFileError, Stopped
 from ..files import write_json_atomic
+from ..rundir import LEDGER_COLUMNS  # noqa: F401 - its home was here; still importable
+from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
+                      STATE_FILE, TARGET_FILE, ledger_header, ledger_line, target_header)
 from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_lib import open_lammps
 
 # signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-
-LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
-                  "in_target", "wall_overlap", "pair_overlap", "target_force", "feed_force",
-                  "wall_seconds", "atom_steps")
-"""One row per chunk. ``target_force``: the y force the target exerts on the grains,
-``feed_force``: the y force holding the feed rigid takes (what ``fix setforce`` removes
-above the flux line), both averaged over every step of the chunk, in grain mass x U0^2 / d
-(positive upward)."""
-
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
     """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none."""
@@ -79,11 +73,11 @@ class LammpsDriver:
 
     def __init__(self, run_dir: str | Path, resume: bool = False, progress: bool = True):
         self.run_dir = Path(run_dir).resolve()
-        self.cfg = config_mod.load(self.run_dir / "config.toml")
-        self.meta = json.loads((self.run_dir / "run.json").read_text())
+        self.cfg = config_mod.load(self.run_dir / CONFIG_FILE)
+        self.meta = json.loads((self.run_dir / RUN_FILE).read_text())
         if "tiles" not in self.meta or "target_strips" not in self.meta:
             raise InputFileError(
-                f"run file {self.run_dir / 'run.json'}: prepared by an older granjet (no "
+                f"run file {self.run_dir / RUN_FILE}: prepared by an older granjet (no "
                 "jet pieces or target strips); start the run over with --overwrite")
         self.feed = decks.feed(self.cfg, self.meta["tile_length"])
         self.resume = resume
@@ -115,7 +109,7 @@ class LammpsDriver:
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
         if state:
-            deck = decks.lammps_deck(self.cfg, restart=f"checkpoints/{state['restart']}",
+            deck = decks.lammps_deck(self.cfg, restart=f"{CHECKPOINTS_DIR}/{state['restart']}",
                                      restart_step=state["step"])
         else:
             deck = (self.run_dir / "in.jet.lmp").read_text()
@@ -124,7 +118,7 @@ class LammpsDriver:
         except EngineError as exc:
             if exc.command.startswith("read_restart"):
                 raise InputFileError(
-                    f"checkpoint {self.run_dir / 'checkpoints' / state['restart']}: LAMMPS "
+                    f"checkpoint {self.run_dir / CHECKPOINTS_DIR / state['restart']}: LAMMPS "
                     f"cannot read it ({exc.engine_message.strip()}); the run cannot resume "
                     "from it: start it over with --overwrite") from None
             raise
@@ -162,19 +156,18 @@ class LammpsDriver:
         state = self._load_state()
         self._open(state)
         s = self.meta["steps"]
-        ckdir = self.run_dir / "checkpoints"
+        ckdir = self.run_dir / CHECKPOINTS_DIR
         if self.rank == 0:
             ckdir.mkdir(exist_ok=True)
-            (self.run_dir / "dumps").mkdir(exist_ok=True)
+            (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
         if state is None:
             state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0,
                          inserted_mass=0.0, wall_seconds=0.0, atom_steps=0.0, restart=None)
             if self.rank == 0:
                 truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
-                (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
+                (self.run_dir / LEDGER_FILE).write_text(ledger_header() + "\n")
                 strips = len(self.meta["target_strips"]) - 1
-                (self.run_dir / "target.csv").write_text(
-                    ",".join(["step"] + [f"strip{k}" for k in range(strips)]) + "\n")
+                (self.run_dir / TARGET_FILE).write_text(target_header(strips) + "\n")
             self._add_tiles(0, state)
         elif self.rank == 0:
             truncate_after(self.run_dir, state["step"])
@@ -290,31 +283,31 @@ class LammpsDriver:
                g["mass_above"], state["inserted_mass"], g["in_target"], g["wall_overlap"],
                g["pair_overlap"], forces[0], forces[1], state["wall_seconds"],
                state["atom_steps"])
-        with open(self.run_dir / "ledger.csv", "a") as fh:
-            fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row) + "\n")
-        with open(self.run_dir / "target.csv", "a") as fh:
+        with open(self.run_dir / LEDGER_FILE, "a") as fh:
+            fh.write(ledger_line(row) + "\n")
+        with open(self.run_dir / TARGET_FILE, "a") as fh:
             fh.write(",".join([str(step)] + [f"{v:.10g}" for v in profile]) + "\n")
 
     def _checkpoint(self, state: dict) -> None:
         step = state["step"]
         name = f"restart.{step}.bin"
         try:
-            self.command(f"write_restart checkpoints/{name}", "checkpoint")
+            self.command(f"write_restart {CHECKPOINTS_DIR}/{name}", "checkpoint")
         except EngineError:
             if self.rank == 0:  # a half-written restart is no checkpoint
-                (self.run_dir / "checkpoints" / name).unlink(missing_ok=True)
+                (self.run_dir / CHECKPOINTS_DIR / name).unlink(missing_ok=True)
             raise
         old = state.get("restart")
         state["restart"], state["checkpoint_step"] = name, step
         if self.rank == 0:
             # the new restart is named in state.json before the old one goes
             try:
-                write_json_atomic(self.run_dir / "checkpoints" / "state.json", state)
+                write_json_atomic(self.run_dir / CHECKPOINTS_DIR / STATE_FILE, state)
             except GranjetError:  # state.json still names the old restart: keep only it
-                (self.run_dir / "checkpoints" / name).unlink(missing_ok=True)
+                (self.run_dir / CHECKPOINTS_DIR / name).unlink(missing_ok=True)
                 raise
             if old and old != name:
-                (self.run_dir / "checkpoints" / old).unlink(missing_ok=True)
+                (self.run_dir / CHECKPOINTS_DIR / old).unlink(missing_ok=True)
         self._saved = dict(state)
 
 

@@ -10,7 +10,8 @@ import re
 from pathlib import Path
 
 from ...files import atomic_file, write_text_atomic
-from ..lammps_driver import LEDGER_COLUMNS, max_pair_overlap
+from ...rundir import DUMPS_DIR, LEDGER_COLUMNS, LEDGER_FILE
+from ..lammps_driver import max_pair_overlap
 from .deck import _RAW_COLUMNS, DUMP_COLUMNS, TYPE_STUCK
 
 _LEDGER = re.compile(r"^GRANJET ledger" + r" (\S+)" * 9)
@@ -75,7 +76,7 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
     Returns the number of frames kept.
     """
     kept = 0
-    for path in sorted((Path(run_dir) / "dumps").glob("dump.*.txt")):
+    for path in sorted((Path(run_dir) / DUMPS_DIR).glob("dump.*.txt")):
         try:
             step = int(path.name.split(".")[1])
         except ValueError:
@@ -95,7 +96,7 @@ def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
     from ..dumps import list_dumps, read_frame
 
     out = {}
-    for step, path in list_dumps(Path(run_dir) / "dumps"):
+    for step, path in list_dumps(Path(run_dir) / DUMPS_DIR):
         fr = read_frame(path, reader="numpy", step=step)
         out[step] = max_pair_overlap(fr.pos[:, 0], fr.pos[:, 1], fr.radius)
     return out
@@ -108,7 +109,7 @@ def fill_pair_overlap(run_dir: Path) -> int:
     written with NaN there; rows at steps with a dump frame (the averaging window) get the
     value from the frame afterwards. Returns the number of rows filled.
     """
-    ledger = Path(run_dir) / "ledger.csv"
+    ledger = Path(run_dir) / LEDGER_FILE
     overlaps = pair_overlap_from_dumps(run_dir)
     lines = ledger.read_text().splitlines()
     col = LEDGER_COLUMNS.index("pair_overlap")

@@ -19,9 +19,10 @@ from ... import config as config_mod
 from ... import decks
 from ...errors import EngineError, GranjetError, InputFileError, Stopped
 from ...files import write_json_atomic
+from ...rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
+                       STATE_FILE, ledger_header, ledger_line)
 from ..base import Engine
 from ..checkpoint import full_disk_error, load_state, truncate_after
-from ..lammps_driver import LEDGER_COLUMNS
 from .deck import read_tile, schedule, write_inputs
 from .output import _CHECKPOINT, _LEDGER, fill_pair_overlap, finish_dumps, last_error
 from .process import _read_lines, _spawn_pty, liggghts_binary, liggghts_version
@@ -32,11 +33,11 @@ class LiggghtsRun:
     def __init__(self, run_dir: str | Path, ranks: int = 1, resume: bool = False,
                  progress: bool = True):
         self.run_dir = Path(run_dir).resolve()
-        self.cfg = config_mod.load(self.run_dir / "config.toml")
-        self.meta = json.loads((self.run_dir / "run.json").read_text())
+        self.cfg = config_mod.load(self.run_dir / CONFIG_FILE)
+        self.meta = json.loads((self.run_dir / RUN_FILE).read_text())
         if "tiles" not in self.meta:
             raise InputFileError(
-                f"run file {self.run_dir / 'run.json'}: prepared by an older granjet (no jet "
+                f"run file {self.run_dir / RUN_FILE}: prepared by an older granjet (no jet "
                 "pieces); start the run over with --overwrite")
         self.ranks = int(ranks)
         self.resume = resume
@@ -88,18 +89,18 @@ class LiggghtsRun:
                 "when the feed adds grains under MPI with a mesh target. Run LIGGGHTS with "
                 "ranks = 1, or use run.engine = 'lammps' for MPI")
         state = self._load_state()
-        ckdir = self.run_dir / "checkpoints"
+        ckdir = self.run_dir / CHECKPOINTS_DIR
         ckdir.mkdir(exist_ok=True)
-        (self.run_dir / "dumps").mkdir(exist_ok=True)
+        (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
         s = self.meta["steps"]
         if state is None:
             start, restart = 0, None
             truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
-            (self.run_dir / "ledger.csv").write_text(",".join(LEDGER_COLUMNS) + "\n")
+            (self.run_dir / LEDGER_FILE).write_text(ledger_header() + "\n")
             state = dict(engine="liggghts", step=0, wall_seconds=0.0, atom_steps=0.0,
                          restart=None)
         else:
-            start, restart = state["step"], f"checkpoints/{state['restart']}"
+            start, restart = state["step"], f"{CHECKPOINTS_DIR}/{state['restart']}"
             truncate_after(self.run_dir, start)
             if start >= s["end"]:
                 return state  # the run had finished
@@ -112,7 +113,7 @@ class LiggghtsRun:
         last = dict(step=start, atoms=None, t=time.perf_counter())
         self._out_tail: list[str] = []
         done = {"flag": False}
-        ledger_fh = open(self.run_dir / "ledger.csv", "a")
+        ledger_fh = open(self.run_dir / LEDGER_FILE, "a")
 
         def on_line(line: str) -> None:
             self._out_tail.append(line)
@@ -137,8 +138,7 @@ class LiggghtsRun:
                        self.sched.inserted_mass(step), int(round(nin)), max(0.0, wall),
                        float("nan"), f_target, f_feed, state["wall_seconds"],
                        state["atom_steps"])
-                ledger_fh.write(",".join(f"{v:.10g}" if isinstance(v, float) else str(v)
-                                         for v in row) + "\n")
+                ledger_fh.write(ledger_line(row) + "\n")
                 ledger_fh.flush()
                 last.update(step=step, atoms=atoms, t=now)
                 if bar is not None and n > 0:
@@ -153,7 +153,7 @@ class LiggghtsRun:
                 step, name = int(m.group(1)), m.group(2)
                 old = state.get("restart")
                 state.update(restart=name, checkpoint_step=step, step=step)
-                write_json_atomic(ckdir / "state.json", state)
+                write_json_atomic(ckdir / STATE_FILE, state)
                 if old and old != name:
                     (ckdir / old).unlink(missing_ok=True)
                 finish_dumps(self.run_dir, self.meta["avg_start_step"], upto=step,

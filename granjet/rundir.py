@@ -1,0 +1,149 @@
+"""The run directory's contract: its file names, the ledger's columns, the keys of
+``run.json`` the analysis reads, and ``summary.json``'s sections and how they merge.
+
+The writers (:func:`granjet.run.prepare`, both engines, ``granjet deck``) and the readers
+(the analysis, :func:`granjet.open_run`, sweeps, replicas, the paper, the tests) name these
+things through this module, so a run directory written by one is read by the others. The
+names are what existing run directories hold on disk: renaming one here would orphan them.
+
+A run directory holds::
+
+    config.toml     the resolved config (what identifies the run)
+    run.json        what prepare derived (steps, cadences, packing pieces, box, ...) and
+                    ``status``: prepared, running, complete
+    tile.<k>.data   the pieces of the jet's packing
+    in.jet.lmp      the LAMMPS set-up deck
+    ledger.csv      one row per chunk, LEDGER_COLUMNS
+    target.csv      one row per chunk: the step, then the load on each target strip
+    dumps/          dump.<step>.txt frames in the averaging window
+    checkpoints/    restart files and state.json (the engine's state at the last one)
+    summary.json    sections ``simulation`` (from the ledger), ``analysis`` (from the
+                    dumps) and the provenance keys, each writer merging in its own
+    fields.h5       the coarse-grained fields
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFileError
+from .files import read_json, write_json_atomic
+
+# -- file names ---------------------------------------------------------------------------
+
+CONFIG_FILE = "config.toml"
+RUN_FILE = "run.json"
+LEDGER_FILE = "ledger.csv"
+TARGET_FILE = "target.csv"
+SUMMARY_FILE = "summary.json"
+FIELDS_FILE = "fields.h5"
+DUMPS_DIR = "dumps"
+CHECKPOINTS_DIR = "checkpoints"
+#: in CHECKPOINTS_DIR: the engine's state at its last checkpoint
+STATE_FILE = "state.json"
+
+# -- run.json -----------------------------------------------------------------------------
+
+RUN_KEYS = ("dt", "avg_start_step", "end_step", "jet_density", "packing_fraction",
+            "jet_width", "target_width", "target_thickness", "box")
+"""run.json keys the analysis needs."""
+
+# -- the ledger ---------------------------------------------------------------------------
+
+LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass",
+                  "in_target", "wall_overlap", "pair_overlap", "target_force", "feed_force",
+                  "wall_seconds", "atom_steps")
+"""One row per chunk. ``target_force``: the y force the target exerts on the grains,
+``feed_force``: the y force holding the feed rigid takes (what ``fix setforce`` removes
+above the flux line), both averaged over every step of the chunk, in grain mass x U0^2 / d
+(positive upward)."""
+
+# -- summary.json -------------------------------------------------------------------------
+
+#: the section the simulation's numbers go in (from the ledger, :func:`granjet.run.run`)
+SIMULATION = "simulation"
+#: the section the analysis's numbers go in (:func:`granjet.analysis.analyze`)
+ANALYSIS = "analysis"
+
+
+def read_run(run_dir: str | Path) -> dict:
+    """``run.json`` of ``run_dir`` (an InputFileError naming it if broken)."""
+    return read_json(Path(run_dir) / RUN_FILE, "run file")
+
+
+def write_run(run_dir: str | Path, meta: dict) -> None:
+    """Replace ``run.json`` of ``run_dir`` with ``meta``, atomically."""
+    write_json_atomic(Path(run_dir) / RUN_FILE, meta)
+
+
+def read_summary(run_dir: str | Path) -> dict:
+    """``summary.json`` of ``run_dir``, or {} if there is none yet."""
+    path = Path(run_dir) / SUMMARY_FILE
+    return read_json(path, "summary file") if path.exists() else {}
+
+
+def merge_summary_file(path: str | Path, extra: dict) -> dict:
+    """Merge ``extra``'s top-level keys into the summary file ``path`` (atomically),
+    keeping what other writers put there; return the merged summary.
+
+    Raises
+    ------
+    InputFileError
+        If an existing file is not a JSON object (it is left as it is).
+    """
+    path = Path(path)
+    summary = read_json(path, "summary file") if path.exists() else {}
+    summary.update(extra)
+    write_json_atomic(path, summary)
+    return summary
+
+
+def merge_summary(run_dir: str | Path, extra: dict) -> dict:
+    """Merge ``extra`` into ``summary.json`` of ``run_dir``; see :func:`merge_summary_file`."""
+    return merge_summary_file(Path(run_dir) / SUMMARY_FILE, extra)
+
+
+def ledger_header() -> str:
+    """The ledger's first line, without its newline."""
+    return ",".join(LEDGER_COLUMNS)
+
+
+def ledger_line(row) -> str:
+    """One ledger row (values in LEDGER_COLUMNS order) as written, without its newline:
+    floats with 10 significant digits, integers as they are."""
+    return ",".join(f"{v:.10g}" if isinstance(v, float) else str(v) for v in row)
+
+
+def target_header(strips: int) -> str:
+    """``target.csv``'s first line for ``strips`` target strips, without its newline."""
+    return ",".join(["step"] + [f"strip{k}" for k in range(strips)])
+
+
+def read_ledger(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """The engine's per-chunk ledger of ``run_dir`` as columns (LEDGER_COLUMNS).
+
+    Raises
+    ------
+    InputFileError
+        If the file is unreadable, not a granjet ledger, or holds a non-finite number
+        (``pair_overlap`` may be NaN: LIGGGHTS fills it only on rows with a dump frame).
+    """
+    path = Path(run_dir) / LEDGER_FILE
+    try:
+        data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
+    except (OSError, ValueError, IndexError) as exc:  # IndexError: a zero-byte file
+        reason = " ".join(str(exc).split()) or "empty file"
+        raise InputFileError(f"ledger {path}: unreadable ({reason})") from None
+    if data.size == 0 or data.dtype.names != LEDGER_COLUMNS:
+        raise InputFileError(f"ledger {path}: empty or not a granjet ledger")
+    columns = {name: np.atleast_1d(data[name]) for name in data.dtype.names}
+    for name, values in columns.items():
+        # LIGGGHTS leaves pair_overlap empty (NaN) on rows without a dump frame
+        bad = ~np.isfinite(values) if name != "pair_overlap" else np.isinf(values)
+        if bad.any():
+            row = int(np.argmax(bad)) + 2
+            raise InputFileError(f"ledger {path}: line {row}: column {name} is not a finite "
+                                 "number (the file is corrupt)")
+    return columns
