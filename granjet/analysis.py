@@ -429,7 +429,8 @@ def centreline_packing(packing, grid: Grid, jet_width: float, feed: float) -> di
 
 def _target_numbers(run_dir: Path, info: dict, load, ejecta, jet, blocks: int) -> dict:
     """The target's load against Euler's, and the momentum balance (granjet.target)."""
-    from .run import read_ledger, simulation_summary
+    from .run import simulation_summary
+    from .rundir import read_ledger
 
     rho, D_jet = float(info["jet_density"]), float(info["jet_width"])
     unit = rho * D_jet  # rho_jet U0^2 D_jet

@@ -13,10 +13,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from .config import Config
 
 #: mass per area of the grain material (a disk of radius r weighs pi r^2 of it)
 GRAIN_DENSITY = 1.0
@@ -50,7 +46,9 @@ class Contact:
         return asdict(self)
 
 
-def contact(cfg: Config) -> Contact:
+def contact(cfg) -> Contact:
+    """The contact law of ``cfg`` (a :class:`granjet.config.Config`; not imported here, so
+    that the config can import this module)."""
     a = cfg.jet.polydispersity
     r_min, r_max = 0.5 * (1.0 - a), 0.5 * (1.0 + a)
     m_min = GRAIN_DENSITY * math.pi * r_min**2
