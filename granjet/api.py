@@ -146,9 +146,9 @@ class Run:
 
         info = self.info
         first = int(info["avg_start_step"]) if window else None
-        yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=float(info["dt"]), first_step=first,
-                              last_step=int(info["end_step"]), skip_broken=skip_broken,
-                              reader=reader)
+        yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=float(info["dt"]),
+                              first_step=first, last_step=int(info["end_step"]),
+                              skip_broken=skip_broken, reader=reader)
 
     def fields(self) -> "Fields":
         """The coarse-grained fields (``fields.h5``) of an analysed run."""

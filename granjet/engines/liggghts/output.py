@@ -93,7 +93,7 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
 
 def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
     """The largest grain-grain overlap of every dump frame, by step."""
-    from ..dumps import list_dumps, read_frame
+    from ...dumps import list_dumps, read_frame
 
     out = {}
     for step, path in list_dumps(Path(run_dir) / DUMPS_DIR):

@@ -209,7 +209,7 @@ class LiggghtsRun:
     def _progress(self, start: int, end: int):
         if not self.show_progress:
             return None
-        from ..progress import bar
+        from ...progress import bar
 
         return bar(end, start, f"{self.cfg.target.kind} jet (LIGGGHTS)")
 
