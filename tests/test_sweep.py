@@ -62,7 +62,7 @@ def test_points_that_are_one_config_share_a_name():
 @pytest.mark.parametrize("text, message", [
     ("jet.width", "must be KEY=V1,V2"),
     ("jet.widht=10", "jet.widht: unknown setting"),
-    ("nosuch.key=1", "--set nosuch.key: unknown setting"),
+    ("nosuch.key=1", "nosuch.key: unknown setting (nosuch is not a section"),
     ("jet.width=2", "jet.width = 2: must be in [4, 2000]"),
     ("target.kind=slip,glue", "target.kind = 'glue': must be one of"),
     ("jet.width=10,10", "listed twice"),
