@@ -37,8 +37,9 @@ from . import log
 from . import plan as plan_mod
 from . import rundir
 from .errors import ConfigError, EngineError
-from .files import read_json, write_json_atomic, write_text_atomic
+from .files import write_json_atomic, write_text_atomic
 from .fmt import format_error
+from .replicas import _num
 
 #: summary["analysis"] numbers of a row, each followed by its block error if it has one
 NUMBERS = ("psi0_deg", "exit_speed", "temperature_warm", "temperature_hot",
@@ -369,16 +370,6 @@ def sweep(base: config_mod.Config, sets: dict[str, list], seeds: list[int], out:
                           "again to retry them", run_dir=Path(out), returncode=1)
     return result
 
-
-def _num(v) -> float:
-    try:
-        return float(v)
-    except (TypeError, ValueError):
-        return math.nan
-
-
-def load_table(out: Path) -> dict:
-    return read_json(Path(out) / "sweep.json", "sweep table")
 
 
 def default_jobs() -> int:
