@@ -107,7 +107,7 @@ def lammps_standalone(cfg: config_mod.Config, meta: dict, resume: bool = False) 
         restart="checkpoints/restart.*.bin" if resume else None,
         schedule=feed_schedule(cfg, meta), feed_commands=feed, end=s["end"],
         checkpoint_every=s["checkpoint_every"], stick_every=decks.stick_every(cfg),
-        deck_name=DECK, resume_name=RESUME, **variables)
+        renew_rigid=decks.RENEW_RIGID, deck_name=DECK, resume_name=RESUME, **variables)
 
 
 def batch_script(run_dir: Path, cfg: config_mod.Config, meta: dict) -> str:
@@ -130,11 +130,13 @@ def batch_script(run_dir: Path, cfg: config_mod.Config, meta: dict) -> str:
         'LMP="${LMP:-lmp}"                       # your LAMMPS binary',
         'RANKS="${SLURM_NTASKS:-1}"',
         'MPIRUN="${MPIRUN-mpirun -n $RANKS}"     # or srun; MPIRUN= for a serial run',
+        "# an even number of ranks cuts the box at the jet's axis first (see in.jet.lmp)",
+        'XRANKS=$(( RANKS % 2 == 0 ? 2 : 1 ))',
         "if ls checkpoints/restart.*.bin >/dev/null 2>&1; then",
         "    # resume from the newest checkpoint; its own log, so log.lammps is kept",
-        f'    $MPIRUN "$LMP" -in {RESUME} -log "log.resume.$(date +%s).lammps"',
+        f'    $MPIRUN "$LMP" -var xranks $XRANKS -in {RESUME} -log "log.resume.$(date +%s).lammps"',
         "else",
-        f'    $MPIRUN "$LMP" -in {DECK}',
+        f'    $MPIRUN "$LMP" -var xranks $XRANKS -in {DECK}',
         "fi",
         "# Afterwards, wherever granjet is installed (copy this directory there if need be):",
         "#     granjet analyze .     # fields, Euler comparison, summary.json, figures/",
@@ -450,7 +452,8 @@ def deck_cli(args) -> int:
     print(f"run directory: {run_dir}  (nothing was run)")
     print(f"  files: {', '.join(deck['files'])}, tile.*.data, run.json, config.toml")
     if deck["engine"] == "lammps":
-        print(f"  run it there:     lmp -in {DECK}     (or: mpirun -n N lmp -in {DECK})")
+        print(f"  run it there:     lmp -in {DECK}     (or: mpirun -n N lmp -var xranks 2 "
+              f"-in {DECK}, for an even N)")
         print(f"  resume it:        lmp -in {RESUME} -log log.resume.lammps   (newest "
               "checkpoint)")
         print(f"  batch script:     {run_dir / SCRIPT}   (runs or resumes; edit #SBATCH)")

@@ -114,13 +114,31 @@ def steps(cfg: Config) -> dict[str, int]:
         """
         return max(least, int(round(duration * unit / dt / of))) * of
 
-    log_every = multiple(cfg.output.log_interval, 1)
+    sample = sample_every(cfg)
+    if multiple(cfg.output.log_interval, 1) < sample:
+        sample = 1  # chunks shorter than the sampling interval: sample every step
+    log_every = multiple(cfg.output.log_interval, sample)
     dump_every = multiple(cfg.output.dump_interval, log_every)
     avg_start = multiple(cfg.time.transient, dump_every, least=0)
     end = avg_start + multiple(cfg.time.average, dump_every)
     checkpoint_every = multiple(cfg.output.checkpoint_interval, log_every)
     return dict(end=end, avg_start=avg_start, dump_every=dump_every, log_every=log_every,
-                checkpoint_every=checkpoint_every)
+                checkpoint_every=checkpoint_every, sample_every=sample)
+
+
+def rigid_line(flux_line: float, dt: float, log_every: int) -> float:
+    """Lowest height of the grains whose contacts with each other are left out for a chunk.
+
+    The column above the flux line moves rigidly at -U0 (its forces are zeroed), so the
+    forces between two of its grains are never used. A grain above this line at the start
+    of a chunk is still above the flux line at its end: the chunk's travel, U0 dt
+    log_every, plus half a grain to spare against round-off.
+    """
+    return round(flux_line + U0 * dt * log_every + 0.5, 6)
+
+
+#: LAMMPS commands that renew the rigid part of the feed; run before every chunk
+RENEW_RIGID = ("group rigid clear", "group rigid region rigidzone")
 
 
 def lammps_variables(cfg: Config) -> dict:
@@ -128,6 +146,7 @@ def lammps_variables(cfg: Config) -> dict:
     c = contact(cfg)
     xlo, xhi, ylo, yhi = box(cfg)
     s = steps(cfg)
+    flux_line = cfg.domain.gap + cfg.domain.upstream * cfg.jet.width
     return dict(
         seed=cfg.seed, kind=cfg.target.kind, jet_width=cfg.jet.width,
         target_half=0.5 * cfg.target_width, target_thickness=cfg.target.thickness,
@@ -135,8 +154,9 @@ def lammps_variables(cfg: Config) -> dict:
         kn=c.kn, kt=c.kt, restitution=c.restitution, friction=c.friction,
         xgammat=c.xgammat, dt=c.dt, skin=c.skin, grain_density=GRAIN_DENSITY, u0=U0,
         dump_every=s["dump_every"], avg_start=s["avg_start"], log_every=s["log_every"],
+        sample_every=s["sample_every"], samples=s["log_every"] // s["sample_every"],
         strip_width=cfg.analysis.bin_size,
-        flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
+        flux_line=flux_line, rigid_line=rigid_line(flux_line, c.dt, s["log_every"]),
         config_toml=cfg.to_toml(),
     )
 
@@ -152,6 +172,18 @@ def lammps_deck(cfg: Config, restart: str | None = None, restart_step: int = 0) 
     if restart:
         variables["dump_after"] = max(variables["avg_start"], restart_step + 1)
     return render("lammps/jet.lmp.j2", restart=restart, **variables)
+
+
+def sample_every(cfg: Config) -> int:
+    """Steps between the samples of the ledger's forces and the target's strips.
+
+    Five a collision: a contact's force lasts at least ``steps_per_collision`` steps (the
+    lightest pair; a grain on the target, twice the effective mass, lasts sqrt(2) longer),
+    so the samples, at a phase that has nothing to do with any contact's, average to the
+    every-step mean. Sampling every step cost 20 % of a step (the per-grain strip binning
+    and the reductions). :func:`steps` makes chunks a whole number of samples long.
+    """
+    return max(1, int(cfg.grains.steps_per_collision // 5))
 
 
 def stick_every(cfg: Config) -> int:

@@ -175,7 +175,7 @@ def deck_mpi(tmp_path_factory, lammps_available):
     from granjet.engines.lammps_lib import mpiexec
 
     out = deck.write_deck(tiny(), out=tmp_path_factory.mktemp("deck") / "mpi")
-    launcher = [mpiexec(), "-n", "2", lmp()]
+    launcher = [mpiexec(), "-n", "2", lmp(), "-var", "xranks", "2"]  # as run.sh does
     with open(out / "screen.1.txt", "wb") as fh:
         proc = subprocess.Popen(launcher + ["-in", deck.DECK], cwd=out, stdout=fh, stderr=fh,
                                 start_new_session=True)

@@ -35,6 +35,8 @@ from .lammps_lib import open_lammps
 
 # signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+# ranks along x for an even number of ranks: the box is cut at the jet's symmetry axis
+X_RANKS = 2
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
     """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none."""
@@ -108,6 +110,8 @@ class LammpsDriver:
         self.rank = int(self.lmp.extract_setting("world_rank"))
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
+        if int(self.lmp.extract_setting("world_size")) % 2 == 0:
+            self.command(f"variable xranks index {X_RANKS}", "setup")  # see jet.lmp.j2
         if state:
             deck = decks.lammps_deck(self.cfg, restart=f"{CHECKPOINTS_DIR}/{state['restart']}",
                                      restart_step=state["step"])
@@ -190,6 +194,8 @@ class LammpsDriver:
                 cmd = f"run {n} pre yes post no"
                 if stick:
                     cmd += f' every {every} "include stick.lmp"'
+                for renew in decks.RENEW_RIGID:
+                    self.command(renew)
                 natoms = self.lmp.get_natoms()
                 t0 = time.perf_counter()
                 self.command(cmd)
