@@ -58,7 +58,6 @@ def plain_box(cfg: config.Config, atoms: int, steps: int, seed: int = 1) -> floa
     phi = cfg.jet.packing_fraction or 0.80  # just jammed: a dense but flowing box
     mean_area = math.pi / 4 * (1 + a * a / 3)  # <d^2> of d uniform in [1-a, 1+a]
     side = math.sqrt(atoms * mean_area / phi)
-    rng = np.random.default_rng(seed)
     lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
     for cmd in (
         "units lj", "dimension 2", "atom_style sphere", "atom_modify map array",
