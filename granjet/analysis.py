@@ -382,11 +382,11 @@ _DEFINITIONS = {
              "pressure of the bins beside x = 0 in the first row above the target)",
     "exit_speed": "speed of the mean velocity of the ejecta grains (those of psi0), in U0",
     "target_force": "mean y force of the grains on the target over the window, from the "
-                    "ledger (every step), in rho_jet U0^2 D_jet; _euler: 1 - cos Psi0; "
+                    "ledger (averaged over steps), in rho_jet U0^2 D_jet; _euler: 1 - cos Psi0; "
                     "target_face_force: the sum of target_profile's strips (target.csv)",
     "target_profile": "pressure on the target in strips of x (its force on the grains "
                       "above it; on a stick target with what holds the stuck grains), "
-                      "averaged over every step of the window (target.csv), rho_jet U0^2",
+                      "averaged over the steps of the window (target.csv), rho_jet U0^2",
     "feed_force": "mean y force holding the feed rigid takes (what fix setforce removes), "
                   "in rho_jet U0^2 D_jet; feed_load_fraction = feed_force / target_force",
     "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "

@@ -57,8 +57,8 @@ LEDGER_COLUMNS = ("step", "time", "atoms", "mass", "mass_above", "inserted_mass"
                   "wall_seconds", "atom_steps")
 """One row per chunk. ``target_force``: the y force the target exerts on the grains,
 ``feed_force``: the y force holding the feed rigid takes (what ``fix setforce`` removes
-above the flux line), both averaged over every step of the chunk, in grain mass x U0^2 / d
-(positive upward)."""
+above the flux line), both averaged over the chunk's steps (LAMMPS samples every
+``decks.sample_every``), in grain mass x U0^2 / d (positive upward)."""
 
 # -- summary.json -------------------------------------------------------------------------
 

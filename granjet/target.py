@@ -2,14 +2,15 @@
 
 The LAMMPS deck sums the target's force on the grains (its contacts, and on a stick
 target what holds the stuck grains) over strips of x across the target, and averages
-them over every step of every chunk (``fix ave/chunk``); the driver writes them to
-``target.csv``, one row per chunk. Averaged over the window and divided by the strips'
+them over the steps of every chunk (``fix ave/chunk``; LAMMPS samples every
+:func:`granjet.decks.sample_every` steps); the driver writes them to ``target.csv``, one
+row per chunk. Averaged over the window and divided by the strips'
 lengths they are the pressure the jet exerts on the target as a function of x, and their
 sum is the force on the target from the grains above its bottom face (all of it but
 grazing contacts on its sides). (The dumps hold the same forces per grain,
 ``wfx wfy``, but a snapshot rarely catches a contact: they last a collision time, and the
 grains on the target are few.) The ledger holds the total force on the target averaged
-over every step (``target_force``), and the force holding the rigid feed takes
+over the steps (``target_force``), and the force holding the rigid feed takes
 (``feed_force``).
 
 Momentum balance of the grains below the flux line, along y, in a steady state: the jet
