@@ -94,7 +94,8 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     cfg = config.load(args.config).replace(**{
         "time.transient": args.transient, "time.average": args.average,
-        "output.checkpoint_interval": args.transient + args.average})
+        "output.checkpoint_interval": args.transient + args.average,
+        "analysis.blocks": 2, "output.dump_interval": args.average / 2})
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-engine-"))
     res = {"lammps": jet(cfg, tmp / "lammps")}
     if shutil.which("liggghts"):
