@@ -112,6 +112,12 @@ class Output:
                                        lo=0.0, hi=1e5, lo_open=True)
     log_interval: float = _spec(0.05, "time between ledger and progress updates, in D_tar/U0",
                                 lo=0.0, hi=1e4, lo_open=True)
+    fields: str = _spec(
+        "dumps", "what the run keeps for the fields: dumps (a per-grain dump frame every "
+        "dump_interval, coarse-grained after the run), insitu (no dumps: the LAMMPS driver "
+        "bins the grains at those frames itself and keeps only the bins' raw sums, "
+        "insitu.h5; no snapshot figure), or both",
+        choices=("dumps", "insitu", "both"))
 
 
 @dataclass(frozen=True)
@@ -378,6 +384,12 @@ def _check_consistency(cfg: Config) -> None:
             f"output.log_interval = {cfg.output.log_interval:g}: must be at least one time "
             f"step, {step:.3g} D_tar/U0 (the time step follows from grains.max_overlap and "
             "grains.steps_per_collision)")
+    if cfg.run.engine == "liggghts" and cfg.output.fields != "dumps":
+        raise ConfigError(
+            f"output.fields = {cfg.output.fields!r}: must be 'dumps' with run.engine = "
+            "'liggghts' (in-situ binning is done by the LAMMPS driver; LIGGGHTS runs as a "
+            "subprocess and writes dumps); use output.fields = 'dumps' or "
+            "run.engine = 'lammps'")
     if cfg.run.engine == "liggghts" and cfg.run.ranks > 1:
         raise ConfigError(
             f"run.ranks = {cfg.run.ranks}: must be 1 with run.engine = 'liggghts' (LIGGGHTS "

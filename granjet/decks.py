@@ -137,6 +137,7 @@ def lammps_variables(cfg: Config) -> dict:
         dump_every=s["dump_every"], avg_start=s["avg_start"], log_every=s["log_every"],
         strip_width=cfg.analysis.bin_size,
         flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
+        fields=cfg.output.fields,
         config_toml=cfg.to_toml(),
     )
 
