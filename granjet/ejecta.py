@@ -120,14 +120,22 @@ class EjectaAngle(FrameAnalysis):
                                                self.target_width, self.margin)
 
     def _conclude(self):
-        total = self._sums.sum(axis=0)
-        both = angle_from_sums(total.sum(axis=0))
-        blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in self._sums]
-        speeds = [speed_from_sums(b.sum(axis=0)) for b in self._sums]
-        self._results = Results(
-            exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=block_error(speeds),
-            psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=block_error(blocks),
-            psi0_right_deg=math.degrees(angle_from_sums(total[0])),
-            psi0_left_deg=math.degrees(angle_from_sums(total[1])),
-            block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=self.margin,
-            sums=self._sums.copy(), n_frames=self.n_frames)
+        self._results = ejecta_results(self._sums, self.margin, self.n_frames)
+
+
+def ejecta_results(sums, margin: float, n_frames: int) -> Results:
+    """:class:`EjectaAngle`'s results from per-block stream sums, shape (blocks, 2,
+    len(STREAM_SUMS)), however they were summed (over dump frames, or in the engine:
+    :mod:`granjet.insitu`); ``margin`` in d."""
+    sums = np.asarray(sums, float)
+    total = sums.sum(axis=0)
+    both = angle_from_sums(total.sum(axis=0))
+    blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in sums]
+    speeds = [speed_from_sums(b.sum(axis=0)) for b in sums]
+    return Results(
+        exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=block_error(speeds),
+        psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=block_error(blocks),
+        psi0_right_deg=math.degrees(angle_from_sums(total[0])),
+        psi0_left_deg=math.degrees(angle_from_sums(total[1])),
+        block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=float(margin),
+        sums=sums.copy(), n_frames=int(n_frames))

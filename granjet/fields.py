@@ -719,15 +719,38 @@ class CoarseGrain(FrameAnalysis):
         self._outside += len(f.mass) - int(s[_I["count"]].sum())
 
     def _conclude(self):
-        kw = dict(rho_jet=self.rho_jet, target_width=self.target_width, wall=self.wall)
-        total = self._sums.sum(axis=0)
-        fields = derive(total, self.n_frames, self.grid, min_samples=self.min_samples, **kw)
-        used = np.flatnonzero(self.frames_per_block > 0)
-        blocks = [derive(self._sums[b], self.frames_per_block[b], self.grid,
-                         valid=fields["valid"], **kw) for b in used]
-        self._results = Results(grid=self.grid, sums=self._sums,
-                                frames_per_block=self.frames_per_block.copy(),
-                                fields=fields, block_fields=blocks,
-                                block_frames=self.frames_per_block[used].copy(),
-                                n_frames=self.n_frames, steps=list(self.frame_steps),
-                                outside=self._outside)
+        self._results = coarse_grain_results(
+            self.grid, self._sums, self.frames_per_block, steps=self.frame_steps,
+            outside=self._outside, min_samples=self.min_samples, rho_jet=self.rho_jet,
+            target_width=self.target_width, wall=self.wall)
+
+
+def coarse_grain_results(grid: Grid, sums, frames_per_block, *, steps, outside: int = 0,
+                         min_samples: int = 20, rho_jet: float = 1.0,
+                         target_width: float = 1.0, wall=None) -> Results:
+    """:class:`CoarseGrain`'s results from raw per-block sums, however they were summed
+    (over dump frames here, or in the engine: :mod:`granjet.insitu`).
+
+    Parameters
+    ----------
+    grid : Grid
+    sums : ndarray, shape (blocks, len(SUMS), ny, nx)
+    frames_per_block : ndarray of int, shape (blocks,)
+    steps : sequence of int
+        The steps of the frames summed.
+    outside : int
+        Grain samples that fell outside the grid.
+    min_samples, rho_jet, target_width, wall
+        As for :class:`CoarseGrain`.
+    """
+    frames_per_block = np.asarray(frames_per_block, np.int64)
+    n_frames = int(frames_per_block.sum())
+    kw = dict(rho_jet=rho_jet, target_width=target_width, wall=wall)
+    fields = derive(sums.sum(axis=0), n_frames, grid, min_samples=min_samples, **kw)
+    used = np.flatnonzero(frames_per_block > 0)
+    blocks = [derive(sums[b], frames_per_block[b], grid, valid=fields["valid"], **kw)
+              for b in used]
+    return Results(grid=grid, sums=sums, frames_per_block=frames_per_block.copy(),
+                   fields=fields, block_fields=blocks,
+                   block_frames=frames_per_block[used].copy(), n_frames=n_frames,
+                   steps=list(steps), outside=int(outside))
