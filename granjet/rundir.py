@@ -16,6 +16,7 @@ A run directory holds::
     ledger.csv      one row per chunk, LEDGER_COLUMNS
     target.csv      one row per chunk: the step, then the load on each target strip
     dumps/          dump.<step>.txt frames in the averaging window
+    insitu.h5       (output.fields = insitu | both) the fields' raw sums, binned in the run
     checkpoints/    restart files and state.json (the engine's state at the last one)
     summary.json    sections ``simulation`` (from the ledger), ``analysis`` (from the
                     dumps) and the provenance keys, each writer merging in its own
@@ -40,6 +41,8 @@ TARGET_FILE = "target.csv"
 SUMMARY_FILE = "summary.json"
 FIELDS_FILE = "fields.h5"
 DUMPS_DIR = "dumps"
+#: the in-situ coarse-graining's raw sums (output.fields = insitu | both; granjet.insitu)
+INSITU_FILE = "insitu.h5"
 CHECKPOINTS_DIR = "checkpoints"
 #: in CHECKPOINTS_DIR: the engine's state at its last checkpoint
 STATE_FILE = "state.json"

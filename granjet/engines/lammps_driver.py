@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import sys
 import time
@@ -24,12 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from .. import config as config_mod
-from .. import decks
+from .. import decks, insitu, provenance
 from ..errors import EngineError, GranjetError, InputFileError, Stopped
-from ..files import write_json_atomic
+from ..files import atomic_file, write_json_atomic
 from ..rundir import LEDGER_COLUMNS  # noqa: F401 - its home was here; still importable
-from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
-                      STATE_FILE, TARGET_FILE, ledger_header, ledger_line, target_header)
+from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, INSITU_FILE, LEDGER_FILE,
+                      RUN_FILE, STATE_FILE, TARGET_FILE, ledger_header, ledger_line,
+                      target_header)
 from .checkpoint import full_disk_error, load_state, truncate_after
 from .lammps_lib import open_lammps
 
@@ -86,6 +88,7 @@ class LammpsDriver:
         self.rank = 0
         self._stop = 0  # set by SIGINT/SIGTERM: checkpoint and stop after the current chunk
         self._saved: dict | None = None  # the state of the last checkpoint written
+        self.insitu: insitu.InSituSums | None = None  # output.fields = insitu | both
 
     # -- LAMMPS calls -----------------------------------------------------------------
     def command(self, cmd: str, stage: str = "run") -> None:
@@ -171,6 +174,7 @@ class LammpsDriver:
             self._add_tiles(0, state)
         elif self.rank == 0:
             truncate_after(self.run_dir, state["step"])
+        self._insitu_start(state)
         stick = self.cfg.target.kind == "stick"
         if stick:
             if self.rank == 0:
@@ -198,6 +202,8 @@ class LammpsDriver:
                 state["step"] = step
                 state["wall_seconds"] += dt_wall
                 state["atom_steps"] += 0.5 * (natoms + self.lmp.get_natoms()) * n
+                if self.insitu is not None:  # before the feed: the frame a dump would hold
+                    state["wall_seconds"] += self._insitu_frame(step)
                 self._add_tiles(step, state)
                 if self.scalar("nstray") > 0:
                     self.command("delete_atoms variable stray compress no", "feed")
@@ -298,6 +304,12 @@ class LammpsDriver:
                 (self.run_dir / CHECKPOINTS_DIR / name).unlink(missing_ok=True)
             raise
         old = state.get("restart")
+        try:
+            old_sums = self._insitu_save(state)
+        except GranjetError:  # no sums, no checkpoint: the restart goes too
+            if self.rank == 0:
+                (self.run_dir / CHECKPOINTS_DIR / name).unlink(missing_ok=True)
+            raise
         state["restart"], state["checkpoint_step"] = name, step
         if self.rank == 0:
             # the new restart is named in state.json before the old one goes
@@ -305,10 +317,106 @@ class LammpsDriver:
                 write_json_atomic(self.run_dir / CHECKPOINTS_DIR / STATE_FILE, state)
             except GranjetError:  # state.json still names the old restart: keep only it
                 (self.run_dir / CHECKPOINTS_DIR / name).unlink(missing_ok=True)
+                if state.get("insitu") not in (None, old_sums):  # and its in-situ sums
+                    (self.run_dir / CHECKPOINTS_DIR / state["insitu"]).unlink(missing_ok=True)
                 raise
             if old and old != name:
                 (self.run_dir / CHECKPOINTS_DIR / old).unlink(missing_ok=True)
+            self._insitu_saved(old_sums, state.get("insitu"))
         self._saved = dict(state)
+
+    # -- in-situ coarse-graining (output.fields = insitu | both; granjet.insitu) ---------
+    def _insitu_start(self, state: dict) -> None:
+        """The in-situ sums: new, or on a resume those of the frames before the checkpoint
+        (None when the run keeps dumps only)."""
+        if self.cfg.output.fields not in insitu.WITH_INSITU:
+            return
+        win = insitu.window(self.meta, self.cfg)
+        if state.get("insitu"):
+            path = self.run_dir / CHECKPOINTS_DIR / state["insitu"]
+            self.insitu = insitu.InSituSums.load(path)
+            if self.insitu.step != state["step"] or self.insitu.window != win:
+                raise InputFileError(f"in-situ sums {path}: written at step "
+                                     f"{self.insitu.step} for {self.insitu.window}, not for "
+                                     f"this checkpoint (step {state['step']}, {win}); start "
+                                     "the run over with --overwrite")
+            return
+        if 0 < state["step"] and win.first_step <= state["step"]:
+            raise InputFileError(f"checkpoint state {self.run_dir / CHECKPOINTS_DIR / STATE_FILE}"
+                                 f": names no in-situ sums of the frames up to step "
+                                 f"{state['step']}; start the run over with --overwrite")
+        self.insitu = insitu.InSituSums(insitu.grid(self.meta, self.cfg), win,
+                                        0.25 * float(self.meta["jet_width"]))
+        if state["step"] == 0 and win.first_step == 0:  # the window opens at step 0
+            self.command("run 0 pre yes post no")
+            self._insitu_frame(0)
+
+    def _insitu_frame(self, step: int) -> float:
+        """Add the frame at ``step``, if the window has one there, to the in-situ sums:
+        every rank bins its own grains from LAMMPS's arrays, rank 0 adds the ranks' sums.
+        Returns the seconds it took (engine time, as a dump's writing is)."""
+        if self.insitu.window.block(step) is None:
+            return 0.0
+        t0 = time.perf_counter()
+        lmp, lib = self.lmp, self._lammps_module()
+        n = int(lmp.extract_global("nlocal"))
+
+        def local(array, cols):  # LAMMPS's own memory, nlocal rows (None if nlocal = 0)
+            return np.zeros((0, cols)) if n == 0 else np.asarray(array)[:n].reshape(n, cols)
+
+        ids = local(lmp.numpy.extract_atom("id"), 1)[:, 0]
+        order = np.argsort(ids, kind="stable")  # the dump's order (sort id): the same sums
+        x = local(lmp.numpy.extract_atom("x"), 3)[order]
+        v = local(lmp.numpy.extract_atom("v"), 3)[order]
+        sa = local(lmp.numpy.extract_compute("sa", lib.LMP_STYLE_ATOM, lib.LMP_TYPE_ARRAY),
+                   6)[order]
+        wall = local(lmp.numpy.extract_fix("target", lib.LMP_STYLE_ATOM, lib.LMP_TYPE_ARRAY),
+                     8)[order]
+        flat = insitu.frame_sums(
+            self.insitu.grid, pos=x[:, :2], vel=v[:, :2],
+            mass=local(lmp.numpy.extract_atom("rmass"), 1)[order, 0],
+            radius=local(lmp.numpy.extract_atom("radius"), 1)[order, 0],
+            pair_virial=sa[:, [0, 1, 3]], types=local(lmp.numpy.extract_atom("type"), 1)[order, 0],
+            wall_force=wall[:, 1:3], wall_point=wall[:, 4:6],
+            target_width=float(self.meta["target_width"]), margin=self.insitu.margin)
+        if int(lmp.extract_setting("world_size")) > 1:
+            from mpi4py import MPI
+
+            total = np.empty_like(flat) if self.rank == 0 else None
+            MPI.COMM_WORLD.Reduce(flat, total, op=MPI.SUM, root=0)
+            flat = total
+        if self.rank == 0:
+            self.insitu.add(step, flat)
+        return time.perf_counter() - t0
+
+    @staticmethod
+    def _lammps_module():
+        from .lammps_lib import lammps_module
+
+        return lammps_module()
+
+    def _insitu_save(self, state: dict) -> str | None:
+        """Write the in-situ sums so far beside the checkpoint's restart file (rank 0) and
+        name them in ``state``; return the name of the previous checkpoint's sums."""
+        if self.insitu is None:
+            return None
+        old, name = state.get("insitu"), f"insitu.{state['step']}.h5"
+        if self.rank == 0:
+            self.insitu.save(self.run_dir / CHECKPOINTS_DIR / name, state["step"],
+                             provenance.record(self.cfg, f"LAMMPS {self.lmp.version()}"))
+        state["insitu"] = name
+        return old
+
+    def _insitu_saved(self, old: str | None, new: str | None) -> None:
+        """Once state.json names the new sums: drop the old ones, and publish the new ones
+        as the run directory's insitu.h5 (what the analysis reads)."""
+        if new is None:
+            return
+        ckdir = self.run_dir / CHECKPOINTS_DIR
+        if old and old != new:
+            (ckdir / old).unlink(missing_ok=True)
+        with atomic_file(self.run_dir / INSITU_FILE) as tmp:
+            shutil.copyfile(ckdir / new, tmp)
 
 
 def main(argv: list[str] | None = None) -> int:
