@@ -39,17 +39,19 @@ from . import compare
 from .files import read_json
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, read_frame
-from .ejecta import EjectaAngle
+from .ejecta import EjectaAngle, ejecta_results
 from .errors import GranjetError, InputFileError
 from . import fields as fields_mod
 from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from .target import momentum_balance, read_table, target_profile, window_means
+from . import insitu
+from .insitu import WITH_DUMPS, WITH_INSITU
 from .h5io import read_fields, write_fields
 from .fmt import format_error
 from .lock import RunLock, check_free
 from .provenance import record
 from .rundir import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, FIELDS_FILE,
-                     LEDGER_FILE, RUN_FILE, RUN_KEYS, STATE_FILE, SUMMARY_FILE,
+                     INSITU_FILE, LEDGER_FILE, RUN_FILE, RUN_KEYS, STATE_FILE, SUMMARY_FILE,
                      merge_summary_file)
 
 
@@ -173,20 +175,24 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
 # -- the pipeline -------------------------------------------------------------------------
 
 def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
-            figures: bool = True) -> dict:
+            figures: bool = True, source: str | None = None) -> dict:
     """Analyse a run directory.
 
     Parameters
     ----------
     run_dir : path
-        Holds config.toml, run.json, dumps/dump.<step>.txt and (optionally)
-        summary.json.
+        Holds config.toml, run.json, dumps/dump.<step>.txt (or insitu.h5) and
+        (optionally) summary.json.
     complete_frames : bool
         Skip broken dump frames (and count them) instead of failing.
     reader : {"mdanalysis", "numpy"}
         Dump reader (see :mod:`granjet.dumps`).
     figures : bool
         Make the figures (run_dir/figures/).
+    source : {None, "dumps", "insitu"}
+        Where the fields' raw sums come from: the dump frames, or the sums the engine
+        accumulated (insitu.h5, :mod:`granjet.insitu`); None: the in-situ sums if the
+        run kept them (``output.fields`` = insitu or both), else the dumps.
 
     Returns
     -------
@@ -209,18 +215,43 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
     # a live run says so first; a run with nothing to analyse fails before the lock file
     # is made (bad input writes nothing); then the lock itself settles any race
     check_free(run_dir)
-    _check_window_reached(run_dir, info)
+    source = fields_source(run_dir, source)
+    _check_window_reached(run_dir, info, source)
     with RunLock(run_dir, "granjet analyze"):
-        return _analyze(run_dir, info, complete_frames, reader, figures)
+        return _analyze(run_dir, info, complete_frames, reader, figures, source)
 
 
-def _check_window_reached(run_dir: Path, info: dict) -> None:
+#: where the fields' raw sums can come from (:func:`analyze`'s ``source``)
+SOURCES = ("dumps", "insitu")
+
+
+def fields_source(run_dir, source: str | None = None) -> str:
+    """``source`` checked against what the run kept (its ``output.fields``), or, if None,
+    the in-situ sums when the run kept them, else its dumps."""
+    kept = load_config(Path(run_dir) / CONFIG_FILE).output.fields
+    if source is None:
+        return "insitu" if kept in WITH_INSITU else "dumps"
+    if source not in SOURCES:
+        raise GranjetError(f"--from {source!r}: must be one of {', '.join(SOURCES)}")
+    if kept not in (WITH_INSITU if source == "insitu" else WITH_DUMPS):
+        raise InputFileError(
+            f"--from {source}: run directory {run_dir} has output.fields = {kept!r}, which "
+            f"keeps no {'in-situ sums' if source == 'insitu' else 'per-grain dumps'}; "
+            f"analyse it --from {'dumps' if source == 'insitu' else 'insitu'}")
+    return source
+
+
+def _check_window_reached(run_dir: Path, info: dict, source: str = "dumps") -> None:
     """A run stopped before its averaging window has nothing to analyse: say so."""
     if info.get("status") == "complete":
         return
-    steps = [s for s, _ in list_dumps(run_dir / DUMPS_DIR)]
-    if steps and steps[-1] >= int(info["avg_start_step"]):
-        return  # stopped inside the window: analyse the frames it has
+    if source == "insitu":
+        if (run_dir / INSITU_FILE).exists() and insitu.frames_in(run_dir / INSITU_FILE):
+            return  # stopped inside the window: analyse the frames it has
+    else:
+        steps = [s for s, _ in list_dumps(run_dir / DUMPS_DIR)]
+        if steps and steps[-1] >= int(info["avg_start_step"]):
+            return  # stopped inside the window: analyse the frames it has
     unit = float(info["dt"]) / float(info.get("time_unit", info["target_width"]))
     reached = ""
     state = run_dir / CHECKPOINTS_DIR / STATE_FILE
@@ -237,9 +268,9 @@ def _check_window_reached(run_dir: Path, info: dict) -> None:
         "(which analyses it when it is done)")
 
 
-def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
-             figures: bool) -> dict:
-    cfg = load_config(run_dir / CONFIG_FILE)
+def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: str):
+    """Coarse-grain the dump frames of the window: (coarse-grain results, ejecta results,
+    blocks, frames in the window, {step: why} of the broken frames dropped)."""
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     series = DumpSeries(run_dir / DUMPS_DIR, dt=float(info["dt"]),
@@ -259,7 +290,44 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                 f"dump directory {run_dir / 'dumps'}: all {len(series)} frames in the window "
                 f"are broken; the first, at step {step}: {why}") from None
         raise
-    r = cg.results
+    return cg.results, ej.results, blocks, len(series), dict(series.dropped)
+
+
+def _from_insitu(run_dir: Path, info: dict, cfg):
+    """The same from the sums the engine accumulated (insitu.h5): (coarse-grain results,
+    ejecta results, blocks, frames summed, {})."""
+    path = run_dir / INSITU_FILE
+    sums = insitu.InSituSums.load(path)
+    grid, window = insitu.grid(info, cfg), insitu.window(info, cfg)
+    margin = 0.25 * float(info["jet_width"])  # EjectaAngle's default
+    if not (np.array_equal(sums.grid.x_edges, grid.x_edges)
+            and np.array_equal(sums.grid.y_edges, grid.y_edges)
+            and sums.grid.folded == grid.folded and sums.window == window
+            and sums.margin == margin):
+        raise InputFileError(
+            f"in-situ sums {path}: made for another grid, window or ejecta margin than the "
+            f"run's config.toml asks for now (analysis.bin_size, fold, blocks); they were "
+            "binned during the run and cannot be rebinned: restore the config, or rerun")
+    if sums.n_frames == 0:
+        raise InputFileError(f"in-situ sums {path}: no frame summed yet")
+    r = fields_mod.coarse_grain_results(
+        sums.grid, sums.sums, sums.frames_per_block, steps=sums.steps, outside=sums.outside,
+        min_samples=cfg.analysis.min_samples, rho_jet=float(info["jet_density"]),
+        target_width=float(info["target_width"]), wall=cfg.target.kind)
+    e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
+    return r, e, window.blocks, sums.n_frames, {}
+
+
+def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
+             figures: bool, source: str = "dumps") -> dict:
+    cfg = load_config(run_dir / CONFIG_FILE)
+    an = cfg.analysis
+    D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
+    if source == "insitu":
+        r, e, blocks, frames_in_window, dropped = _from_insitu(run_dir, info, cfg)
+    else:
+        r, e, blocks, frames_in_window, dropped = _from_dumps(run_dir, info, cfg,
+                                                              complete_frames, reader)
     grid, fields = r.grid, r.fields
     table = read_table(run_dir)
     load = (target_profile(table, info["target_strips"], int(info["avg_start_step"]),
@@ -287,7 +355,6 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     for key, value in numbers.items():
         out[key] = value
         out[f"{key}_err"] = block_error([b[key] for b in per_block])
-    e = ej.results
     out.update(psi0_deg=e.psi0_deg, psi0_err_deg=e.psi0_err_deg,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
@@ -314,13 +381,14 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     time_unit = float(info.get("time_unit", D_tar))
     steps = r.steps
     out.update(
-        frames_used=r.n_frames, frames_dropped=len(series.dropped),
-        dropped_steps=sorted(series.dropped), frames_in_window=len(series),
+        frames_used=r.n_frames, frames_dropped=len(dropped),
+        dropped_steps=sorted(dropped), frames_in_window=frames_in_window,
         window_steps=[steps[0], steps[-1]],
         window_time=[steps[0] * float(info["dt"]) / time_unit,
                      steps[-1] * float(info["dt"]) / time_unit],
         blocks=blocks, bin_size=an.bin_size, fold=an.fold, min_samples=an.min_samples,
-        reader=reader, run_status=info.get("status", "unknown"),
+        reader=reader if source == "dumps" else None, fields_source=source,
+        unavailable=_unavailable(cfg), run_status=info.get("status", "unknown"),
         units={"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
                "exit_speed": "U0", "target_force": "rho_jet U0^2 D_jet",
                "target_centre_pressure": "rho_jet U0^2", "euler_pressure": "rho_jet U0^2",
@@ -406,6 +474,17 @@ _DEFINITIONS = {
                         "the same of the Euler field on the same bins",
     "errors": "_err: std over blocks / sqrt(blocks - 1)",
 }
+
+
+def _unavailable(cfg) -> dict:
+    """What a run without per-grain dumps cannot give, and why (summary.json's
+    ``unavailable``); {} for a run with dumps."""
+    if cfg.output.fields in WITH_DUMPS:
+        return {}
+    why = (f"output.fields = {cfg.output.fields!r}: no per-grain dump frames were written "
+           "(the fields and the ejecta angle come from the sums binned in the run)")
+    return {"snapshot": f"the snapshot figure needs one; {why}",
+            "frames": f"per-grain data (granjet.open_run(...).frames()); {why}"}
 
 
 def _set_p_max(fields: dict, p_max: float) -> None:
@@ -542,6 +621,12 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
     run_dir = Path(run_dir)
     info = load_run_info(run_dir)
     x, y, f, attrs = read_fields(run_dir / FIELDS_FILE)
+    config = attrs.get("config") if isinstance(attrs.get("config"), dict) else {}
+    if config.get("output", {}).get("fields") == "insitu" and "snapshot" in wanted:
+        if only is not None:
+            raise GranjetError(f"snapshot of {run_dir}: the run kept no per-grain dumps "
+                               "(output.fields = 'insitu'), so there is no frame to draw")
+        wanted.discard("snapshot")
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     thickness = float(info["target_thickness"])
     ratio, thick = D_tar / D_jet, thickness / D_jet
@@ -725,7 +810,8 @@ def _fmt(value, err=None, spec=".3g"):
 def print_numbers(a: dict) -> None:
     """The headline numbers of an analysis dict, one per line."""
     print(f"frames used          : {a['frames_used']} of {a['frames_in_window']} in the "
-          f"window (dropped {a['frames_dropped']})")
+          f"window (dropped {a['frames_dropped']})"
+          + (", binned in the run (in-situ)" if a.get("fields_source") == "insitu" else ""))
     if a.get("frames_dropped"):
         print(f"dropped              : {a['frames_dropped']} broken frame(s): steps "
               + ", ".join(str(s) for s in a.get("dropped_steps", [])))
@@ -763,8 +849,9 @@ def print_numbers(a: dict) -> None:
 
 
 def analyze_cli(args) -> int:
-    """``granjet analyze RUN_DIR [--complete-frames]``."""
-    a = analyze(args.run_dir, complete_frames=getattr(args, "complete_frames", False))
+    """``granjet analyze RUN_DIR [--complete-frames] [--from dumps|insitu]``."""
+    a = analyze(args.run_dir, complete_frames=getattr(args, "complete_frames", False),
+                source=getattr(args, "source", None))
     print_numbers(a)
     print(f"fields               : {a['fields_file']}")
     for p in a.get("figures", []):

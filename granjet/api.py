@@ -144,6 +144,10 @@ class Run:
         """
         from .dumps import DumpSeries
 
+        if self.config.output.fields == "insitu":
+            raise InputFileError(f"run directory {self.path}: kept no per-grain dump frames "
+                                 "(output.fields = 'insitu': the grains were binned during "
+                                 "the run, insitu.h5)")
         info = self.info
         first = int(info["avg_start_step"]) if window else None
         yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=float(info["dt"]),
@@ -154,11 +158,14 @@ class Run:
         """The coarse-grained fields (``fields.h5``) of an analysed run."""
         return Fields.read(self.path / rundir.FIELDS_FILE)
 
-    def analyze(self, complete_frames: bool = False, figures: bool = True) -> dict:
-        """(Re-)analyse the run, as ``granjet analyze``; returns the numbers."""
+    def analyze(self, complete_frames: bool = False, figures: bool = True,
+                source: str | None = None) -> dict:
+        """(Re-)analyse the run, as ``granjet analyze`` (``source``: its ``--from``);
+        returns the numbers."""
         from .analysis import analyze
 
-        return analyze(self.path, complete_frames=complete_frames, figures=figures)
+        return analyze(self.path, complete_frames=complete_frames, figures=figures,
+                       source=source)
 
     def resume(self, ranks: int | None = None, analyze: bool = True) -> "Run":
         """Continue a stopped run from its last checkpoint, as ``granjet run --resume``."""

@@ -206,6 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("run_dir")
     a.add_argument("--complete-frames", action="store_true",
                    help="skip broken dump frames instead of failing, and say how many")
+    a.add_argument("--from", dest="source", choices=("dumps", "insitu"), default=None,
+                   help="coarse-grain the dump frames, or derive the fields from the sums "
+                        "binned during the run (insitu.h5); default: the in-situ sums if "
+                        "the run kept them (output.fields = insitu or both)")
     a.set_defaults(func=_cmd_analyze)
 
     sw = sub.add_parser("sweep", help="run a grid of configs (the product of --set lists, "

@@ -34,7 +34,7 @@ from pathlib import Path
 
 from . import config as config_mod
 from . import decks, rundir
-from .errors import InputFileError
+from .errors import ConfigError, InputFileError
 from .files import write_text_atomic
 
 #: the files of a deck run directory
@@ -173,6 +173,11 @@ def write_deck(config=None, out: str | Path | None = None, engine: str | None = 
         name = Path(config).stem if config else "default"
     if engine is not None:
         cfg = cfg.replace(**{"run.engine": engine})
+    if cfg.output.fields != "dumps":
+        raise ConfigError(
+            f"output.fields = {cfg.output.fields!r}: must be 'dumps' for `granjet deck` (a "
+            "deck for a plain lmp has no granjet driver to bin the grains during the run); "
+            "use output.fields = 'dumps' here, or `granjet run` for in-situ fields")
     run_dir = Path(out) if out else Path("runs") / name
     if (run_dir / rundir.RUN_FILE).exists() and not overwrite:
         raise InputFileError(f"--out {run_dir}: already holds a run; resume a deck run with "

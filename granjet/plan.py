@@ -42,6 +42,8 @@ def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
     steps = math.ceil((cfg.time.transient + cfg.time.average) * cfg.time_unit / dt)
     atom_steps = grains * steps
     frames = math.floor(cfg.time.average / cfg.output.dump_interval + 1e-9) + 1
+    if cfg.output.fields == "insitu":  # binned in the run: no per-grain dump frames
+        frames = 0
     return {"grains": round(grains), "steps": steps, "atom_steps": atom_steps,
             "dump_frames": frames, "dump_bytes": frames * grains * DUMP_BYTES_PER_GRAIN,
             "throughput": throughput, "predicted_seconds": atom_steps / throughput}

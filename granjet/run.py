@@ -288,7 +288,8 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
         fresh = resume is None or not has_checkpoint(run_dir)
         if resume is not None and fresh:
             _progress_print(f"{run_dir}: no checkpoint yet, starting again from step 0")
-        warn_if_disk_short(run_dir, meta)
+        if cfg.output.fields != "insitu":  # in-situ sums take a few MiB, whatever the run
+            warn_if_disk_short(run_dir, meta)
         if fresh:
             from .plan import THROUGHPUT, estimate
 
