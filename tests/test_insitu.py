@@ -190,8 +190,11 @@ def test_insitu_fields_equal_the_posthoc_fields(both):
         va, vb = a[n][b["valid"]], b[n][b["valid"]]
         diff = np.abs(va - vb)
         assert np.all(diff <= 2 * allowed[n][b["valid"]] + 1e-12 * np.abs(vb)), n
-        worst[n] = float(np.max(diff / np.maximum(np.abs(vb), 1e-300)))
-    print("max relative difference of the fields:", json.dumps(worst))
+        # relative per bin, and relative to the field's largest value
+        worst[n] = (float(np.max(diff / np.maximum(np.abs(vb), 1e-300))),
+                    float(np.max(diff) / np.max(np.abs(vb))))
+    print("max relative difference of the fields (per bin, to the field's max):",
+          json.dumps(worst))
 
 
 def test_analysis_from_insitu_matches_analysis_from_dumps(both):
