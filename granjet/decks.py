@@ -157,6 +157,7 @@ def lammps_variables(cfg: Config) -> dict:
         sample_every=s["sample_every"], samples=s["log_every"] // s["sample_every"],
         strip_width=cfg.analysis.bin_size,
         flux_line=flux_line, rigid_line=rigid_line(flux_line, c.dt, s["log_every"]),
+        fields=cfg.output.fields,
         config_toml=cfg.to_toml(),
     )
 
