@@ -29,6 +29,9 @@ class Engine(ABC):
     def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
         """Simulate the prepared ``run_dir`` on ``ranks`` MPI ranks.
 
+        When a site's launcher started ``ranks`` granjet processes
+        (:func:`granjet.launcher.world`), every one of them calls it, as one rank.
+
         ``resume``: continue from the last checkpoint (``checkpoints/state.json``) instead
         of step 0. Raises :class:`granjet.errors.EngineError` if the engine fails and
         :class:`granjet.errors.Stopped` if a signal stopped it (with a checkpoint).

@@ -1,6 +1,7 @@
 """LAMMPS as an :class:`~granjet.engines.base.Engine`: the driver of
-:mod:`granjet.engines.lammps_driver`, in this process (one rank) or under ``mpiexec``
-(one copy of the driver per rank)."""
+:mod:`granjet.engines.lammps_driver`, in this process (one rank, or one of the ranks a
+site's launcher started: every one of them calls :meth:`LammpsEngine.run`) or under the
+wheel's ``mpiexec``, which this process starts (one copy of the driver per rank)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ import sys
 from pathlib import Path
 
 from ..errors import EngineError, Stopped
+from ..launcher import world
 from .base import Engine
 
 
 class LammpsEngine(Engine):
-    """LAMMPS through its Python module; MPI through the wheel's MPICH ``mpiexec``."""
+    """LAMMPS through its Python module; MPI through the launcher that started granjet, or
+    the wheel's MPICH ``mpiexec``."""
 
     name = "lammps"
     supports_mpi = True
@@ -26,7 +29,7 @@ class LammpsEngine(Engine):
 
     def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
         run_dir = Path(run_dir)
-        if ranks == 1:
+        if ranks == world().size:  # this process alone, or as one rank of a site's launcher
             from .lammps_driver import LammpsDriver
 
             LammpsDriver(run_dir, resume=resume).run()

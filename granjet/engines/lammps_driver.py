@@ -1,7 +1,9 @@
 """Drive a prepared run directory through the ``lammps`` Python module.
 
-The same code runs serially in the ``granjet`` process and under MPI, one copy per rank
-(``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``). Every rank issues the
+The same code runs serially in the ``granjet`` process and under MPI, one copy per rank:
+either ``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``, which
+``granjet run --np N`` starts, or in each of the N ``granjet run`` processes a site's
+launcher started (``srun granjet run``, see :mod:`granjet.launcher`). Every rank issues the
 same LAMMPS commands; every decision (when to add a tile of jet, when to checkpoint)
 follows from the step count alone, so the ranks never disagree. Only rank 0 writes
 granjet's own files (ledger, state, progress).
@@ -31,6 +33,7 @@ from ..rundir import LEDGER_COLUMNS  # noqa: F401 - its home was here; still imp
 from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
                       STATE_FILE, TARGET_FILE, ledger_header, ledger_line, target_header)
 from .checkpoint import full_disk_error, load_state, truncate_after
+from ..launcher import world
 from .lammps_lib import open_lammps
 
 # signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
@@ -104,8 +107,14 @@ class LammpsDriver:
 
     # -- set-up -----------------------------------------------------------------------
     def _open(self, state: dict | None) -> None:
-        self.lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
+        self.lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"), world=True)
         self.rank = int(self.lmp.extract_setting("world_rank"))
+        ranks, launched = int(self.lmp.extract_setting("world_size")), world().size
+        if ranks != launched:  # e.g. a LAMMPS built without MPI, under a launcher
+            raise EngineError("setup", "open LAMMPS", f"LAMMPS sees {ranks} rank(s) where MPI "
+                              f"has {launched} processes: this LAMMPS is not built on the MPI "
+                              "that started them (README: Running on a cluster)",
+                              run_dir=self.run_dir)
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
         if state:
