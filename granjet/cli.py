@@ -15,13 +15,12 @@ import signal
 import sys
 from pathlib import Path
 
-from . import log
-from .errors import GranjetError, Stopped
+from . import launcher, log
+from .errors import ConfigError, GranjetError, Stopped
 
 
 def _ratio(text: str) -> float:
     from .config import allowed, check
-    from .errors import ConfigError
 
     rule = allowed("target.width_ratio").removeprefix("must be ")  # the range config states
     try:
@@ -52,6 +51,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse, but errors are one line (plus the usage) and exit with 2."""
 
     def error(self, message):
+        if launcher.world().rank != 0:  # under an MPI launcher, rank 0 says it
+            self.exit(2)
         # "argument --np: --np = 'abc': ..." -> "--np = 'abc': ..." (our types name the option)
         message = re.sub(r"^argument (\S+?)(/\S+)?: (?=\1 = )", "", message)
         self.print_usage(sys.stderr)
@@ -257,23 +258,47 @@ def _stop_on_sigterm(signum, frame):
     raise Stopped(signum)
 
 
+def _check_launched(world: launcher.World, args) -> None:
+    """Under an MPI launcher with several processes only ``granjet run`` takes part."""
+    if not world.launched:
+        return
+    what = f"granjet {args.command}"
+    if args.command == "run" and getattr(args, "replicas", None):
+        what = f"--replicas = {args.replicas}"
+    elif args.command == "run":
+        return
+    raise ConfigError(f"{what}: started by an MPI launcher with {world.size} processes "
+                      f"({world.hint}); only `granjet run` (one run) takes part as MPI ranks: "
+                      "start this without the launcher")
+
+
 def main(argv: list[str] | None = None) -> int:
+    try:
+        world = launcher.world()  # before anything opens LAMMPS (mpi4py first)
+    except GranjetError as exc:
+        print(f"granjet: error: {exc}", file=sys.stderr)
+        return exc.exit_code
     parser = build_parser()
     args = parser.parse_args(argv)
-    log.cli_handler()  # the library logs to "granjet"; the command prints it on stderr
+    if world.rank == 0:
+        log.cli_handler()  # the library logs to "granjet"; the command prints it on stderr
+    else:
+        log.silence()  # under an MPI launcher rank 0 alone speaks
     # SIGTERM (a scheduler's warning before it kills) stops granjet as Ctrl-C does
     signal.signal(signal.SIGTERM, _stop_on_sigterm)
     try:
+        _check_launched(world, args)
         return args.func(args)
     except GranjetError as exc:
         if args.debug:
             raise
-        print(f"granjet: error: {exc}", file=sys.stderr)
+        if world.rank == 0:
+            print(f"granjet: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:
         if args.debug:
             raise
-        if not getattr(exc, "told", False):
+        if world.rank == 0 and not getattr(exc, "told", False):
             print(f"granjet: stopped by {exc if isinstance(exc, Stopped) else 'SIGINT'}",
                   file=sys.stderr)
         return 128 + getattr(exc, "signum", signal.SIGINT)

@@ -2,7 +2,8 @@
 
 The library only logs; it installs no handler (a notebook decides what it sees, e.g.
 ``logging.basicConfig(level=logging.INFO)``). The ``granjet`` command installs
-:func:`cli_handler`, which prints each message to stderr as ``granjet: MESSAGE``.
+:func:`cli_handler`, which prints each message to stderr as ``granjet: MESSAGE`` (on rank 0
+alone when an MPI launcher started several granjet processes: :func:`silence`).
 """
 
 from __future__ import annotations
@@ -57,3 +58,10 @@ def cli_handler() -> logging.Handler:
     logger.setLevel(logging.INFO)
     logger.propagate = False
     return handler
+
+
+def silence() -> None:
+    """Print no messages at all: granjet under an MPI launcher, on every rank but 0."""
+    if not any(isinstance(h, logging.NullHandler) for h in logger.handlers):
+        logger.addHandler(logging.NullHandler())
+    logger.propagate = False

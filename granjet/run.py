@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from . import config as config_mod
-from . import decks, engines, log, provenance, rundir
+from . import decks, engines, launcher, log, provenance, rundir
 from .engines.checkpoint import has_checkpoint
-from .errors import ConfigError, InputFileError
+from .errors import ConfigError, EngineError, InputFileError
 from .lock import RunLock, check_free
 from .rundir import ANALYSIS, CONFIG_FILE, RUN_FILE, SIMULATION, SUMMARY_FILE, read_ledger
 
@@ -214,6 +214,10 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         overwrite: bool = False, analyze: bool = True) -> Path:
     """Simulate a jet end to end and return its run directory.
 
+    Started by a site's MPI launcher (``srun granjet run``, ``mpiexec -n N granjet
+    run``), every process calls it and takes part as one LAMMPS rank of the same run
+    (:func:`_run_launched`).
+
     Parameters
     ----------
     config : path, Config or None
@@ -225,6 +229,27 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
     resume : path, optional
         Continue the run in this directory from its last checkpoint instead.
     """
+    world = launcher.world()
+    if world.launched:
+        return _run_launched(world, config, out, ranks, engine, resume, overwrite, analyze)
+    started = time.perf_counter()
+    run_dir, cfg, lock = _open(config, out, ranks, engine, resume, overwrite)
+    try:
+        engine_ = engines.engine(cfg.run.engine)
+        ranks = ranks or cfg.run.ranks
+        task = _engine_task(run_dir, cfg, ranks, resume)
+        if task is not None:
+            engine_.run(run_dir, ranks=ranks, resume=task)
+        _finish(run_dir, cfg, ranks, engine_, task is not None, analyze, started)
+        return run_dir
+    finally:
+        lock.release()
+
+
+def _open(config, out, ranks, engine, resume, overwrite) -> tuple[Path, config_mod.Config,
+                                                                  RunLock]:
+    """Check the request, prepare the run directory (a new run) and lock it: the run
+    directory (resolved), its config and the lock, held."""
     if resume is not None:
         given = [name for name, value in (("CONFIG", config), ("--engine", engine),
                                           ("--overwrite", overwrite)) if value]
@@ -267,57 +292,135 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         run_dir = Path(out) if out else Path("runs") / name
         lock = RunLock(run_dir, "granjet run")
         prepare(cfg, run_dir, overwrite=overwrite, lock=lock)
-    try:
-        return _simulate_and_analyse(run_dir, cfg, ranks, resume, analyze)
-    finally:
-        lock.release()
+    return run_dir.resolve(), cfg, lock
 
 
-def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | None,
-                          resume, analyze: bool) -> Path:
-    """The body of :func:`run` once the run directory exists and is locked."""
-    started = time.perf_counter()
-    run_dir = run_dir.resolve()
-    ranks = ranks or cfg.run.ranks
+def _engine_task(run_dir: Path, cfg: config_mod.Config, ranks: int, resume) -> bool | None:
+    """Before the engine: None if the run is simulated already; else whether the engine
+    resumes from a checkpoint (False: from step 0), and run.json says ``running``."""
     meta = rundir.read_run(run_dir)
-    summary = rundir.read_summary(run_dir)
-    simulated = meta.get("status") == "complete"
-    engine = engines.engine(cfg.run.engine)
-    if not simulated:
-        # a run killed before its first checkpoint starts again from step 0, in place
-        fresh = resume is None or not has_checkpoint(run_dir)
-        if resume is not None and fresh:
-            _progress_print(f"{run_dir}: no checkpoint yet, starting again from step 0")
-        warn_if_disk_short(run_dir, meta)
-        if fresh:
-            from .plan import THROUGHPUT, estimate
+    if meta.get("status") == "complete":
+        return None
+    # a run killed before its first checkpoint starts again from step 0, in place
+    fresh = resume is None or not has_checkpoint(run_dir)
+    if resume is not None and fresh:
+        _progress_print(f"{run_dir}: no checkpoint yet, starting again from step 0")
+    warn_if_disk_short(run_dir, meta)
+    if fresh:
+        from .plan import THROUGHPUT, estimate
 
-            est = estimate(cfg, THROUGHPUT * ranks)
-            _progress_print(
-                f"plan: about {est['grains']} grains, {est['steps']} steps, "
-                f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} MiB of "
-                f"dumps; predicted {est['predicted_seconds'] / 60:.1f} min on {ranks} rank(s) "
-                "(`granjet plan` says how)")
-        meta.update(status="running", ranks=ranks)
-        rundir.write_run(run_dir, meta)
-        engine.run(run_dir, ranks=ranks, resume=not fresh)
+        est = estimate(cfg, THROUGHPUT * ranks)
+        _progress_print(
+            f"plan: about {est['grains']} grains, {est['steps']} steps, "
+            f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} MiB of "
+            f"dumps; predicted {est['predicted_seconds'] / 60:.1f} min on {ranks} rank(s) "
+            "(`granjet plan` says how)")
+    meta.update(status="running", ranks=ranks)
+    rundir.write_run(run_dir, meta)
+    return not fresh
+
+
+def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.Engine,
+            simulated_now: bool, analyze: bool, started: float) -> None:
+    """After the engine: run.json's status, summary.json's simulation part, the analysis."""
+    meta = rundir.read_run(run_dir)
+    if simulated_now:
         meta.update(status="complete", ranks=ranks)
         rundir.write_run(run_dir, meta)
-    if not simulated or SIMULATION not in summary:
+    summary = rundir.read_summary(run_dir)
+    if simulated_now or SIMULATION not in summary:
         sim = simulation_summary(run_dir)
         sim["wall_seconds_this_invocation"] = time.perf_counter() - started
         sim["ranks"] = meta.get("ranks", ranks)
         summary = rundir.merge_summary(
             run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
-    if analyze and (not simulated or ANALYSIS not in summary):
+    if analyze and (simulated_now or ANALYSIS not in summary):
         from .analysis import analyze as run_analysis
 
         _progress_print("analysing the dumps")
         run_analysis(run_dir)
-    elif simulated:
+    elif not simulated_now:
         _progress_print(f"{run_dir}: the run was already complete"
                         + (" and analysed" if ANALYSIS in summary else ""))
-    return run_dir
+
+
+def _run_launched(world: launcher.World, config, out, ranks, engine, resume, overwrite,
+                  analyze) -> Path:
+    """:func:`run` in each of the processes a site's MPI launcher started.
+
+    Rank 0 alone checks the request and prepares (or locks) the run directory, and tells
+    the others the outcome; every rank drives LAMMPS in the launcher's world; rank 0 alone
+    writes the summary and analyses while the others wait, and they all leave with rank
+    0's exit code. A failure on rank 0 (a bad config) is raised there, once; the others
+    raise :class:`granjet.launcher.OnRankZero` with its exit code.
+    """
+    started = time.perf_counter()
+    lock = None
+    try:
+        if world.rank == 0:
+            try:
+                _check_launched_ranks(world, config, ranks, resume)
+                run_dir, cfg, lock = _open(config, out, world.size, engine, resume, overwrite)
+                task = _engine_task(run_dir, cfg, world.size, resume)
+            except BaseException as exc:
+                launcher.share(world, (launcher.exit_code(exc), None, None, None))
+                raise
+            code, path, name, task = launcher.share(
+                world, (0, str(run_dir), cfg.run.engine, task))
+        else:
+            code, path, name, task = launcher.share(world)
+            if code:
+                raise launcher.OnRankZero(code)
+        run_dir, engine_ = Path(path), engines.engine(name)
+        if task is not None:
+            error = None
+            try:
+                engine_.run(run_dir, ranks=world.size, resume=task)
+            except BaseException as exc:
+                error = exc
+            outcomes = launcher.agree(world, launcher.exit_code(error) if error else 0,
+                                      str(error) if error else "")
+            failed = [(rank, c, m) for rank, (c, m) in enumerate(outcomes) if c]
+            if failed:
+                if error is not None and world.rank == 0:
+                    raise error
+                if world.rank == 0:  # another rank failed, rank 0 did not: say why
+                    rank, c, message = failed[0]
+                    exc = EngineError("run", f"rank {rank} of {world.size}", message,
+                                      run_dir=run_dir)
+                    exc.exit_code = c
+                    raise exc
+                raise launcher.OnRankZero(failed[0][1])
+        if world.rank != 0:
+            code = launcher.share(world)
+            if code:
+                raise launcher.OnRankZero(code)
+            return run_dir
+        try:
+            _finish(run_dir, cfg, world.size, engine_, task is not None, analyze, started)
+        except BaseException as exc:
+            launcher.share(world, launcher.exit_code(exc))
+            raise
+        launcher.share(world, 0)
+        return run_dir
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _check_launched_ranks(world: launcher.World, config, ranks, resume) -> None:
+    """A clear error if a launched run is asked for other ranks than the launcher's
+    processes (``--np``, or a new run's ``run.ranks`` other than 1)."""
+    said = f"granjet was started by an MPI launcher with {world.size} processes ({world.hint})"
+    if ranks is not None and ranks != world.size:
+        raise ConfigError(f"--np = {ranks}: {said}; give --np {world.size} or leave it out "
+                          "(the launcher sets the ranks)")
+    if resume is not None:
+        return  # a resumed run continues on the launcher's ranks, as with --np
+    cfg = config if isinstance(config, config_mod.Config) else config_mod.load(config)
+    if cfg.run.ranks not in (1, world.size):
+        raise ConfigError(f"run.ranks = {cfg.run.ranks}: {said}; launch {cfg.run.ranks} "
+                          f"processes, or set run.ranks = {world.size} (or 1)")
 
 
 # bytes per grain per dump frame (measured: 98 B for the dump columns of jet.lmp.j2)
@@ -352,6 +455,8 @@ def run_cli(args) -> int:
     run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
                   resume=args.resume, overwrite=getattr(args, "overwrite", False),
                   analyze=not args.no_analyze)
+    if launcher.world().rank != 0:  # under an MPI launcher rank 0 alone reports
+        return 0
     summary = rundir.read_summary(run_dir)
     sim = summary[SIMULATION]
     print(f"run directory: {run_dir}")
