@@ -386,8 +386,12 @@ BATCH_SCRIPT = """#!/bin/bash
 #SBATCH --ntasks={ranks}
 #SBATCH --time={limit}:00:00
 #SBATCH --output=granjet-%j.log
+# SIGTERM 5 min before the time limit: granjet checkpoints after its current chunk and stops
+#SBATCH --signal=TERM@300
 set -euo pipefail
-# a Python environment with granjet and the lammps module (see the README's cluster notes)
+# a Python environment with granjet, and mpi4py and the lammps module built on the site's
+# MPI (README: Running on a cluster); srun starts one granjet per task, and together they
+# are the {ranks} LAMMPS ranks of one run (rank 0 prepares, reports and analyses)
 source "${{GRANJET_VENV:-$HOME/granjet/.venv}}/bin/activate"
 cd "$SLURM_SUBMIT_DIR"
 # first submission: starts the run; a resubmission after the time limit resumes it from
