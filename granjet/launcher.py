@@ -76,9 +76,10 @@ def hint(environ=None) -> tuple[str, int | None] | None:
 def world() -> World:
     """This process's place among the processes an MPI launcher started (cached).
 
-    Without a launcher variable in the environment: ``World()`` (rank 0 of 1), and MPI is
-    not touched. With one: the LAMMPS library and its MPI are loaded, then mpi4py, which
-    initialises MPI, before any LAMMPS instance opens.
+    Without a launcher variable in the environment, or with one that says one process:
+    ``World()`` (rank 0 of 1), and MPI is not touched. With one: the LAMMPS library and
+    its MPI are loaded, then mpi4py, which initialises MPI, before any LAMMPS instance
+    opens.
 
     Raises
     ------
@@ -90,6 +91,8 @@ def world() -> World:
     if found is None:
         return World()
     name, expected = found
+    if expected == 1:  # a launcher of one process (an `srun --pty bash`): a plain granjet
+        return World(hint=f"{name}=1")
     from .engines.lammps_lib import load_mpi
 
     load_mpi()  # mpi4py must use the MPI library LAMMPS uses: load it first
