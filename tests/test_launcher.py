@@ -2,12 +2,13 @@
 
 ``mpiexec -n 2 python -m granjet.cli run CFG`` (the wheel's MPICH, as a batch script runs
 ``srun granjet run``) starts two granjet processes, and they must make one run on two
-ranks: rank 0 prepares and reports, both drive LAMMPS. Such a run is the run granjet
-makes when it starts the two ranks itself (``--np 2``), byte for byte: same ranks, same
-domain decomposition, same command sequence (the project's same-rank-count
-reproducibility). A bad config under the launcher gives its one message, once, and no
-rank is left waiting. The jet is tiny (D_jet = 10 d, 0.5 + 0.5 D_tar/U0, 6 frames): these
-tests compare the two ways of launching; test_run.py checks the physics of 2 ranks.
+ranks: rank 0 prepares and reports, both drive LAMMPS, both stop together on SIGTERM.
+Such a run is the run granjet makes when it starts the two ranks itself (``--np 2``),
+byte for byte: same ranks, same domain decomposition, same command sequence (the
+project's same-rank-count reproducibility). A bad config under the launcher gives its
+one message, once, and no rank is left waiting. The jet is tiny (D_jet = 10 d,
+0.4 + 0.4 D_tar/U0, 5 frames): these tests compare the two ways of launching;
+test_run.py checks the physics of 2 ranks.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ from __future__ import annotations
 import json
 import math
 import re
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -26,8 +29,8 @@ from granjet import config, launcher, run
 
 pytestmark = [pytest.mark.lammps, pytest.mark.mpi]
 
-TINY = {"jet.width": 10.0, "time.transient": 0.5, "time.average": 0.5,
-        "output.checkpoint_interval": 0.25, "analysis.blocks": 2}
+TINY = {"jet.width": 10.0, "time.transient": 0.4, "time.average": 0.4,
+        "output.checkpoint_interval": 0.2, "analysis.blocks": 2}
 # seconds after which a launch counts as hung (a tiny run takes a few)
 HUNG = 300
 # ledger columns that measure this machine's speed, not the run
@@ -72,8 +75,7 @@ def own_ranks(tiny_toml, tmp_path_factory, lammps_available):
 def launched(tiny_toml, tmp_path_factory, lammps_available):
     """The tiny jet under ``mpiexec -n 2 granjet run``: (run directory, process)."""
     out = tmp_path_factory.mktemp("launcher") / "mpiexec"
-    proc = launch("run", tiny_toml, "--out", out, "--no-analyze")
-    return out, proc
+    return out, launch("run", tiny_toml, "--out", out, "--no-analyze")
 
 
 def test_launched_run_is_one_run_on_two_ranks(launched, own_ranks):
@@ -105,6 +107,39 @@ def test_launched_run_is_one_run_on_two_ranks(launched, own_ranks):
     for key in set(summary["simulation"]) - TIMINGS:
         assert summary["simulation"][key] == reference["simulation"][key], key
     assert summary["config"] == reference["config"] and summary["seed"] == reference["seed"]
+
+
+def test_sigterm_stops_every_rank_and_the_launcher_resumes(tiny_toml, own_ranks, tmp_path):
+    """SIGTERM (what a scheduler sends at its time limit) after the first checkpoint: the
+    ranks stop together with a checkpoint, exit 143, and ``mpiexec -n 2 granjet run
+    --resume`` finishes the run. (Not byte-equal to the unstopped run: a 2-rank run
+    resumed from a restart file is not, with ``--np 2`` either; a serial one is.)"""
+    out, log = tmp_path / "stopped", tmp_path / "first.log"
+    with open(log, "w") as fh:
+        proc = subprocess.Popen([mpiexec(), "-n", "2", sys.executable, "-m", "granjet.cli",
+                                 "run", str(tiny_toml), "--out", str(out), "--no-analyze"],
+                                stdout=fh, stderr=fh)
+    try:
+        t0 = time.monotonic()
+        while not list((out / "checkpoints").glob("restart.*.bin")):
+            assert proc.poll() is None, f"ended before its first checkpoint: {log.read_text()}"
+            assert time.monotonic() - t0 < HUNG, "no checkpoint: hung?"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)  # mpiexec passes it on to both ranks
+        assert proc.wait(timeout=HUNG) == 128 + signal.SIGTERM, log.read_text()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    first = log.read_text()
+    assert first.count("stopped by SIGTERM") == 1 and "Traceback" not in first, first
+    stopped_at = json.loads((out / "checkpoints" / "state.json").read_text())["step"]
+    assert 0 < stopped_at < json.loads((out / "run.json").read_text())["end_step"]
+    resumed = launch("run", "--resume", out, "--no-analyze")
+    assert resumed.returncode == 0, resumed.stderr
+    assert resumed.stdout.count("run directory:") == 1 and "on 2 rank(s)" in resumed.stdout
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "complete" and meta["ranks"] == 2
+    assert frames(out).keys() == frames(own_ranks).keys()
 
 
 def test_launched_resume_of_a_complete_run_only_says_so(launched):
