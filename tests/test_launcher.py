@@ -186,3 +186,29 @@ def test_launcher_hints(monkeypatch):
     launcher.world.cache_clear()
     # the test process itself was started by no launcher
     assert not launcher.world().launched
+
+
+# -- a LAMMPS that is not the wheel's ---------------------------------------------------
+
+def test_without_the_wheels_mpi_the_message_says_what_to_install():
+    """A liblammps.so that cannot find an MPI library, and no wheel MPI to load for it:
+    one message naming the library and the ways to install LAMMPS (run in a fresh
+    process: this one has loaded the wheel's MPI already)."""
+    code = ("import sys; from pathlib import Path; import granjet.engines.lammps_lib as m; "
+            "m.wheel_libmpi = lambda: Path('/nonexistent/libmpi.so.12'); "
+            "from granjet.errors import GranjetError\n"
+            "try:\n    m.lammps_module()\nexcept GranjetError as e:\n    print(e)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    assert "liblammps.so cannot be loaded" in proc.stdout and "libmpi.so.12" in proc.stdout
+    assert "make install-python" in proc.stdout and "Running on a cluster" in proc.stdout
+
+
+def test_np_without_the_wheels_mpiexec_says_to_use_the_sites_launcher(monkeypatch, tmp_path):
+    from granjet.engines import lammps_lib
+    from granjet.errors import GranjetError
+
+    monkeypatch.setattr(sys, "prefix", str(tmp_path))
+    with pytest.raises(GranjetError, match=r"run.ranks > 1 \(or --np N\).*srun granjet run"):
+        lammps_lib.mpiexec()
