@@ -45,7 +45,8 @@ class World:
 
     rank: int = 0
     size: int = 1
-    #: mpi4py's ``COMM_WORLD`` when ``size > 1``
+    #: a duplicate of mpi4py's ``COMM_WORLD`` (same ranks, its own messages) when
+    #: ``size > 1``
     comm: object = None
     #: the environment variable that said a launcher started this process (``PMI_SIZE=2``)
     hint: str = ""
@@ -115,7 +116,9 @@ def world() -> World:
             "both on the site's MPI (README: Running on a cluster)")
     if size == 1:
         return World(hint=said)
-    return World(comm.Get_rank(), size, comm, said)
+    # granjet's own messages between ranks go on a copy of the world: on COMM_WORLD
+    # itself, a rank waiting in share() or agree() could match a collective LAMMPS runs
+    return World(comm.Get_rank(), size, comm.Dup(), said)
 
 
 class OnRankZero(GranjetError):

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import signal
 import subprocess
@@ -198,10 +199,14 @@ def test_without_the_wheels_mpi_the_message_says_what_to_install():
             "m.wheel_libmpi = lambda: Path('/nonexistent/libmpi.so.12'); "
             "from granjet.errors import GranjetError\n"
             "try:\n    m.lammps_module()\nexcept GranjetError as e:\n    print(e)\n")
+    # the wheel's `import lammps` puts <venv>/lib on LD_LIBRARY_PATH of this process (its
+    # executable.py), which would let the child find the wheel's MPI anyway
+    env = {k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"}
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60)
+                          timeout=60, env=env)
     assert proc.returncode == 0, proc.stderr
-    assert "liblammps.so cannot be loaded" in proc.stdout and "libmpi.so.12" in proc.stdout
+    assert "liblammps.so cannot be loaded" in proc.stdout and "libmpi.so.12" in proc.stdout, \
+        proc.stdout + proc.stderr
     assert "make install-python" in proc.stdout and "Running on a cluster" in proc.stdout
 
 
