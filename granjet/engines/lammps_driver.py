@@ -29,11 +29,11 @@ from .. import config as config_mod
 from .. import decks
 from ..errors import EngineError, GranjetError, InputFileError, Stopped
 from ..files import write_json_atomic
+from ..launcher import world
 from ..rundir import LEDGER_COLUMNS  # noqa: F401 - its home was here; still importable
 from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
                       STATE_FILE, TARGET_FILE, ledger_header, ledger_line, target_header)
 from .checkpoint import full_disk_error, load_state, truncate_after
-from ..launcher import world
 from .lammps_lib import open_lammps
 
 # signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
