@@ -11,7 +11,8 @@ Three measurements in one script, one after the other on one core each:
    disc``, ``fix enforce2d``), as many grains as the jet's run held on average, run for as
    many steps.
 
-It prints each throughput and the two ratios the issue sets targets for: LAMMPS path /
+Each is run ``--repeats`` times (default 2), in turn, and the best counts. It prints each
+throughput and the two ratios the issue sets targets for: LAMMPS path /
 LIGGGHTS path (target >= 1) and LAMMPS path / plain box (target >= 0.8). Throughput of
 the jet counts every grain in the box, the rigid feed's too (whose contacts with each
 other are not computed); the line "without the rigid feed" divides by the grains below
@@ -91,27 +92,32 @@ def main(argv=None) -> None:
     p.add_argument("config", nargs="?", default=None, help="config (default: the built-in one)")
     p.add_argument("--transient", type=float, default=3.0, help="time.transient (D_tar/U0)")
     p.add_argument("--average", type=float, default=1.0, help="time.average (D_tar/U0)")
+    p.add_argument("--repeats", type=int, default=2, help="runs of each, in turn; the best counts")
     args = p.parse_args(argv)
     cfg = config.load(args.config).replace(**{
         "time.transient": args.transient, "time.average": args.average,
         "output.checkpoint_interval": args.transient + args.average,
         "analysis.blocks": 2, "output.dump_interval": args.average / 2})
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-engine-"))
-    res = {"lammps": jet(cfg, tmp / "lammps")}
-    if shutil.which("liggghts"):
-        res["liggghts"] = jet(cfg.replace(**{"run.engine": "liggghts"}), tmp / "liggghts")
-    lam = res["lammps"]
-    atoms = int(round(lam["atoms_mean"]))
-    box_seconds = plain_box(cfg, atoms, lam["steps"])
-    rate = {k: v["atom_steps"] / v["seconds"] for k, v in res.items()}
-    rate["box"] = atoms * lam["steps"] / box_seconds
+    engines = ["lammps"] + (["liggghts"] if shutil.which("liggghts") else [])
+    rates: dict[str, list[float]] = {k: [] for k in engines + ["box"]}
+    for rep in range(args.repeats):  # in turn, so a slow spell of the machine hits all
+        for name in engines:
+            res = jet(cfg.replace(**{"run.engine": name}), tmp / f"{name}-{rep}")
+            rates[name].append(res["atom_steps"] / res["seconds"])
+            if name == "lammps":
+                lam = res
+        atoms = int(round(lam["atoms_mean"]))
+        rates["box"].append(atoms * lam["steps"] / plain_box(cfg, atoms, lam["steps"]))
+    rate = {k: max(v) for k, v in rates.items()}  # the best of the repeats
     print(f"config: D_jet = {cfg.jet.width:g} d, {lam['steps']} steps, "
           f"{lam['atoms_mean']:.0f} grains on average "
           f"({100 * lam['feed_fraction']:.0f} % of the mass in the rigid feed)")
     for name, label in (("lammps", "granjet, LAMMPS"), ("liggghts", "granjet, LIGGGHTS"),
                         ("box", "plain periodic box, LAMMPS")):
         if name in rate:
-            print(f"  {label:28s} {rate[name] / 1e6:6.2f} M atom-steps/s")
+            print(f"  {label:28s} {rate[name] / 1e6:6.2f} M atom-steps/s  (best of "
+                  f"{', '.join(f'{r / 1e6:.2f}' for r in rates[name])})")
     print(f"  {'LAMMPS, without the rigid feed':28s} "
           f"{rate['lammps'] * (1 - lam['feed_fraction']) / 1e6:6.2f} M atom-steps/s")
     if "liggghts" in rate:
