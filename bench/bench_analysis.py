@@ -1,57 +1,77 @@
-"""Benchmark of the analysis: reading dumps alone vs the full coarse-graining.
+"""Benchmark of the analysis: reading dumps alone vs the full coarse-graining, per format.
 
-Writes a synthetic 20 000-atom, 50-frame set of dumps (one file per frame, the contract's
-columns) to a temporary directory, then times
+Writes a synthetic set of dump frames (one file per frame, the columns of the LAMMPS
+deck, wall columns included; ``--atoms`` grains per frame, N changing between frames as
+in a run) in each dump format (text, gzip, binary) to a temporary directory, then times
 
-1. MDAnalysis reading alone (open each frame's file, touch positions and ts.data),
-2. the full coarse-graining (granjet.fields.CoarseGrain + EjectaAngle over a DumpSeries)
-   with the default MDAnalysis reader,
-3. granjet's numpy reader alone, and
-4. the full coarse-graining with it,
+1. MDAnalysis reading the text frames alone (open each file, touch positions and
+   ts.data): the baseline;
+2. granjet's numpy reader alone, on text and binary (where the parsing goes);
+3. the full coarse-graining, what ``granjet analyze`` does per frame
+   (granjet.fields.CoarseGrain + EjectaAngle over a DumpSeries), through each path:
+   MDAnalysis on text and on gzip, numpy on text, gzip and binary;
 
-and prints atom-frames/s for each and their ratios to MDAnalysis reading alone (the
-baseline, measured in the same run). Usage: python bench/bench_analysis.py
-[--atoms N] [--frames F]
+and prints atom-frames/s for each, its ratio to the baseline measured in the same run,
+the peak memory of each path (tracemalloc, in a second pass so it does not slow the
+timed one) beside the size of one frame's arrays, and each format's bytes per grain on
+disk. The sums of every path are checked against the text path's (to the text's 10
+significant digits). Usage:
+
+    python bench/bench_analysis.py [--atoms N] [--frames F] [--skip-mdanalysis]
 """
 
 import argparse
+import gc
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
 
-from granjet.dumps import COLUMNS, DumpSeries, dump_path, read_frame, write_dump
+from granjet import __version__
+from granjet.dumps import COLUMNS, WALL_COLUMNS, DumpSeries, dump_path, read_frame, write_dump
 from granjet.ejecta import EjectaAngle
 from granjet.fields import CoarseGrain, run_together
+from granjet.provenance import versions
 
 BOX = (-150.0, 150.0, -120.0, 300.0)
+DT = 0.002
 
 
-def write_frames(root: Path, atoms: int, frames: int) -> list[Path]:
+def write_frames(root: Path, atoms: int, frames: int) -> dict[str, Path]:
+    """The same frames in each format, in root/<format>/; returns format -> directory."""
     rng = np.random.default_rng(0)
-    paths = []
+    dirs = {fmt: root / fmt for fmt in ("text", "gzip", "binary")}
+    for d in dirs.values():
+        d.mkdir()
     for k in range(frames):
         n = atoms + int(rng.integers(-50, 50))  # N changes between frames, as in a run
         radius = rng.uniform(0.4, 0.6, n)
         pos = np.column_stack([rng.uniform(BOX[0], BOX[1], n), rng.uniform(BOX[2], BOX[3], n)])
-        paths.append(write_dump(
-            dump_path(root, 1000 * k), 1000 * k, BOX, ids=np.arange(1, n + 1),
-            types=np.ones(n, int), radius=radius, mass=np.pi * radius ** 2, pos=pos,
-            vel=rng.normal(0, 0.3, (n, 2)) + [0, -1], omega=rng.normal(size=n),
-            virial=rng.normal(size=(n, 3))))
-    return paths
+        # a few grains touch the target (y ~ 0, |x| < 50): nonzero wall columns
+        touch = (np.abs(pos[:, 0]) < 50) & (np.abs(pos[:, 1]) < 0.5)
+        wall_force = np.where(touch[:, None], rng.normal(0, 5, (n, 2)), 0.0)
+        wall_point = np.where(touch[:, None], pos - [0, 0.5], 0.0)
+        arrays = dict(ids=np.arange(1, n + 1), types=np.ones(n, int), radius=radius,
+                      mass=np.pi * radius ** 2, pos=pos,
+                      vel=rng.normal(0, 0.3, (n, 2)) + [0, -1], omega=rng.normal(size=n),
+                      virial=rng.normal(size=(n, 3)), wall_force=wall_force,
+                      wall_point=wall_point)
+        for fmt, d in dirs.items():
+            write_dump(dump_path(d, 1000 * k, fmt), 1000 * k, BOX, **arrays)
+    return dirs
 
 
-def read_mdanalysis(paths) -> int:
+def read_mdanalysis(d: Path) -> int:
     """MDAnalysis alone: one DumpReader per file (each file holds one frame, which the
     reader parses when it opens), touching positions and the extra columns."""
     from granjet.dumps import _planar_dump_reader
 
     reader_class = _planar_dump_reader()  # the stock DumpReader needs a z column
     total = 0
-    for p in paths:
-        r = reader_class(str(p), dt=0.002, additional_columns=list(COLUMNS))
+    for _, p in DumpSeries(d).files:
+        r = reader_class(str(p), dt=DT, additional_columns=list(COLUMNS + WALL_COLUMNS))
         ts = r.ts
         total += ts.positions.shape[0]
         _ = ts.data["sxx"].sum() + ts.data["x"].sum()
@@ -59,56 +79,93 @@ def read_mdanalysis(paths) -> int:
     return total
 
 
-def read_numpy(paths) -> int:
-    """granjet's numpy reader alone."""
-    return sum(read_frame(p, 0.002, reader="numpy").n_atoms for p in paths)
+def read_numpy(d: Path) -> int:
+    """granjet's numpy reader alone (the whole Frame: sorted, checked, wall virial added)."""
+    return sum(read_frame(p, DT, reader="numpy").n_atoms for _, p in DumpSeries(d).files)
 
 
-def coarse_grain(root: Path, reader: str) -> int:
-    series = DumpSeries(root, dt=0.002, reader=reader)
+def coarse_grain(d: Path, reader: str):
+    """What `granjet analyze` does per frame; returns (atom-frames, CoarseGrain sums)."""
+    series = DumpSeries(d, dt=DT, reader=reader)
     cg = CoarseGrain(series, BOX, bin_size=2.5, fold=True, blocks=5, min_samples=20,
-                     rho_jet=0.82, target_width=100.0)
+                     rho_jet=0.82, target_width=100.0, wall="slip")
     ej = EjectaAngle(series, 100.0, 100.0, blocks=5)
-    run_together([cg, ej])
-    return int(cg.results.sums[:, 0].sum() + cg.results.outside)
+    run_together([cg, ej])  # with the fields of the window and its blocks at the end
+    return int(cg.results.sums[:, 0].sum() + cg.results.outside), cg.results.sums.sum(axis=0)
 
 
 def timed(fn, *args):
+    gc.collect()
     t = time.perf_counter()
-    n = fn(*args)
-    return n, time.perf_counter() - t
+    out = fn(*args)
+    return out, time.perf_counter() - t
+
+
+def peak_memory(fn, *args) -> int:
+    """Peak bytes allocated (tracemalloc: Python objects and numpy arrays) while fn runs."""
+    gc.collect()
+    tracemalloc.start()
+    try:
+        fn(*args)
+        return tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--atoms", type=int, default=20000)
+    ap.add_argument("--atoms", type=int, default=20000, help="grains per frame")
     ap.add_argument("--frames", type=int, default=50)
+    ap.add_argument("--skip-mdanalysis", action="store_true",
+                    help="time MDAnalysis reading alone (the baseline) but not its full "
+                         "coarse-graining paths (slow at 1e5 atoms)")
     args = ap.parse_args()
+    v = versions()
+    print(f"granjet {__version__} ({v['granjet_commit']}), numpy {v['numpy']}, "
+          f"MDAnalysis {v['MDAnalysis']}; {args.frames} frames of ~{args.atoms} atoms")
     with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        paths, t_write = timed(write_frames, root, args.atoms, args.frames)
-        print(f"wrote {len(paths)} dumps of ~{args.atoms} atoms in {t_write:.1f} s")
-        n_read, t_read = timed(read_mdanalysis, paths)
-        n_rnp, t_rnp = timed(read_numpy, paths)
-        n_cg, t_cg = timed(coarse_grain, root, "mdanalysis")
-        n_np, t_np = timed(coarse_grain, root, "numpy")
-        assert n_read == n_rnp == n_cg == n_np, (n_read, n_rnp, n_cg, n_np)
-        rate = {k: n_read / t / 1e6 for k, t in
-                (("read", t_read), ("rnp", t_rnp), ("cg", t_cg), ("np", t_np))}
-        print(f"atom-frames: {n_read}")
-        print(f"MDAnalysis reading alone         : {rate['read']:.3f} M atom-frames/s "
-              f"({t_read:.2f} s)")
-        print(f"coarse-graining, MDAnalysis read : {rate['cg']:.3f} M atom-frames/s "
-              f"({t_cg:.2f} s); ratio to MDAnalysis reading alone "
-              f"{rate['cg'] / rate['read']:.2f}")
-        print(f"numpy reading alone              : {rate['rnp']:.3f} M atom-frames/s "
-              f"({t_rnp:.2f} s); ratio to MDAnalysis reading {rate['rnp'] / rate['read']:.2f}")
-        print(f"coarse-graining, numpy read      : {rate['np']:.3f} M atom-frames/s "
-              f"({t_np:.2f} s); ratio to MDAnalysis reading alone "
-              f"{rate['np'] / rate['read']:.2f}")
-        kernels = max(t_np - t_rnp, 1e-9)
-        print(f"kernels alone (numpy run - numpy read): {n_read / kernels / 1e6:.2f} "
-              f"M atom-frames/s ({kernels:.2f} s)")
+        dirs, t_write = timed(write_frames, Path(tmp), args.atoms, args.frames)
+        print(f"wrote the frames in 3 formats in {t_write:.1f} s")
+        disk = {}
+        for fmt, d in dirs.items():
+            files = [p for _, p in DumpSeries(d).files]
+            disk[fmt] = sum(p.stat().st_size for p in files)
+        (n_read, t_read) = timed(read_mdanalysis, dirs["text"])
+        n_atoms = n_read
+        base = n_read / t_read
+        rows = [("MDAnalysis reading alone, text (baseline)", t_read, None)]
+        for fmt in ("text", "binary"):
+            n, t = timed(read_numpy, dirs[fmt])
+            assert n == n_atoms, (fmt, n, n_atoms)
+            rows.append((f"numpy reader alone, {fmt}", t, None))
+        paths = [("mdanalysis", "text"), ("mdanalysis", "gzip"), ("numpy", "text"),
+                 ("numpy", "gzip"), ("numpy", "binary")]
+        if args.skip_mdanalysis:
+            paths = [p for p in paths if p[0] != "mdanalysis"]
+        reference = None
+        for reader, fmt in paths:
+            (n, sums), t = timed(coarse_grain, dirs[fmt], reader)
+            assert n == n_atoms, (reader, fmt, n, n_atoms)
+            if reference is None:
+                reference = sums
+            # text and gzip keep 10 significant digits, binary every bit of the double:
+            # the sums (of ~1e4 terms each) agree to ~1e-10 relative, 1e-8 leaves room
+            np.testing.assert_allclose(sums, reference, rtol=1e-8,
+                                       atol=1e-8 * np.abs(reference).max())
+            mem = peak_memory(coarse_grain, dirs[fmt], reader)
+            rows.append((f"coarse-graining, {reader} reading {fmt}", t, mem))
+        frame_bytes = (args.atoms * (len(COLUMNS) + len(WALL_COLUMNS)) * 8)
+        print(f"atom-frames: {n_atoms}; one frame's columns as float64: "
+              f"{frame_bytes / 2**20:.1f} MiB")
+        print(f"{'path':<46} {'M atom-frames/s':>16} {'x baseline':>11} {'peak MiB':>9}")
+        for name, t, mem in rows:
+            rate = n_atoms / t
+            peak = f"{mem / 2**20:9.1f}" if mem is not None else f"{'':9}"
+            print(f"{name:<46} {rate / 1e6:16.3f} {rate / base:11.2f} {peak}")
+        print("bytes per grain on disk: " + ", ".join(
+            f"{fmt} {disk[fmt] / n_atoms:.1f}" for fmt in disk)
+            + " (text with 10 significant digits)")
+
 
 if __name__ == "__main__":
     main()

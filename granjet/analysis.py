@@ -38,7 +38,7 @@ import numpy as np
 from . import compare
 from .files import read_json
 from .config import load as load_config
-from .dumps import DumpSeries, list_dumps, read_frame
+from .dumps import DumpSeries, list_dumps, parse_name, read_frame, resolve_reader
 from .ejecta import EjectaAngle
 from .errors import GranjetError, InputFileError
 from . import fields as fields_mod
@@ -172,19 +172,21 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
 
 # -- the pipeline -------------------------------------------------------------------------
 
-def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
+def analyze(run_dir, complete_frames: bool = False, reader: str = "auto",
             figures: bool = True) -> dict:
     """Analyse a run directory.
 
     Parameters
     ----------
     run_dir : path
-        Holds config.toml, run.json, dumps/dump.<step>.txt and (optionally)
-        summary.json.
+        Holds config.toml, run.json, dumps/dump.<step>.txt (or .txt.gz, .bin) and
+        (optionally) summary.json.
     complete_frames : bool
         Skip broken dump frames (and count them) instead of failing.
-    reader : {"mdanalysis", "numpy"}
-        Dump reader (see :mod:`granjet.dumps`).
+    reader : {"auto", "mdanalysis", "numpy"}
+        Dump reader (see :mod:`granjet.dumps`): "auto" reads binary dumps with numpy
+        (MDAnalysis cannot read them) and text or gzip dumps with MDAnalysis; "numpy"
+        reads every format, several times faster, to the same numbers.
     figures : bool
         Make the figures (run_dir/figures/).
 
@@ -320,7 +322,9 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
         window_time=[steps[0] * float(info["dt"]) / time_unit,
                      steps[-1] * float(info["dt"]) / time_unit],
         blocks=blocks, bin_size=an.bin_size, fold=an.fold, min_samples=an.min_samples,
-        reader=reader, run_status=info.get("status", "unknown"),
+        reader=resolve_reader(reader, series.files[0][1]),
+        dump_format=parse_name(series.files[0][1].name)[1],
+        run_status=info.get("status", "unknown"),
         units={"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
                "exit_speed": "U0", "target_force": "rho_jet U0^2 D_jet",
                "target_centre_pressure": "rho_jet U0^2", "euler_pressure": "rho_jet U0^2",
@@ -505,7 +509,7 @@ def update_summary(path, analysis: dict) -> Path:
 def _last_frame(run_dir: Path, dt: float, complete_frames: bool):
     dumps = list_dumps(run_dir / DUMPS_DIR)
     if not dumps:
-        raise InputFileError(f"dump directory {run_dir / 'dumps'}: no dump.<step>.txt")
+        raise InputFileError(f"dump directory {run_dir / 'dumps'}: no dump frame")
     for step, path in reversed(dumps):
         try:
             return read_frame(path, dt, step=step)
@@ -764,7 +768,8 @@ def print_numbers(a: dict) -> None:
 
 def analyze_cli(args) -> int:
     """``granjet analyze RUN_DIR [--complete-frames]``."""
-    a = analyze(args.run_dir, complete_frames=getattr(args, "complete_frames", False))
+    a = analyze(args.run_dir, complete_frames=getattr(args, "complete_frames", False),
+                reader=getattr(args, "reader", None) or "auto")
     print_numbers(a)
     print(f"fields               : {a['fields_file']}")
     for p in a.get("figures", []):

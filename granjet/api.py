@@ -126,7 +126,7 @@ class Run:
         return "prepared" if state == "prepared" else "stopped"
 
     def frames(self, window: bool = True, skip_broken: bool = False,
-               reader: str = "mdanalysis") -> Iterator:
+               reader: str = "auto") -> Iterator:
         """The dump frames, in step order, read one at a time.
 
         Parameters
@@ -135,7 +135,9 @@ class Run:
             Only the frames of the averaging window (what the analysis uses), else all.
         skip_broken : bool
             Leave out unreadable frames instead of raising.
-        reader : {"mdanalysis", "numpy"}
+        reader : {"auto", "mdanalysis", "numpy"}
+            As :func:`granjet.dumps.read_frame`: "auto" reads binary dumps with numpy,
+            text and gzip ones with MDAnalysis.
 
         Yields
         ------

@@ -206,6 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("run_dir")
     a.add_argument("--complete-frames", action="store_true",
                    help="skip broken dump frames instead of failing, and say how many")
+    a.add_argument("--reader", choices=("auto", "mdanalysis", "numpy"), default="auto",
+                   help="dump reader: numpy reads every format several times faster to the "
+                        "same numbers; auto (default): numpy for binary dumps, which "
+                        "MDAnalysis cannot read, MDAnalysis for text and gzip")
     a.set_defaults(func=_cmd_analyze)
 
     sw = sub.add_parser("sweep", help="run a grid of configs (the product of --set lists, "

@@ -112,6 +112,12 @@ class Output:
                                        lo=0.0, hi=1e5, lo_open=True)
     log_interval: float = _spec(0.05, "time between ledger and progress updates, in D_tar/U0",
                                 lo=0.0, hi=1e4, lo_open=True)
+    dump_format: str = _spec(
+        "text", "dump frames as LAMMPS text (dumps/dump.<step>.txt), gzipped text "
+        "(.txt.gz, about a third of the size; MDAnalysis reads it) or LAMMPS binary (.bin: "
+        "full double precision, about 1.3 times the text's size, read several times "
+        "faster; MDAnalysis cannot read it, granjet's numpy reader does)",
+        choices=("text", "gzip", "binary"))
 
 
 @dataclass(frozen=True)
@@ -378,6 +384,12 @@ def _check_consistency(cfg: Config) -> None:
             f"output.log_interval = {cfg.output.log_interval:g}: must be at least one time "
             f"step, {step:.3g} D_tar/U0 (the time step follows from grains.max_overlap and "
             "grains.steps_per_collision)")
+    if cfg.run.engine == "liggghts" and cfg.output.dump_format != "text":
+        raise ConfigError(
+            f"output.dump_format = {cfg.output.dump_format!r}: must be 'text' with "
+            "run.engine = 'liggghts' (LIGGGHTS 3.8 from Debian has no gzip support, and its "
+            "binary dump has no column names); use dump_format = 'text' or "
+            "run.engine = 'lammps'")
     if cfg.run.engine == "liggghts" and cfg.run.ranks > 1:
         raise ConfigError(
             f"run.ranks = {cfg.run.ranks}: must be 1 with run.engine = 'liggghts' (LIGGGHTS "

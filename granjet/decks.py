@@ -20,6 +20,7 @@ import jinja2
 from . import __version__
 from .config import Config
 from .contact import GRAIN_DENSITY, U0, Contact, contact  # noqa: F401 - shared by the decks
+from .dumps import FORMATS
 from .shipped import template_source
 
 
@@ -123,6 +124,11 @@ def steps(cfg: Config) -> dict[str, int]:
                 checkpoint_every=checkpoint_every)
 
 
+#: the LAMMPS dump style of each output.dump_format (custom/gz: the wheel's COMPRESS
+#: package, zlib in the process; binary: plain custom, to a *.bin file)
+DUMP_STYLES = {"text": "custom", "gzip": "custom/gz", "binary": "custom"}
+
+
 def lammps_variables(cfg: Config) -> dict:
     """Everything the LAMMPS templates need, computed once from the config."""
     c = contact(cfg)
@@ -135,7 +141,9 @@ def lammps_variables(cfg: Config) -> dict:
         kn=c.kn, kt=c.kt, restitution=c.restitution, friction=c.friction,
         xgammat=c.xgammat, dt=c.dt, skin=c.skin, grain_density=GRAIN_DENSITY, u0=U0,
         dump_every=s["dump_every"], avg_start=s["avg_start"], log_every=s["log_every"],
-        strip_width=cfg.analysis.bin_size,
+        strip_width=cfg.analysis.bin_size, dump_format=cfg.output.dump_format,
+        dump_style=DUMP_STYLES[cfg.output.dump_format],
+        dump_suffix=FORMATS[cfg.output.dump_format],
         flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width,
         config_toml=cfg.to_toml(),
     )

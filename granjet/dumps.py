@@ -1,11 +1,20 @@
-"""Reading a run's dump frames: one LAMMPS text dump per file, one frame per file.
+"""Reading a run's dump frames: one LAMMPS dump per file, one frame per file.
 
 The number of grains changes between frames (grains enter and leave the box), which
-MDAnalysis cannot read as one trajectory, so every frame is its own file
-``dumps/dump.<step>.txt`` and is read on its own. The default reader is MDAnalysis's
-:class:`~MDAnalysis.coordinates.LAMMPS.DumpReader`; a plain numpy parser
-(``reader="numpy"``) reads the same files several times faster and gives the same
-numbers (see ``bench/bench_analysis.py``).
+MDAnalysis cannot read as one trajectory, so every frame is its own file and is read on
+its own. Three formats (``output.dump_format``, :data:`FORMATS`):
+
+* ``text``: ``dumps/dump.<step>.txt``, LAMMPS's text dump (the default);
+* ``gzip``: ``dumps/dump.<step>.txt.gz``, the same text gzipped (LAMMPS's ``dump
+  custom/gz``), which MDAnalysis reads as it is;
+* ``binary``: ``dumps/dump.<step>.bin``, LAMMPS's native binary dump (doubles, with
+  the column names in the header). MDAnalysis cannot read it; granjet's numpy reader does.
+
+Readers: MDAnalysis's :class:`~MDAnalysis.coordinates.LAMMPS.DumpReader`
+(``reader="mdanalysis"``, text and gzip) and granjet's own (``reader="numpy"``: numpy's C
+parser on the text, or the binary file's doubles as they are), which gives the same
+numbers several times faster (see ``bench/bench_analysis.py``). ``reader="auto"`` (the
+default) takes MDAnalysis for text and gzip and numpy for binary dumps.
 
 Columns (the run-directory contract)::
 
@@ -26,17 +35,19 @@ Every failure to read a frame (missing, truncated, malformed, non-finite) raises
 
 from __future__ import annotations
 
-import io
+import gzip
 import math
 import re
+import struct
 import warnings
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, Sequence
 
 import numpy as np
 
-from .errors import InputFileError
+from .errors import GranjetError, InputFileError
 
 COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz", "sxx", "syy", "sxy")
 """Columns every dump must hold, in the order :func:`write_dump` writes them."""
@@ -44,9 +55,14 @@ COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz", "sxx"
 WALL_COLUMNS = ("wfx", "wfy", "wcx", "wcy")
 """Optional columns: the target's force on the grain and the contact point."""
 
-READERS = ("mdanalysis", "numpy")
+READERS = ("auto", "mdanalysis", "numpy")
 
-_NAME = re.compile(r"^dump\.(\d+)\.txt$")
+FORMATS = {"text": ".txt", "gzip": ".txt.gz", "binary": ".bin"}
+"""Dump formats (``output.dump_format``) and the suffix of their files,
+``dump.<step><suffix>``."""
+
+_NAME = re.compile(r"^dump\.(\d+)(\.txt|\.txt\.gz|\.bin)$")
+_SUFFIX_FORMAT = {suffix: fmt for fmt, suffix in FORMATS.items()}
 
 
 @dataclass(frozen=True)
@@ -100,28 +116,44 @@ class Frame:
         return len(self.ids)
 
 
-def dump_path(dump_dir: str | Path, step: int) -> Path:
-    """The file of the frame at ``step``."""
-    return Path(dump_dir) / f"dump.{int(step)}.txt"
+def dump_path(dump_dir: str | Path, step: int, fmt: str = "text") -> Path:
+    """The file of the frame at ``step`` in format ``fmt`` (a key of :data:`FORMATS`)."""
+    if fmt not in FORMATS:
+        raise GranjetError(f"dump format {fmt!r}: must be one of " + ", ".join(FORMATS))
+    return Path(dump_dir) / f"dump.{int(step)}{FORMATS[fmt]}"
+
+
+def parse_name(name: str) -> tuple[int, str] | None:
+    """``(step, format)`` of a dump file's name (``dump.1200.bin`` -> (1200, "binary")),
+    None if the name is not a dump frame's."""
+    m = _NAME.match(name)
+    return (int(m.group(1)), _SUFFIX_FORMAT[m.group(2)]) if m else None
 
 
 def list_dumps(dump_dir: str | Path) -> list[tuple[int, Path]]:
-    """``(step, path)`` of every ``dump.<step>.txt`` in ``dump_dir``, by step.
+    """``(step, path)`` of every dump frame in ``dump_dir`` (any of :data:`FORMATS`), by
+    step.
 
     Raises
     ------
     InputFileError
-        If ``dump_dir`` does not exist.
+        If ``dump_dir`` does not exist, or holds one step in two formats.
     """
     dump_dir = Path(dump_dir)
     if not dump_dir.is_dir():
         raise InputFileError(f"dump directory {dump_dir}: not found")
-    found = []
+    found: dict[int, Path] = {}
     for path in dump_dir.iterdir():
-        m = _NAME.match(path.name)
-        if m:
-            found.append((int(m.group(1)), path))
-    return sorted(found)
+        parsed = parse_name(path.name)
+        if parsed is None:
+            continue
+        step = parsed[0]
+        if step in found:
+            a, b = sorted([found[step].name, path.name])
+            raise InputFileError(f"dump directory {dump_dir}: the frame at step {step} is "
+                                 f"there twice, as {a} and {b}; keep one of them")
+        found[step] = path
+    return sorted(found.items())
 
 
 def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types, radius,
@@ -132,7 +164,8 @@ def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types,
     Parameters
     ----------
     path : path
-        File to write.
+        File to write; its name says the format (:data:`FORMATS`): ``*.txt.gz`` gzipped
+        text, ``*.bin`` LAMMPS's binary dump (revision 2, one chunk), else text.
     step : int
         Time step written in the header.
     box : sequence of 4 float
@@ -159,17 +192,35 @@ def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types,
         wf, wp = np.asarray(wall_force, float), np.asarray(wall_point, float)
         columns += [wf[:, 0], wf[:, 1], wp[:, 0], wp[:, 1]]
         names += WALL_COLUMNS
-    table = np.column_stack(columns)
+    table = np.column_stack(columns).astype(float)
+    path = Path(path)
+    if path.suffix == ".bin":
+        path.write_bytes(_binary_frame(int(step), box, names, table))
+        return path
     xlo, xhi, ylo, yhi = box
     header = (f"ITEM: TIMESTEP\n{int(step)}\nITEM: NUMBER OF ATOMS\n{n}\n"
               f"ITEM: BOX BOUNDS ff ff pp\n{xlo:.16g} {xhi:.16g}\n{ylo:.16g} {yhi:.16g}\n"
               f"-0.5 0.5\nITEM: ATOMS {' '.join(names)}\n")
     fmt = ["%d", "%d"] + ["%.10g"] * (len(names) - 2)
-    path = Path(path)
-    with open(path, "w") as f:
+    opener = gzip.open if path.suffix == ".gz" else open
+    with opener(path, "wt") as f:
         f.write(header)
         np.savetxt(f, table, fmt=fmt)
     return path
+
+
+def _binary_frame(step: int, box, names, table: np.ndarray) -> bytes:
+    """One frame as LAMMPS's ``dump custom`` writes it to a ``*.bin`` file (serial: one
+    chunk; box ff ff pp, z in [-0.5, 0.5], units lj, no time)."""
+    xlo, xhi, ylo, yhi = map(float, box)
+    magic, units, cols = b"DUMPCUSTOM", b"lj", " ".join(names).encode()
+    n, size_one = table.shape
+    return (struct.pack(f"=q{len(magic)}sii", -len(magic), magic, 1, BINARY_REVISION)
+            + struct.pack("=qqi6i6di", step, n, 0, 1, 1, 1, 1, 0, 0,
+                          xlo, xhi, ylo, yhi, -0.5, 0.5, size_one)
+            + struct.pack(f"=i{len(units)}sb", len(units), units, 0)
+            + struct.pack(f"=i{len(cols)}sii", len(cols), cols, 1, table.size)
+            + np.ascontiguousarray(table, np.float64).tobytes())
 
 
 # -- MDAnalysis reader ----------------------------------------------------------------
@@ -219,7 +270,7 @@ def _read_mdanalysis(path: Path, dt: float) -> dict:
 
 def _box_from_header(path: Path, lx: float, ly: float) -> tuple[float, float, float, float]:
     # DumpReader keeps only the box lengths; the origin is on header lines 6-7.
-    with open(path) as f:
+    with (gzip.open(path, "rt") if path.suffix == ".gz" else open(path)) as f:
         lines = [f.readline() for _ in range(7)]
     xlo = float(lines[5].split()[0])
     ylo = float(lines[6].split()[0])
@@ -228,47 +279,176 @@ def _box_from_header(path: Path, lx: float, ly: float) -> tuple[float, float, fl
 
 # -- numpy reader -----------------------------------------------------------------------
 
-def _read_numpy(path: Path, dt: float) -> dict:
-    with open(path) as f:
-        text = f.read()
-    head = text.split("\n", 9)
-    if len(head) < 10 or not head[0].startswith("ITEM: TIMESTEP") \
-            or not head[8].startswith("ITEM: ATOMS"):
+def _columns(table: np.ndarray, names: list[str], step: int, box) -> dict:
+    """The contract's columns of a frame's (N, columns) table, ordered by grain id."""
+    data = {key: table[:, names.index(key)] for key in COLUMNS + WALL_COLUMNS if key in names}
+    ids = data.get("id")
+    if ids is not None and ids.size > 1 and not np.all(ids[1:] > ids[:-1]):
+        order = np.argsort(ids, kind="stable")  # LAMMPS's `sort id` leaves nothing to do
+        data = {key: col[order] for key, col in data.items()}
+    data["step"] = step
+    data["box"] = tuple(box)
+    return data
+
+
+def _parse_text(buf: bytes) -> dict:
+    """A text dump frame, parsed by numpy in C (``np.fromstring``)."""
+    head = buf.split(b"\n", 9)
+    if len(head) < 10 or not head[0].startswith(b"ITEM: TIMESTEP") \
+            or not head[8].startswith(b"ITEM: ATOMS"):
         raise ValueError("header is not a LAMMPS dump header")
     step = int(head[1])
     n = int(head[3])
     xlo, xhi = map(float, head[5].split()[:2])
     ylo, yhi = map(float, head[6].split()[:2])
-    names = head[8].split()[2:]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # "no data": checked just below
+    names = head[8].decode().split()[2:]
+    body = head[9]
+    lines = body.count(b"\n") + (1 if body and not body.endswith(b"\n") else 0)
+    if lines != n:
+        raise ValueError(f"expected {n} atom lines, found {lines}")
+    try:
+        values = np.fromstring(body, sep=" ")
+    except ValueError:  # numpy stops at the first token that is not a number
+        values = None
+    if values is None or values.size != n * len(names):
+        raise ValueError(_bad_line(body, len(names)))
+    return _columns(values.reshape(n, len(names)), names, step, (xlo, xhi, ylo, yhi))
+
+
+def _bad_line(body: bytes, columns: int) -> str:
+    """What is wrong with the atom lines that numpy would not parse (the error path only:
+    it goes line by line)."""
+    for k, line in enumerate(body.split(b"\n")[:-1] if body.endswith(b"\n")
+                             else body.split(b"\n")):
+        words = line.split()
         try:
-            table = np.loadtxt(io.StringIO(head[9]), ndmin=2) if n else np.zeros((0, len(names)))
-        except ValueError as exc:  # keep numpy's reason, not its advice ("use `usecols`")
-            raise ValueError(f"atom lines: {str(exc).split(';')[0]}") from None
-    if table.shape != (n, len(names)):
-        raise ValueError(f"expected {n} atoms x {len(names)} columns, found "
-                         f"{table.shape[0]} x {table.shape[1]}")
-    order = np.argsort(table[:, names.index("id")], kind="stable") if "id" in names else None
-    data = {key: table[order, names.index(key)] for key in COLUMNS + WALL_COLUMNS
-            if key in names}
-    data["step"] = step
-    data["box"] = (xlo, xhi, ylo, yhi)
-    return data
+            [float(w) for w in words]
+        except ValueError:
+            return f"atom line {k + 1} (line {k + 10} of the file) is not numbers: {line[:60]!r}"
+        if len(words) != columns:
+            return (f"atom line {k + 1} (line {k + 10} of the file) has {len(words)} values, "
+                    f"the header names {columns} columns")
+    return "the atom lines do not parse as numbers"
 
 
-def read_frame(path: str | Path, dt: float = 1.0, reader: str = "mdanalysis",
+#: LAMMPS's binary dump header, from its format revision 2 on (tools/binary2txt.cpp):
+#: -len(magic) (int64), magic, endian flag 1 (int32), revision (int32), step, atoms
+#: (int64), triclinic (int32), boundary flags (6 int32), box bounds (6 double; 3 more tilt
+#: factors if triclinic), columns per atom (int32), unit style (int32 length + chars),
+#: time flag (char; a double follows if 1), column names (int32 length + chars), chunks
+#: (int32); then per chunk its number of doubles (int32) and the doubles, atom by atom.
+BINARY_REVISION = 2
+
+
+class _Bytes:
+    """Reads native-order numbers off a bytes buffer, raising ValueError past its end."""
+
+    def __init__(self, buf: bytes):
+        self.buf, self.at = buf, 0
+
+    def take(self, fmt: str, what: str):
+        size = struct.calcsize("=" + fmt)
+        if self.at + size > len(self.buf):
+            raise ValueError(f"the file ends inside the header ({what}) after {len(self.buf)} "
+                             "bytes")
+        out = struct.unpack_from("=" + fmt, self.buf, self.at)
+        self.at += size
+        return out if len(out) > 1 else out[0]
+
+    def text(self, what: str, longest: int = 4096) -> str:
+        n = self.take("i", what)
+        if not 0 <= n <= longest:
+            raise ValueError(f"not a LAMMPS binary dump ({what}: length {n})")
+        return self.take(f"{n}s", what).decode("ascii", errors="replace") if n else ""
+
+
+def _parse_binary(buf: bytes) -> dict:
+    """A LAMMPS binary dump frame (``dump custom`` to a ``*.bin`` file), with its column
+    names in the header (format revision 2, LAMMPS since 2022)."""
+    b = _Bytes(buf)
+    first = b.take("q", "format")
+    if first >= 0:
+        raise ValueError("a binary dump without column names (LAMMPS's format before "
+                         "revision 2, as older LAMMPS and LIGGGHTS write it); granjet reads "
+                         f"revision {BINARY_REVISION} on")
+    if -first > 64:
+        raise ValueError("not a LAMMPS binary dump (no magic string)")
+    magic = b.take(f"{-first}s", "magic string")
+    endian, revision = b.take("ii", "endian flag, revision")
+    if not magic.startswith(b"DUMP"):
+        raise ValueError(f"not a LAMMPS binary dump (magic string {magic!r})")
+    if endian != 1:
+        raise ValueError("written on a machine of the other byte order")
+    if revision < BINARY_REVISION:
+        raise ValueError(f"binary dump format revision {revision}: has no column names; "
+                         f"granjet reads revision {BINARY_REVISION} on")
+    step, n, triclinic = b.take("qqi", "step, atoms")
+    b.take("6i", "boundary")
+    xlo, xhi, ylo, yhi, _, _ = b.take("6d", "box")
+    if triclinic:
+        b.take("3d", "tilt")
+    size_one = b.take("i", "columns per atom")
+    b.text("unit style")
+    if b.take("b", "time flag"):
+        b.take("d", "time")
+    names = b.text("column names").split()
+    if len(names) != size_one or n < 0:
+        raise ValueError(f"header names {len(names)} columns for {size_one} per atom")
+    chunks = []
+    for _ in range(b.take("i", "chunks")):
+        count = b.take("i", "chunk size")
+        if count < 0 or b.at + 8 * count > len(buf):
+            raise ValueError(f"the file ends inside the atoms: {len(buf)} bytes, expected "
+                             f"{b.at + 8 * max(count, 0)} or more for {n} atoms x {size_one} "
+                             "columns")
+        chunks.append(np.frombuffer(buf, np.float64, count, b.at))
+        b.at += 8 * count
+    if b.at != len(buf):
+        raise ValueError(f"{len(buf) - b.at} bytes after the frame's atoms (one frame per "
+                         "file)")
+    values = chunks[0] if len(chunks) == 1 else np.concatenate(chunks or [np.zeros(0)])
+    if values.size != n * size_one:
+        raise ValueError(f"expected {n} atoms x {size_one} columns = {n * size_one} values, "
+                         f"found {values.size}")
+    return _columns(values.reshape(n, size_one), names, step, (xlo, xhi, ylo, yhi))
+
+
+def _read_numpy(path: Path, dt: float) -> dict:
+    if _is_binary(path):
+        buf = bytearray(path.stat().st_size)  # writable, so the frame's arrays are too
+        with open(path, "rb") as f:
+            got = f.readinto(buf)
+        return _parse_binary(buf[:got] if got != len(buf) else buf)
+    if path.suffix == ".gz":
+        return _parse_text(gzip.decompress(path.read_bytes()))  # EOFError if cut short
+    return _parse_text(path.read_bytes())
+
+
+def _is_binary(path: Path) -> bool:
+    return path.name.endswith(FORMATS["binary"])
+
+
+def resolve_reader(reader: str, path: str | Path) -> str:
+    """The reader ``reader`` means for the dump file ``path``: "auto" is "numpy" for a
+    binary dump (MDAnalysis cannot read one), "mdanalysis" for text and gzip."""
+    if reader != "auto":
+        return reader
+    return "numpy" if _is_binary(Path(path)) else "mdanalysis"
+
+
+def read_frame(path: str | Path, dt: float = 1.0, reader: str = "auto",
                step: int | None = None) -> Frame:
     """Read one dump file.
 
     Parameters
     ----------
     path : path
-        A ``dump.<step>.txt`` file.
+        A ``dump.<step>.txt``, ``dump.<step>.txt.gz`` or ``dump.<step>.bin`` file.
     dt : float
         Time per step, in d/U0.
-    reader : {"mdanalysis", "numpy"}
-        MDAnalysis's DumpReader (default) or the plain numpy parser.
+    reader : {"auto", "mdanalysis", "numpy"}
+        MDAnalysis's DumpReader (text and gzip only) or granjet's numpy reader (every
+        format); "auto": numpy for binary dumps, MDAnalysis for the others.
     step : int, optional
         The step the file is expected to hold (from its name); named in errors and
         checked against the header.
@@ -284,23 +464,35 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "mdanalysis",
         non-finite values or a step other than ``step``.
     """
     path = Path(path)
+    parsed = parse_name(path.name)
     if step is None:
-        m = _NAME.match(path.name)
-        step = int(m.group(1)) if m else None
+        step = parsed[0] if parsed else None
     where = f"dump file {path} (frame at step {step if step is not None else '?'})"
     if reader not in READERS:
         raise InputFileError(f"{where}: unknown reader {reader!r}; must be one of "
                              + ", ".join(READERS))
+    binary = _is_binary(path)
+    reader = resolve_reader(reader, path)
+    if binary and reader == "mdanalysis":
+        raise InputFileError(f"{where}: a LAMMPS binary dump, which MDAnalysis cannot read; "
+                             "read it with reader='numpy' (what reader='auto' does)")
     if not path.is_file():
         raise InputFileError(f"{where}: not found")
     if path.stat().st_size == 0:
         raise InputFileError(f"{where}: empty (0 bytes)")
+    if path.suffix == ".gz":
+        with open(path, "rb") as f:
+            if f.read(2) != b"\x1f\x8b":  # MDAnalysis would read it as plain text
+                raise InputFileError(f"{where}: not gzipped (a .gz dump must be)")
     try:
         data = _read_mdanalysis(path, dt) if reader == "mdanalysis" else _read_numpy(path, dt)
-    except EOFError:
+    except EOFError as exc:
+        if "end-of-stream" in str(exc):  # gzip's own: the compressed stream is cut short
+            raise InputFileError(f"{where}: truncated (the gzip stream ends early)") from None
         raise InputFileError(f"{where}: truncated (fewer lines than the header's atom "
                              "count)") from None
-    except (ValueError, IndexError, KeyError, TypeError, OSError, UnicodeDecodeError) as exc:
+    except (ValueError, IndexError, KeyError, TypeError, OSError, UnicodeDecodeError,
+            zlib.error) as exc:
         raise InputFileError(f"{where}: truncated or malformed ({exc})") from None
     missing = [key for key in COLUMNS if key not in data]
     if missing:
@@ -368,14 +560,15 @@ class DumpSeries:
     Parameters
     ----------
     dump_dir : path
-        Directory holding ``dump.<step>.txt`` files.
+        Directory holding the dump frames (``dump.<step>.txt``, ``.txt.gz`` or ``.bin``).
     dt : float
         Time per step, in d/U0.
     first_step, last_step : int, optional
         The window: frames with ``first_step <= step <= last_step``.
     skip_broken : bool
         Skip (and count) broken frames instead of raising InputFileError.
-    reader : {"mdanalysis", "numpy"}
+    reader : {"auto", "mdanalysis", "numpy"}
+        As for :func:`read_frame`.
 
     Raises
     ------
@@ -384,7 +577,7 @@ class DumpSeries:
     """
 
     def __init__(self, dump_dir, dt=1.0, first_step=None, last_step=None, skip_broken=False,
-                 reader="mdanalysis"):
+                 reader="auto"):
         self.dump_dir = Path(dump_dir)
         self.dt = float(dt)
         self.skip_broken = skip_broken
@@ -394,7 +587,8 @@ class DumpSeries:
         self.files = [(s, p) for s, p in list_dumps(self.dump_dir) if lo <= s <= hi]
         if not self.files:
             raise InputFileError(
-                f"dump directory {self.dump_dir}: no dump.<step>.txt in the window "
+                f"dump directory {self.dump_dir}: no dump frame (dump.<step>.txt, .txt.gz "
+                f"or .bin) in the window "
                 f"{_fmt(lo)} <= step <= {_fmt(hi)}")
         self.dropped: dict[int, str] = {}
         """Step -> reason of every frame skipped as broken."""

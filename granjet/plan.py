@@ -42,8 +42,9 @@ def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
     steps = math.ceil((cfg.time.transient + cfg.time.average) * cfg.time_unit / dt)
     atom_steps = grains * steps
     frames = math.floor(cfg.time.average / cfg.output.dump_interval + 1e-9) + 1
+    per_grain = DUMP_BYTES_PER_GRAIN[cfg.output.dump_format]
     return {"grains": round(grains), "steps": steps, "atom_steps": atom_steps,
-            "dump_frames": frames, "dump_bytes": frames * grains * DUMP_BYTES_PER_GRAIN,
+            "dump_frames": frames, "dump_bytes": frames * grains * per_grain,
             "throughput": throughput, "predicted_seconds": atom_steps / throughput}
 
 
@@ -65,7 +66,7 @@ def plan_cli(args) -> int:
     print(f"steps             : {est['steps']}")
     print(f"atom-steps        : {est['atom_steps']:.3g}")
     print(f"dumps             : {est['dump_frames']} frames, about "
-          f"{est['dump_bytes'] / 2**20:.0f} MiB")
+          f"{est['dump_bytes'] / 2**20:.0f} MiB ({cfg.output.dump_format})")
     hours = est["predicted_seconds"] / 3600
     print(f"predicted         : {est['predicted_seconds'] / 60:.1f} min ({hours:.2f} h) on "
           f"{ranks} rank(s) at {per_rank / 1e6:.1f} M atom-steps/s per rank, "

@@ -15,7 +15,9 @@ A run directory holds::
     in.jet.lmp      the LAMMPS set-up deck
     ledger.csv      one row per chunk, LEDGER_COLUMNS
     target.csv      one row per chunk: the step, then the load on each target strip
-    dumps/          dump.<step>.txt frames in the averaging window
+    dumps/          one file per frame in the averaging window, in the config's
+                    output.dump_format: dump.<step>.txt (text), dump.<step>.txt.gz
+                    (gzip), dump.<step>.bin (LAMMPS binary); granjet.dumps reads them
     checkpoints/    restart files and state.json (the engine's state at the last one)
     summary.json    sections ``simulation`` (from the ledger), ``analysis`` (from the
                     dumps) and the provenance keys, each writer merging in its own

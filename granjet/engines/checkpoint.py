@@ -14,6 +14,7 @@ import json
 import shutil
 from pathlib import Path
 
+from ..dumps import parse_name
 from ..files import write_text_atomic
 from ..errors import EngineError, GranjetError, InputFileError, OutputError
 from ..rundir import CHECKPOINTS_DIR, DUMPS_DIR, LEDGER_FILE, STATE_FILE, TARGET_FILE
@@ -67,8 +68,9 @@ def truncate_after(run_dir: Path, step: int) -> None:
                                  and ln.count(",") == width and ln.split(",")[0].isdigit()
                                  and int(ln.split(",")[0]) <= step]
             write_text_atomic(table, "".join(keep))
-    for dump in (run_dir / DUMPS_DIR).glob("dump.*.txt"):
-        if int(dump.name.split(".")[1]) > step:
+    for dump in (run_dir / DUMPS_DIR).glob("dump.*"):
+        parsed = parse_name(dump.name)  # any dump format: .txt, .txt.gz, .bin
+        if parsed is not None and parsed[0] > step:
             dump.unlink()
 
 
