@@ -6,22 +6,26 @@ in a run) in each dump format (text, gzip, binary) to a temporary directory, the
 
 1. MDAnalysis reading the text frames alone (open each file, touch positions and
    ts.data): the baseline;
-2. granjet's numpy reader alone, on text and binary (where the parsing goes);
+2. granjet's numpy reader alone, on each format (how much of 3 is reading);
 3. the full coarse-graining, what ``granjet analyze`` does per frame
    (granjet.fields.CoarseGrain + EjectaAngle over a DumpSeries), through each path:
    MDAnalysis on text and on gzip, numpy on text, gzip and binary;
 
 and prints atom-frames/s for each, its ratio to the baseline measured in the same run,
-the peak memory of each path (tracemalloc, in a second pass so it does not slow the
-timed one) beside the size of one frame's arrays, and each format's bytes per grain on
-disk. The sums of every path are checked against the text path's (to the text's 10
-significant digits). Usage:
+by the wall clock and by the process's CPU time, the peak memory of each path
+(tracemalloc, in a second pass so it does not slow the timed one) beside the size of one
+frame's arrays and of the run's, and each format's bytes per grain on disk (gzip: the
+text at zlib's default level, as LAMMPS's dump custom/gz writes it). The sums of every
+path are checked against the text path's (exactly, or to the text's 10 significant
+digits for binary). Usage:
 
     python bench/bench_analysis.py [--atoms N] [--frames F] [--skip-mdanalysis]
 """
 
 import argparse
 import gc
+import gzip
+import os
 import tempfile
 import time
 import tracemalloc
@@ -58,8 +62,11 @@ def write_frames(root: Path, atoms: int, frames: int) -> dict[str, Path]:
                       vel=rng.normal(0, 0.3, (n, 2)) + [0, -1], omega=rng.normal(size=n),
                       virial=rng.normal(size=(n, 3)), wall_force=wall_force,
                       wall_point=wall_point)
-        for fmt, d in dirs.items():
-            write_dump(dump_path(d, 1000 * k, fmt), 1000 * k, BOX, **arrays)
+        text = write_dump(dump_path(dirs["text"], 1000 * k), 1000 * k, BOX, **arrays)
+        # gzip: the same text at zlib's default level, as LAMMPS's dump custom/gz writes it
+        dump_path(dirs["gzip"], 1000 * k, "gzip").write_bytes(
+            gzip.compress(text.read_bytes(), compresslevel=6, mtime=0))
+        write_dump(dump_path(dirs["binary"], 1000 * k, "binary"), 1000 * k, BOX, **arrays)
     return dirs
 
 
@@ -94,11 +101,18 @@ def coarse_grain(d: Path, reader: str):
     return int(cg.results.sums[:, 0].sum() + cg.results.outside), cg.results.sums.sum(axis=0)
 
 
+CPU = {}
+"""Process CPU seconds of each timed call, by its wall seconds (on a shared machine the
+wall clock also counts the time other processes had the core)."""
+
+
 def timed(fn, *args):
     gc.collect()
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     out = fn(*args)
-    return out, time.perf_counter() - t
+    wall = time.perf_counter() - t
+    CPU[wall] = time.process_time() - c
+    return out, wall
 
 
 def peak_memory(fn, *args) -> int:
@@ -125,7 +139,10 @@ def main():
           f"MDAnalysis {v['MDAnalysis']}; {args.frames} frames of ~{args.atoms} atoms")
     with tempfile.TemporaryDirectory() as tmp:
         dirs, t_write = timed(write_frames, Path(tmp), args.atoms, args.frames)
-        print(f"wrote the frames in 3 formats in {t_write:.1f} s")
+        print(f"wrote the frames in 3 formats in {t_write:.1f} s; load average "
+              f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        for fmt, reader in (("text", "mdanalysis"), ("gzip", "numpy"), ("binary", "numpy")):
+            read_frame(DumpSeries(dirs[fmt]).files[0][1], DT, reader)  # imports, warm caches
         disk = {}
         for fmt, d in dirs.items():
             files = [p for _, p in DumpSeries(d).files]
@@ -133,11 +150,12 @@ def main():
         (n_read, t_read) = timed(read_mdanalysis, dirs["text"])
         n_atoms = n_read
         base = n_read / t_read
-        rows = [("MDAnalysis reading alone, text (baseline)", t_read, None)]
-        for fmt in ("text", "binary"):
+        rows = [("MDAnalysis reading alone, text (baseline)", t_read,
+                 peak_memory(read_mdanalysis, dirs["text"]))]
+        for fmt in ("text", "gzip", "binary"):
             n, t = timed(read_numpy, dirs[fmt])
             assert n == n_atoms, (fmt, n, n_atoms)
-            rows.append((f"numpy reader alone, {fmt}", t, None))
+            rows.append((f"numpy reader alone, {fmt}", t, peak_memory(read_numpy, dirs[fmt])))
         paths = [("mdanalysis", "text"), ("mdanalysis", "gzip"), ("numpy", "text"),
                  ("numpy", "gzip"), ("numpy", "binary")]
         if args.skip_mdanalysis:
@@ -148,20 +166,35 @@ def main():
             assert n == n_atoms, (reader, fmt, n, n_atoms)
             if reference is None:
                 reference = sums
-            # text and gzip keep 10 significant digits, binary every bit of the double:
-            # the sums (of ~1e4 terms each) agree to ~1e-10 relative, 1e-8 leaves room
-            np.testing.assert_allclose(sums, reference, rtol=1e-8,
-                                       atol=1e-8 * np.abs(reference).max())
+            if fmt != "binary":  # the same decimal text, parsed to the same doubles
+                assert np.array_equal(sums, reference), (reader, fmt)
+            else:
+                # the text keeps 10 significant digits, binary every bit: a grain within
+                # that of a bin edge changes bins, so compare the grid's totals of the
+                # sums that do not depend on the bin (count ... sxy: the first 11), to
+                # 1e-8 (sums of ~1e6 terms rounded at 5e-11 each)
+                np.testing.assert_allclose(sums[:11].sum(axis=(1, 2)),
+                                           reference[:11].sum(axis=(1, 2)), rtol=1e-8,
+                                           atol=1e-8 * np.abs(reference[:11]).sum())
             mem = peak_memory(coarse_grain, dirs[fmt], reader)
             rows.append((f"coarse-graining, {reader} reading {fmt}", t, mem))
         frame_bytes = (args.atoms * (len(COLUMNS) + len(WALL_COLUMNS)) * 8)
-        print(f"atom-frames: {n_atoms}; one frame's columns as float64: "
-              f"{frame_bytes / 2**20:.1f} MiB")
-        print(f"{'path':<46} {'M atom-frames/s':>16} {'x baseline':>11} {'peak MiB':>9}")
+        grid = CoarseGrain([], BOX, bin_size=2.5, fold=True).grid
+        sums_bytes = 5 * 20 * grid.shape[0] * grid.shape[1] * 8
+        print(f"atom-frames: {n_atoms}; one frame's 16 columns as float64: "
+              f"{frame_bytes / 2**20:.1f} MiB, all {args.frames} frames "
+              f"{args.frames * frame_bytes / 2**20:.0f} MiB; the coarse-graining's block "
+              f"sums (5 blocks x 20 sums x {grid.shape[0]} x {grid.shape[1]} bins): "
+              f"{sums_bytes / 2**20:.1f} MiB")
+        print(f"{'path':<44} {'M atom-frames/s':>15} {'x baseline':>10} {'CPU M/s':>8} "
+              f"{'x baseline':>10} {'peak MiB':>8}")
+        cpu_base = n_atoms / CPU[t_read]
         for name, t, mem in rows:
-            rate = n_atoms / t
-            peak = f"{mem / 2**20:9.1f}" if mem is not None else f"{'':9}"
-            print(f"{name:<46} {rate / 1e6:16.3f} {rate / base:11.2f} {peak}")
+            rate, cpu = n_atoms / t, n_atoms / CPU[t]
+            print(f"{name:<44} {rate / 1e6:15.3f} {rate / base:10.2f} {cpu / 1e6:8.3f} "
+                  f"{cpu / cpu_base:10.2f} {mem / 2**20:8.1f}")
+        print("M atom-frames/s: by the wall clock; CPU M/s: by the process's CPU time (what "
+              "one core gives it alone)")
         print("bytes per grain on disk: " + ", ".join(
             f"{fmt} {disk[fmt] / n_atoms:.1f}" for fmt in disk)
             + " (text with 10 significant digits)")

@@ -113,10 +113,10 @@ class Output:
     log_interval: float = _spec(0.05, "time between ledger and progress updates, in D_tar/U0",
                                 lo=0.0, hi=1e4, lo_open=True)
     dump_format: str = _spec(
-        "text", "dump frames as LAMMPS text (dumps/dump.<step>.txt), gzipped text "
-        "(.txt.gz, about a third of the size; MDAnalysis reads it) or LAMMPS binary (.bin: "
-        "full double precision, about 1.3 times the text's size, read several times "
-        "faster; MDAnalysis cannot read it, granjet's numpy reader does)",
+        "text", "dump frames as LAMMPS text (dumps/dump.<step>.txt, ~115 B a grain), "
+        "gzipped text (.txt.gz, ~40 B a grain; MDAnalysis reads it) or LAMMPS binary (.bin, "
+        "128 B a grain: every value a full double, read ~5x faster than text by granjet's "
+        "numpy reader; MDAnalysis cannot read it)",
         choices=("text", "gzip", "binary"))
 
 

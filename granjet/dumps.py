@@ -11,8 +11,8 @@ its own. Three formats (``output.dump_format``, :data:`FORMATS`):
   the column names in the header). MDAnalysis cannot read it; granjet's numpy reader does.
 
 Readers: MDAnalysis's :class:`~MDAnalysis.coordinates.LAMMPS.DumpReader`
-(``reader="mdanalysis"``, text and gzip) and granjet's own (``reader="numpy"``: numpy's C
-parser on the text, or the binary file's doubles as they are), which gives the same
+(``reader="mdanalysis"``, text and gzip) and granjet's own (``reader="numpy"``: numpy's
+loadtxt on the text, or the binary file's doubles as they are), which gives the same
 numbers several times faster (see ``bench/bench_analysis.py``). ``reader="auto"`` (the
 default) takes MDAnalysis for text and gzip and numpy for binary dumps.
 
@@ -36,6 +36,7 @@ Every failure to read a frame (missing, truncated, malformed, non-finite) raises
 from __future__ import annotations
 
 import gzip
+import io
 import math
 import re
 import struct
@@ -202,8 +203,9 @@ def write_dump(path: str | Path, step: int, box: Sequence[float], *, ids, types,
               f"ITEM: BOX BOUNDS ff ff pp\n{xlo:.16g} {xhi:.16g}\n{ylo:.16g} {yhi:.16g}\n"
               f"-0.5 0.5\nITEM: ATOMS {' '.join(names)}\n")
     fmt = ["%d", "%d"] + ["%.10g"] * (len(names) - 2)
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "wt") as f:
+    # gzip: zlib's default level 6, as LAMMPS's dump custom/gz
+    with (gzip.open(path, "wt", compresslevel=6) if path.suffix == ".gz" else open(path, "w")) \
+            as f:
         f.write(header)
         np.savetxt(f, table, fmt=fmt)
     return path
@@ -280,55 +282,52 @@ def _box_from_header(path: Path, lx: float, ly: float) -> tuple[float, float, fl
 # -- numpy reader -----------------------------------------------------------------------
 
 def _columns(table: np.ndarray, names: list[str], step: int, box) -> dict:
-    """The contract's columns of a frame's (N, columns) table, ordered by grain id."""
+    """The contract's columns of a frame's (N, columns) table, ordered by grain id, as
+    views of the table (kept as ``data["table"]``, its column names ``data["names"]``)."""
+    if "id" in names and len(table) > 1:
+        ids = table[:, names.index("id")]
+        if not np.all(ids[1:] > ids[:-1]):  # LAMMPS's `sort id` leaves nothing to do
+            table = table[np.argsort(ids, kind="stable")]
     data = {key: table[:, names.index(key)] for key in COLUMNS + WALL_COLUMNS if key in names}
-    ids = data.get("id")
-    if ids is not None and ids.size > 1 and not np.all(ids[1:] > ids[:-1]):
-        order = np.argsort(ids, kind="stable")  # LAMMPS's `sort id` leaves nothing to do
-        data = {key: col[order] for key, col in data.items()}
-    data["step"] = step
-    data["box"] = tuple(box)
+    data.update(step=step, box=tuple(box), table=table, names=names)
     return data
 
 
-def _parse_text(buf: bytes) -> dict:
-    """A text dump frame, parsed by numpy in C (``np.fromstring``)."""
-    head = buf.split(b"\n", 9)
-    if len(head) < 10 or not head[0].startswith(b"ITEM: TIMESTEP") \
-            or not head[8].startswith(b"ITEM: ATOMS"):
+def _block(data: dict, keys) -> np.ndarray:
+    """The columns ``keys`` side by side, shape (N, len(keys)): a view of the numpy
+    reader's table where they are adjacent in it (the deck's x y, vx vy, sxx syy sxy),
+    else a new array."""
+    names = data.get("names")
+    if names is not None and all(k in names for k in keys):
+        first = names.index(keys[0])
+        if list(names[first:first + len(keys)]) == list(keys):
+            return data["table"][:, first:first + len(keys)]
+    return np.column_stack([data[k] for k in keys])
+
+
+def _parse_text(text: str) -> dict:
+    """A text dump frame, parsed by numpy's loadtxt (in C). Measured here on 20 000 atoms
+    x 16 columns, the machine loaded: loadtxt 36 ms, ``np.fromstring(sep=" ")`` 40-50 ms,
+    pandas' C parser 48 ms: text is ~100 ns a value whichever parses it."""
+    head = text.split("\n", 9)
+    if len(head) < 10 or not head[0].startswith("ITEM: TIMESTEP") \
+            or not head[8].startswith("ITEM: ATOMS"):
         raise ValueError("header is not a LAMMPS dump header")
     step = int(head[1])
     n = int(head[3])
     xlo, xhi = map(float, head[5].split()[:2])
     ylo, yhi = map(float, head[6].split()[:2])
-    names = head[8].decode().split()[2:]
-    body = head[9]
-    lines = body.count(b"\n") + (1 if body and not body.endswith(b"\n") else 0)
-    if lines != n:
-        raise ValueError(f"expected {n} atom lines, found {lines}")
-    try:
-        values = np.fromstring(body, sep=" ")
-    except ValueError:  # numpy stops at the first token that is not a number
-        values = None
-    if values is None or values.size != n * len(names):
-        raise ValueError(_bad_line(body, len(names)))
-    return _columns(values.reshape(n, len(names)), names, step, (xlo, xhi, ylo, yhi))
-
-
-def _bad_line(body: bytes, columns: int) -> str:
-    """What is wrong with the atom lines that numpy would not parse (the error path only:
-    it goes line by line)."""
-    for k, line in enumerate(body.split(b"\n")[:-1] if body.endswith(b"\n")
-                             else body.split(b"\n")):
-        words = line.split()
+    names = head[8].split()[2:]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "no data": checked just below
         try:
-            [float(w) for w in words]
-        except ValueError:
-            return f"atom line {k + 1} (line {k + 10} of the file) is not numbers: {line[:60]!r}"
-        if len(words) != columns:
-            return (f"atom line {k + 1} (line {k + 10} of the file) has {len(words)} values, "
-                    f"the header names {columns} columns")
-    return "the atom lines do not parse as numbers"
+            table = np.loadtxt(io.StringIO(head[9]), ndmin=2) if n else np.zeros((0, len(names)))
+        except ValueError as exc:  # keep numpy's reason, not its advice ("use `usecols`")
+            raise ValueError(f"atom lines: {str(exc).split(';')[0]}") from None
+    if table.shape != (n, len(names)):
+        raise ValueError(f"expected {n} atoms x {len(names)} columns, found "
+                         f"{table.shape[0]} x {table.shape[1]}")
+    return _columns(table, names, step, (xlo, xhi, ylo, yhi))
 
 
 #: LAMMPS's binary dump header, from its format revision 2 on (tools/binary2txt.cpp):
@@ -420,8 +419,10 @@ def _read_numpy(path: Path, dt: float) -> dict:
             got = f.readinto(buf)
         return _parse_binary(buf[:got] if got != len(buf) else buf)
     if path.suffix == ".gz":
-        return _parse_text(gzip.decompress(path.read_bytes()))  # EOFError if cut short
-    return _parse_text(path.read_bytes())
+        with gzip.open(path, "rt") as f:  # EOFError if the stream is cut short
+            return _parse_text(f.read())
+    with open(path) as f:
+        return _parse_text(f.read())
 
 
 def _is_binary(path: Path) -> bool:
@@ -500,31 +501,31 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "auto",
                              f"a dump must hold {' '.join(COLUMNS)}")
     if step is not None and data["step"] != step:
         raise InputFileError(f"{where}: its header says step {data['step']}")
-    numeric = [data[key] for key in COLUMNS]
-    if not all(np.isfinite(col).all() for col in numeric):
-        bad = [key for key in COLUMNS if not np.isfinite(data[key]).all()]
-        raise InputFileError(f"{where}: non-finite values in column(s) {', '.join(bad)}")
-    pos = np.column_stack([data["x"], data["y"]])
-    virial = np.column_stack([data["sxx"], data["syy"], data["sxy"]]).astype(float)
     has_wall = all(key in data for key in WALL_COLUMNS)
-    if has_wall:
-        if not all(np.isfinite(data[key]).all() for key in WALL_COLUMNS):
+    # one pass over the numpy reader's whole table; the columns one by one to name them
+    if "table" not in data or not np.isfinite(data["table"]).all():
+        bad = [key for key in COLUMNS if not np.isfinite(data[key]).all()]
+        if bad:
+            raise InputFileError(f"{where}: non-finite values in column(s) {', '.join(bad)}")
+        if has_wall and not all(np.isfinite(data[key]).all() for key in WALL_COLUMNS):
             raise InputFileError(f"{where}: non-finite values in the wall columns")
-        wall = np.column_stack([data["wfx"], data["wfy"]]).astype(float)
+    pos = _block(data, ("x", "y"))
+    virial = np.array(_block(data, ("sxx", "syy", "sxy")), float)  # a copy: += below
+    if has_wall:
+        wall = _block(data, ("wfx", "wfy"))
         # a grain stuck to a stick target (type 2) is frozen in its overlap: its wall
         # force is a constant spring, not a load, so it gets no wall term
         moving = (data["type"] != 2)[:, None]
-        virial += wall_virial(pos, np.where(moving, wall, 0.0),
-                              np.column_stack([data["wcx"], data["wcy"]]))
+        virial += wall_virial(pos, np.where(moving, wall, 0.0), _block(data, ("wcx", "wcy")))
     else:
         wall = np.zeros((len(data["id"]), 2))
     return Frame(
         step=data["step"], time=data["step"] * dt, box=tuple(data["box"]),
         ids=data["id"].astype(np.int64), types=data["type"].astype(np.int64),
         radius=np.asarray(data["radius"], float), mass=np.asarray(data["mass"], float),
-        pos=pos, vel=np.column_stack([data["vx"], data["vy"]]),
-        omega=np.asarray(data["omegaz"], float), virial=virial, wall_force=wall,
-        has_wall=has_wall)
+        pos=np.asarray(pos, float), vel=np.asarray(_block(data, ("vx", "vy")), float),
+        omega=np.asarray(data["omegaz"], float), virial=virial,
+        wall_force=np.asarray(wall, float), has_wall=has_wall)
 
 
 def wall_virial(pos, wall_force, wall_point) -> np.ndarray:
@@ -544,10 +545,12 @@ def wall_virial(pos, wall_force, wall_point) -> np.ndarray:
     ndarray, shape (N, 3)
     """
     pos, f, xc = (np.asarray(a, float) for a in (pos, wall_force, wall_point))
-    touching = np.any(f != 0.0, axis=1)
-    branch = np.where(touching[:, None], pos - xc, 0.0)
-    return -np.column_stack([branch[:, 0] * f[:, 0], branch[:, 1] * f[:, 1],
-                             branch[:, 0] * f[:, 1]])
+    out = np.zeros((len(f), 3))
+    touching = np.flatnonzero(np.any(f != 0.0, axis=1))  # a few grains of the frame
+    branch, f = pos[touching] - xc[touching], f[touching]
+    out[touching] = -np.column_stack([branch[:, 0] * f[:, 0], branch[:, 1] * f[:, 1],
+                                      branch[:, 0] * f[:, 1]])
+    return out
 
 
 class DumpSeries:

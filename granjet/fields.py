@@ -159,31 +159,35 @@ def bin_sums(grid: Grid, pos, vel, mass, radius, virial) -> np.ndarray:
     ndarray, shape (len(SUMS), ny, nx)
         Grains whose centres lie outside the grid are not counted.
     """
-    if grid.folded:
-        pos, vel, virial = fold_half(pos, vel, virial)
     pos, vel = np.asarray(pos, float), np.asarray(vel, float)
     mass, radius = np.asarray(mass, float), np.asarray(radius, float)
     virial = np.asarray(virial, float)
+    x, y, vx, vy = pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1]
+    sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
+    if grid.folded:
+        # fold_half's reflection, on the columns that change sign (the same numbers)
+        sign = np.where(x < 0, -1.0, 1.0)
+        x, vx, sxy = x * sign, vx * sign, sxy * sign
     ny, nx = grid.shape
     h = grid.bin_size
-    ix = np.floor((pos[:, 0] - grid.x_edges[0]) / h).astype(np.int64)
-    iy = np.floor((pos[:, 1] - grid.y_edges[0]) / h).astype(np.int64)
+    ix = np.floor((x - grid.x_edges[0]) / h).astype(np.int64)
+    iy = np.floor((y - grid.y_edges[0]) / h).astype(np.int64)
     inside = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
-    ix, iy = ix[inside], iy[inside]
+    m, area = mass, math.pi * radius ** 2
+    if not inside.all():  # a run's grid covers its box: usually every grain is in
+        ix, iy, x, y, vx, vy, m, area, sxx, syy, sxy = (
+            a[inside] for a in (ix, iy, x, y, vx, vy, m, area, sxx, syy, sxy))
     flat = iy * nx + ix
-    m, vx, vy = mass[inside], vel[inside, 0], vel[inside, 1]
     # Offsets from the bin centre (not absolute positions): the moments of a bin then
     # stay O(h^2) wherever the bin is, so the local fit in derive is well conditioned.
-    dx = pos[inside, 0] - grid.x[ix]
-    dy = pos[inside, 1] - grid.y[iy]
-    weights = (np.ones_like(m), m, math.pi * radius[inside] ** 2, m * vx, m * vy,
-               m * vx * vx, m * vy * vy, m * vx * vy,
-               virial[inside, 0], virial[inside, 1], virial[inside, 2],
-               m * dx, m * dy, m * dx * dx, m * dy * dy, m * dx * dy,
-               m * vx * dx, m * vx * dy, m * vy * dx, m * vy * dy)
+    dx = x - grid.x[ix]
+    dy = y - grid.y[iy]
+    mvx, mvy, mdx, mdy = m * vx, m * vy, m * dx, m * dy  # (m a) b is m * a * b, bit for bit
+    weights = (None, m, area, mvx, mvy, mvx * vx, mvy * vy, mvx * vy, sxx, syy, sxy,
+               mdx, mdy, mdx * dx, mdy * dy, mdx * dy, mvx * dx, mvx * dy, mvy * dx, mvy * dy)
     out = np.empty((len(SUMS), ny * nx))
     for k, w in enumerate(weights):
-        out[k] = np.bincount(flat, weights=w, minlength=ny * nx)
+        out[k] = np.bincount(flat, weights=w, minlength=ny * nx)  # None: the counts
     return out.reshape(len(SUMS), ny, nx)
 
 

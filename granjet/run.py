@@ -321,9 +321,10 @@ def _simulate_and_analyse(run_dir: Path, cfg: config_mod.Config, ranks: int | No
 
 
 #: bytes per grain per dump frame of the dump columns of jet.lmp.j2, by
-#: output.dump_format, a little above what was measured (text 98 B; gzip GZIP_MEASURED B;
-#: binary 16 doubles, 128 B)
-DUMP_BYTES_PER_GRAIN = {"text": 110, "gzip": 60, "binary": 130}
+#: output.dump_format (measured: text 98 B on the default jet, 114 B on test_deck's tiny
+#: one; gzip 40 B there, LAMMPS's custom/gz at zlib's default level; binary 16 doubles,
+#: 128 B and a header)
+DUMP_BYTES_PER_GRAIN = {"text": 110, "gzip": 45, "binary": 130}
 
 
 def estimated_output_bytes(meta: dict, fmt: str = "text") -> float:

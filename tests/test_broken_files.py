@@ -250,13 +250,14 @@ def _break_dump(path, how):
 
 DUMP_CASES = {  # how -> what the error says, by reader
     "truncated": {"mdanalysis": "truncated (fewer lines than the header's atom count)",
-                  "numpy": "truncated or malformed (expected 357 atom lines, found 180)"},
+                  "numpy": "truncated or malformed (atom lines: the number of columns changed "
+                           "from 12 to"},
     "missing_atom": {"mdanalysis": "truncated (fewer lines than the header's atom count)",
                      "numpy": "truncated or malformed (expected"},
     "junk": {"mdanalysis": "truncated or malformed (invalid literal for int() with base 10: "
                            "'garbage')",
-             "numpy": "truncated or malformed (atom line 12 (line 21 of the file) is not "
-                      "numbers: b'garbage ### !!')"},
+             "numpy": "truncated or malformed (atom lines: the number of columns changed "
+                      "from 12 to 1 at row 12)"},  # '#' starts a comment
     "zero_bytes": {"mdanalysis": "empty (0 bytes)", "numpy": "empty (0 bytes)"},
 }
 BROKEN_STEPS = {START + EVERY: "truncated", START + 3 * EVERY: "missing_atom",
