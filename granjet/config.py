@@ -115,8 +115,8 @@ class Output:
     dump_format: str = _spec(
         "text", "dump frames as LAMMPS text (dumps/dump.<step>.txt, ~115 B a grain), "
         "gzipped text (.txt.gz, ~40 B a grain; MDAnalysis reads it) or LAMMPS binary (.bin, "
-        "128 B a grain: every value a full double, read ~5x faster than text by granjet's "
-        "numpy reader; MDAnalysis cannot read it)",
+        "128 B a grain: every value a full double, coarse-grained 4-6x faster than text by "
+        "granjet's numpy reader; MDAnalysis cannot read it)",
         choices=("text", "gzip", "binary"))
 
 

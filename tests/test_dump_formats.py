@@ -226,12 +226,13 @@ def test_binary_run_analyses_to_the_text_runs_fields(runs):
             a, b = ft[k][()], fb[k][()]
             assert np.array_equal(np.isfinite(a), np.isfinite(b)), k
             ok = np.isfinite(a)
-            # frames agree to the text's 9 digits (5e-9); the kinetic stress and T_G are
-            # differences of sums (sum m v v - p p / M) that lose up to ~1e3 of that where
-            # T_G is ~1e-3 of U0^2, the gradients another factor of the bins: 1e-5 of each
-            # field's largest value bounds it
+            # frames agree to the text's 9 digits (5e-9 relative); the fields are sums of
+            # them, and differences of sums (kinetic stress: sum m v v - p p / M): measured
+            # 5e-9 of each field's largest value at worst (kinetic_xy), 1e-7 allows 20x.
+            # (A grain within ~1e-7 d of a bin edge would change bins between the two and
+            # break this; the run is deterministic and none does.)
             scale = np.abs(a[ok]).max() if ok.any() else 1.0
-            np.testing.assert_allclose(b[ok], a[ok], rtol=0, atol=1e-5 * scale, err_msg=k)
+            np.testing.assert_allclose(b[ok], a[ok], rtol=0, atol=1e-7 * scale, err_msg=k)
     st = json.loads((runs["text"] / "summary.json").read_text())["analysis"]
     sb = json.loads((runs["binary"] / "summary.json").read_text())["analysis"]
     assert (st["reader"], st["dump_format"]) == ("mdanalysis", "text")
