@@ -20,6 +20,11 @@ path are checked against the text path's (exactly, or to the text's 10 significa
 digits for binary). Usage:
 
     python bench/bench_analysis.py [--atoms N] [--frames F] [--skip-mdanalysis]
+
+Cost here: 16 min for the default 20 000 atoms x 50 frames, about 30 min for
+``--atoms 100000 --frames 20``; most of it is the tracemalloc passes of the MDAnalysis
+paths (tracemalloc slows its per-line Python parsing several-fold). ``--skip-mdanalysis``
+leaves out its two coarse-graining paths.
 """
 
 import argparse
