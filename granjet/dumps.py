@@ -476,7 +476,8 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "auto",
     reader = resolve_reader(reader, path)
     if binary and reader == "mdanalysis":
         raise InputFileError(f"{where}: a LAMMPS binary dump, which MDAnalysis cannot read; "
-                             "read it with reader='numpy' (what reader='auto' does)")
+                             "read it with granjet's numpy reader (reader='numpy', or "
+                             "`granjet analyze --reader numpy`; 'auto' picks it)")
     if not path.is_file():
         raise InputFileError(f"{where}: not found")
     if path.stat().st_size == 0:

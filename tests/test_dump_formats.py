@@ -79,7 +79,7 @@ def test_binary_is_the_arrays_exactly(frames):
 
 def test_mdanalysis_cannot_read_binary_and_says_so(frames):
     with pytest.raises(InputFileError, match="a LAMMPS binary dump, which MDAnalysis cannot "
-                                             "read; read it with reader='numpy'"):
+                                             "read; read it with granjet's numpy reader"):
         read_frame(frames["binary"], reader="mdanalysis")
 
 
