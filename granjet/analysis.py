@@ -38,7 +38,7 @@ import numpy as np
 from . import compare
 from .files import read_json
 from .config import load as load_config
-from .dumps import DumpSeries, list_dumps, read_frame
+from .dumps import DumpSeries, list_dumps, parse_name, read_frame, resolve_reader
 from .ejecta import EjectaAngle, ejecta_results
 from .errors import GranjetError, InputFileError
 from . import fields as fields_mod
@@ -174,19 +174,21 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
 
 # -- the pipeline -------------------------------------------------------------------------
 
-def analyze(run_dir, complete_frames: bool = False, reader: str = "mdanalysis",
+def analyze(run_dir, complete_frames: bool = False, reader: str = "auto",
             figures: bool = True, source: str | None = None) -> dict:
     """Analyse a run directory.
 
     Parameters
     ----------
     run_dir : path
-        Holds config.toml, run.json, dumps/dump.<step>.txt (or insitu.h5) and
+        Holds config.toml, run.json, dumps/dump.<step>.txt (or .txt.gz, .bin; or insitu.h5) and
         (optionally) summary.json.
     complete_frames : bool
         Skip broken dump frames (and count them) instead of failing.
-    reader : {"mdanalysis", "numpy"}
-        Dump reader (see :mod:`granjet.dumps`).
+    reader : {"auto", "mdanalysis", "numpy"}
+        Dump reader (see :mod:`granjet.dumps`): "auto" reads binary dumps with numpy
+        (MDAnalysis cannot read them) and text or gzip dumps with MDAnalysis; "numpy"
+        reads every format, several times faster, to the same numbers.
     figures : bool
         Make the figures (run_dir/figures/).
     source : {None, "dumps", "insitu"}
@@ -270,7 +272,8 @@ def _check_window_reached(run_dir: Path, info: dict, source: str = "dumps") -> N
 
 def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: str):
     """Coarse-grain the dump frames of the window: (coarse-grain results, ejecta results,
-    blocks, frames in the window, {step: why} of the broken frames dropped)."""
+    blocks, frames in the window, {step: why} of the broken frames dropped, the reader
+    used and the dumps' format)."""
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     series = DumpSeries(run_dir / DUMPS_DIR, dt=float(info["dt"]),
@@ -290,12 +293,14 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
                 f"dump directory {run_dir / 'dumps'}: all {len(series)} frames in the window "
                 f"are broken; the first, at step {step}: {why}") from None
         raise
-    return cg.results, ej.results, blocks, len(series), dict(series.dropped)
+    first = series.files[0][1]
+    read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1])
+    return cg.results, ej.results, blocks, len(series), dict(series.dropped), read
 
 
 def _from_insitu(run_dir: Path, info: dict, cfg):
     """The same from the sums the engine accumulated (insitu.h5): (coarse-grain results,
-    ejecta results, blocks, frames summed, {})."""
+    ejecta results, blocks, frames summed, {}, no reader)."""
     path = run_dir / INSITU_FILE
     sums = insitu.InSituSums.load(path)
     grid, window = insitu.grid(info, cfg), insitu.window(info, cfg)
@@ -315,7 +320,7 @@ def _from_insitu(run_dir: Path, info: dict, cfg):
         min_samples=cfg.analysis.min_samples, rho_jet=float(info["jet_density"]),
         target_width=float(info["target_width"]), wall=cfg.target.kind)
     e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
-    return r, e, window.blocks, sums.n_frames, {}
+    return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None)
 
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
@@ -324,10 +329,10 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     an = cfg.analysis
     D_jet, D_tar = float(info["jet_width"]), float(info["target_width"])
     if source == "insitu":
-        r, e, blocks, frames_in_window, dropped = _from_insitu(run_dir, info, cfg)
+        r, e, blocks, frames_in_window, dropped, read = _from_insitu(run_dir, info, cfg)
     else:
-        r, e, blocks, frames_in_window, dropped = _from_dumps(run_dir, info, cfg,
-                                                              complete_frames, reader)
+        r, e, blocks, frames_in_window, dropped, read = _from_dumps(
+            run_dir, info, cfg, complete_frames, reader)
     grid, fields = r.grid, r.fields
     table = read_table(run_dir)
     load = (target_profile(table, info["target_strips"], int(info["avg_start_step"]),
@@ -387,7 +392,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
         window_time=[steps[0] * float(info["dt"]) / time_unit,
                      steps[-1] * float(info["dt"]) / time_unit],
         blocks=blocks, bin_size=an.bin_size, fold=an.fold, min_samples=an.min_samples,
-        reader=reader if source == "dumps" else None, fields_source=source,
+        reader=read["reader"], dump_format=read["dump_format"], fields_source=source,
         unavailable=_unavailable(cfg), run_status=info.get("status", "unknown"),
         units={"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
                "exit_speed": "U0", "target_force": "rho_jet U0^2 D_jet",
@@ -584,7 +589,7 @@ def update_summary(path, analysis: dict) -> Path:
 def _last_frame(run_dir: Path, dt: float, complete_frames: bool):
     dumps = list_dumps(run_dir / DUMPS_DIR)
     if not dumps:
-        raise InputFileError(f"dump directory {run_dir / 'dumps'}: no dump.<step>.txt")
+        raise InputFileError(f"dump directory {run_dir / 'dumps'}: no dump frame")
     for step, path in reversed(dumps):
         try:
             return read_frame(path, dt, step=step)
@@ -849,8 +854,9 @@ def print_numbers(a: dict) -> None:
 
 
 def analyze_cli(args) -> int:
-    """``granjet analyze RUN_DIR [--complete-frames] [--from dumps|insitu]``."""
+    """``granjet analyze RUN_DIR [--complete-frames] [--from dumps|insitu] [--reader R]``."""
     a = analyze(args.run_dir, complete_frames=getattr(args, "complete_frames", False),
+                reader=getattr(args, "reader", None) or "auto",
                 source=getattr(args, "source", None))
     print_numbers(a)
     print(f"fields               : {a['fields_file']}")

@@ -211,6 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="coarse-grain the dump frames, or derive the fields from the sums "
                         "binned during the run (insitu.h5); default: the in-situ sums if "
                         "the run kept them (output.fields = insitu or both)")
+    a.add_argument("--reader", choices=("auto", "mdanalysis", "numpy"), default="auto",
+                   help="dump reader: numpy reads every format several times faster to the "
+                        "same numbers; auto (default): numpy for binary dumps, which "
+                        "MDAnalysis cannot read, MDAnalysis for text and gzip")
     a.set_defaults(func=_cmd_analyze)
 
     sw = sub.add_parser("sweep", help="run a grid of configs (the product of --set lists, "

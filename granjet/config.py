@@ -118,6 +118,12 @@ class Output:
         "bins the grains at those frames itself and keeps only the bins' raw sums, "
         "insitu.h5; no snapshot figure), or both",
         choices=("dumps", "insitu", "both"))
+    dump_format: str = _spec(
+        "text", "dump frames as LAMMPS text (dumps/dump.<step>.txt, ~115 B a grain), "
+        "gzipped text (.txt.gz, ~40 B a grain; MDAnalysis reads it) or LAMMPS binary (.bin, "
+        "128 B a grain: every value a full double, coarse-grained 4-6x faster than text by "
+        "granjet's numpy reader; MDAnalysis cannot read it)",
+        choices=("text", "gzip", "binary"))
 
 
 @dataclass(frozen=True)
@@ -389,6 +395,12 @@ def _check_consistency(cfg: Config) -> None:
             f"output.fields = {cfg.output.fields!r}: must be 'dumps' with run.engine = "
             "'liggghts' (in-situ binning is done by the LAMMPS driver; LIGGGHTS runs as a "
             "subprocess and writes dumps); use output.fields = 'dumps' or "
+            "run.engine = 'lammps'")
+    if cfg.run.engine == "liggghts" and cfg.output.dump_format != "text":
+        raise ConfigError(
+            f"output.dump_format = {cfg.output.dump_format!r}: must be 'text' with "
+            "run.engine = 'liggghts' (LIGGGHTS 3.8 from Debian has no gzip support, and its "
+            "binary dump has no column names); use dump_format = 'text' or "
             "run.engine = 'lammps'")
     if cfg.run.engine == "liggghts" and cfg.run.ranks > 1:
         raise ConfigError(
