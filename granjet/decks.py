@@ -138,6 +138,9 @@ def rigid_line(flux_line: float, dt: float, log_every: int) -> float:
     return round(flux_line + U0 * dt * log_every + 0.5, 6)
 
 
+#: steps between the neighbour lists' displacement checks (see jet.lmp.j2)
+NEIGH_EVERY = 5
+
 #: LAMMPS commands that renew the rigid part of the feed; run before every chunk
 RENEW_RIGID = ("group rigid clear", "group rigid region rigidzone")
 
@@ -165,6 +168,7 @@ def lammps_variables(cfg: Config) -> dict:
         dump_style=DUMP_STYLES[cfg.output.dump_format],
         dump_suffix=FORMATS[cfg.output.dump_format],
         flux_line=flux_line, rigid_line=rigid_line(flux_line, c.dt, s["log_every"]),
+        neigh_every=NEIGH_EVERY,
         fields=cfg.output.fields,
         config_toml=cfg.to_toml(),
     )
