@@ -21,9 +21,10 @@ from . import config as config_mod
 EJECTA_AREA = 1.25
 #: a just-jammed packing of these disks (measured, packing.py)
 PHI_JAMMED = 0.842
-#: atom-steps/s of one serial LAMMPS run of the default deck when two runs share this
-#: 2-core machine (measured 3.4-7.3 M; the middle of it)
-THROUGHPUT = 5.5e6
+#: atom-steps/s of one serial LAMMPS run of the default deck when another job shares this
+#: 2-core machine (bench/bench_engine.py, 2026-12-15: 12.9 and 14.8 M over the default's
+#: first 4 D_tar/U0; rounded down for the steady jet, which holds more contacts)
+THROUGHPUT = 12e6
 
 
 def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
@@ -60,7 +61,7 @@ def plan_cli(args) -> int:
     est = estimate(cfg, per_rank * ranks)
     est.update(ranks=ranks, throughput_per_rank=per_rank,
                throughput_source="given (--throughput)" if args.throughput else
-               "measured here: one serial default run beside another (plan.THROUGHPUT)")
+               "measured here: one serial default run beside another job (plan.THROUGHPUT)")
     if args.json:
         print(json.dumps(est, indent=2))
         return 0
