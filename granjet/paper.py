@@ -137,6 +137,9 @@ FIGURES = (
      "Psi0 = 51 deg in the DEM against 54 deg for Euler", "51 deg (Euler 54)"),
 )
 
+#: the entries of FIGURES that are a number in the paper's text, with no figure of their own
+TEXT_CLAIMS = ("Psi0",)
+
 #: the run figure (granjet report) that shows each paper figure
 RUN_FIGURE = {"1b": "snapshot.png", "1c": "snapshot.png", "2a": "temperature.png",
               "3a": "divergence.png", "3b": "vorticity.png", "4a": "speed_contours.png",
@@ -334,8 +337,12 @@ def write_index(out: Path, result: dict) -> Path:
     rows = []
     for fig, what, claim, number in FIGURES:
         img = result["figures"].get(fig)
-        cell = (f'<a href="{esc(img)}"><img src="{esc(img)}" width="420"></a>' if img
-                else "<em>not made (its runs are missing or failed)</em>")
+        if img:
+            cell = f'<a href="{esc(img)}"><img src="{esc(img)}" width="420"></a>'
+        elif fig in TEXT_CLAIMS and fig in text:
+            cell = "<em>a number in the paper's text, not a figure: granjet's is at the right</em>"
+        else:
+            cell = "<em>not made (its runs are missing or failed)</em>"
         source = result.get("figure_runs", {}).get(fig, "")
         rows.append(
             f"<tr><td><b>{esc(fig)}</b><br>{esc(what)}</td><td>{cell}<br><small>"

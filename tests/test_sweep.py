@@ -229,6 +229,7 @@ def test_paper_command_makes_every_figure_and_the_index(tmp_path, monkeypatch):
     page = (out / "index.html").read_text()
     for fig, _, _claim, number in paper.FIGURES:
         assert f"<b>{fig}</b>" in page and number in page
+    assert "not made" not in page  # every figure was made; Psi0 is a number, not missing
     text = paper.measured(result)
     assert "D_jet = 12 d" in text["Psi0"] and "Euler 54.24" in text["Psi0"]
     assert "stick target" in text["1b"]
