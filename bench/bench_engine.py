@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import short
 from granjet import config, decks, run
 from granjet.contact import GRAIN_DENSITY
 
@@ -43,11 +44,9 @@ def jet(cfg: config.Config, out: Path) -> dict:
     run_dir = run.run(cfg, out=out, analyze=False)
     rows = np.genfromtxt(run_dir / "ledger.csv", delimiter=",", names=True)
     meta = json.loads((run_dir / "run.json").read_text())
-    mass_per_grain = rows["mass"][-1] / rows["atoms"][-1]
     return dict(seconds=float(rows["wall_seconds"][-1]), atom_steps=float(rows["atom_steps"][-1]),
                 steps=int(meta["steps"]["end"]), atoms_mean=float(rows["atoms"].mean()),
-                feed_fraction=float((rows["mass_above"] / rows["mass"]).mean()),
-                grains_per_mass=1.0 / mass_per_grain)
+                feed_fraction=float((rows["mass_above"] / rows["mass"]).mean()))
 
 
 def plain_box(cfg: config.Config, atoms: int, steps: int, seed: int = 1) -> float:
@@ -94,10 +93,7 @@ def main(argv=None) -> None:
     p.add_argument("--average", type=float, default=1.0, help="time.average (D_tar/U0)")
     p.add_argument("--repeats", type=int, default=2, help="runs of each, in turn; the best counts")
     args = p.parse_args(argv)
-    cfg = config.load(args.config).replace(**{
-        "time.transient": args.transient, "time.average": args.average,
-        "output.checkpoint_interval": args.transient + args.average,
-        "analysis.blocks": 2, "output.dump_interval": args.average / 2})
+    cfg = short(config.load(args.config), args.transient, args.average)
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-engine-"))
     engines = ["lammps"] + (["liggghts"] if shutil.which("liggghts") else [])
     rates: dict[str, list[float]] = {k: [] for k in engines + ["box"]}

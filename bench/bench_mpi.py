@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from common import short
 from granjet import config, run
 
 
@@ -34,10 +35,7 @@ def main(argv=None) -> None:
     p.add_argument("--transient", type=float, default=1.0, help="time.transient (D_tar/U0)")
     p.add_argument("--average", type=float, default=0.5, help="time.average (D_tar/U0)")
     args = p.parse_args(argv)
-    cfg = config.load(args.config).replace(**{
-        "time.transient": args.transient, "time.average": args.average,
-        "output.checkpoint_interval": args.transient + args.average,
-        "analysis.blocks": 2, "output.dump_interval": args.average / 2})
+    cfg = short(config.load(args.config), args.transient, args.average)
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-mpi-"))
     rows = {n: ledger(cfg, tmp / f"ranks-{n}", n) for n in (1, 2)}
     half = len(rows[1]) // 2

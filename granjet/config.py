@@ -390,23 +390,19 @@ def _check_consistency(cfg: Config) -> None:
             f"output.log_interval = {cfg.output.log_interval:g}: must be at least one time "
             f"step, {step:.3g} D_tar/U0 (the time step follows from grains.max_overlap and "
             "grains.steps_per_collision)")
-    if cfg.run.engine == "liggghts" and cfg.output.fields != "dumps":
-        raise ConfigError(
-            f"output.fields = {cfg.output.fields!r}: must be 'dumps' with run.engine = "
-            "'liggghts' (in-situ binning is done by the LAMMPS driver; LIGGGHTS runs as a "
-            "subprocess and writes dumps); use output.fields = 'dumps' or "
-            "run.engine = 'lammps'")
-    if cfg.run.engine == "liggghts" and cfg.output.dump_format != "text":
-        raise ConfigError(
-            f"output.dump_format = {cfg.output.dump_format!r}: must be 'text' with "
-            "run.engine = 'liggghts' (LIGGGHTS 3.8 from Debian has no gzip support, and its "
-            "binary dump has no column names); use dump_format = 'text' or "
-            "run.engine = 'lammps'")
-    if cfg.run.engine == "liggghts" and cfg.run.ranks > 1:
-        raise ConfigError(
-            f"run.ranks = {cfg.run.ranks}: must be 1 with run.engine = 'liggghts' (LIGGGHTS "
-            "3.8 crashes under MPI when the feed adds grains); use ranks = 1 or "
-            "run.engine = 'lammps'")
+    if cfg.run.engine == "liggghts":
+        # what LIGGGHTS cannot do: (dotted key, its value, what it must be, why)
+        for key, value, must, why in (
+                ("output.fields", cfg.output.fields, "dumps", "in-situ binning is done by "
+                 "the LAMMPS driver; LIGGGHTS runs as a subprocess and writes dumps"),
+                ("output.dump_format", cfg.output.dump_format, "text", "LIGGGHTS 3.8 from "
+                 "Debian has no gzip support, and its binary dump has no column names"),
+                ("run.ranks", cfg.run.ranks, 1, "LIGGGHTS 3.8 crashes under MPI when the feed "
+                 "adds grains")):
+            if value != must:
+                raise ConfigError(
+                    f"{key} = {value!r}: must be {must!r} with run.engine = 'liggghts' "
+                    f"({why}); use {key.split('.')[1]} = {must!r} or run.engine = 'lammps'")
 
 
 def locate(source=None):

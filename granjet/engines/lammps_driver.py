@@ -122,7 +122,7 @@ class LammpsDriver:
                               run_dir=self.run_dir)
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
-        if int(self.lmp.extract_setting("world_size")) % 2 == 0:
+        if ranks % 2 == 0:
             self.command(f"variable xranks index {X_RANKS}", "setup")  # see jet.lmp.j2
         if state:
             deck = decks.lammps_deck(self.cfg, restart=f"{CHECKPOINTS_DIR}/{state['restart']}",
