@@ -107,7 +107,7 @@ def lammps_standalone(cfg: config_mod.Config, meta: dict, resume: bool = False) 
         restart="checkpoints/restart.*.bin" if resume else None,
         schedule=feed_schedule(cfg, meta), feed_commands=feed, end=s["end"],
         checkpoint_every=s["checkpoint_every"], stick_every=decks.stick_every(cfg),
-        renew_rigid=decks.RENEW_RIGID, deck_name=DECK, resume_name=RESUME, **variables)
+        renew_groups=decks.RENEW_GROUPS, deck_name=DECK, resume_name=RESUME, **variables)
 
 
 def batch_script(run_dir: Path, cfg: config_mod.Config, meta: dict) -> str:

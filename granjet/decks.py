@@ -138,16 +138,45 @@ def rigid_line(flux_line: float, dt: float, log_every: int) -> float:
     return round(flux_line + U0 * dt * log_every + 0.5, 6)
 
 
+#: the fastest a grain is assumed to move, in U0, when choosing which grains the target's
+#: contacts are computed for (:func:`near_margin`). The jet arrives at U0 and a perfect
+#: fluid leaves at U0; the fastest grain measured (README "Engine speed") was a splash of
+#: the first impact, at 3.0 U0, and after it no grain went faster than 2.3 U0. The deck
+#: checks the bound every sample; a grain that breaks it stops the run with an error.
+SPEED_BOUND = 5.0
+
+
+def near_margin(dt: float, log_every: int, polydispersity: float) -> float:
+    """How far from the target a grain may be at a chunk's start and still touch it then.
+
+    The target's contacts are computed only for the grains this close to it at the start
+    of a chunk (the group ``near``, renewed before every chunk): the largest radius, plus
+    a chunk's travel at :data:`SPEED_BOUND`. A grain farther away cannot reach the target
+    within the chunk unless it moves faster than the bound, which the deck checks.
+    """
+    return round(0.5 * (1 + polydispersity) + SPEED_BOUND * U0 * dt * log_every, 6)
+
+
 #: steps between the neighbour lists' displacement checks (see jet.lmp.j2)
 NEIGH_EVERY = 5
 
-#: LAMMPS commands that renew the rigid part of the feed; run before every chunk
-RENEW_RIGID = ("group rigid clear", "group rigid region rigidzone")
+#: LAMMPS commands that renew the chunk's groups, run before every chunk: the rigid part
+#: of the feed (:func:`rigid_line`), the grains near the target (:func:`near_margin`)
+#: and the rest
+RENEW_GROUPS = ("group rigid clear", "group rigid region rigidzone",
+                "group near clear", "group near region nearzone",
+                "group far clear", "group far subtract all near")
 
 
 #: the LAMMPS dump style of each output.dump_format (custom/gz: the wheel's COMPRESS
 #: package, zlib in the process; binary: plain custom, to a *.bin file)
 DUMP_STYLES = {"text": "custom", "gzip": "custom/gz", "binary": "custom"}
+
+
+def _grown(cfg: Config, by: float) -> str:
+    """The target's block grown by ``by`` on every side, as a LAMMPS region's x and y bounds."""
+    half, thick = 0.5 * cfg.target_width, cfg.target.thickness
+    return " ".join(f"{v:.6f}" for v in (-half - by, half + by, -thick - by, by))
 
 
 def lammps_variables(cfg: Config) -> dict:
@@ -156,6 +185,8 @@ def lammps_variables(cfg: Config) -> dict:
     xlo, xhi, ylo, yhi = box(cfg)
     s = steps(cfg)
     flux_line = cfg.domain.gap + cfg.domain.upstream * cfg.jet.width
+    reach = 0.5 * (1 + cfg.jet.polydispersity)  # the largest radius
+    margin = near_margin(c.dt, s["log_every"], cfg.jet.polydispersity)
     return dict(
         seed=cfg.seed, kind=cfg.target.kind, jet_width=cfg.jet.width,
         target_half=0.5 * cfg.target_width, target_thickness=cfg.target.thickness,
@@ -168,6 +199,8 @@ def lammps_variables(cfg: Config) -> dict:
         dump_style=DUMP_STYLES[cfg.output.dump_format],
         dump_suffix=FORMATS[cfg.output.dump_format],
         flux_line=flux_line, rigid_line=rigid_line(flux_line, c.dt, s["log_every"]),
+        near_margin=margin, near_zone=_grown(cfg, margin), speed_bound=SPEED_BOUND,
+        contact_reach=reach, contact_zone=_grown(cfg, reach),
         neigh_every=NEIGH_EVERY,
         fields=cfg.output.fields,
         config_toml=cfg.to_toml(),

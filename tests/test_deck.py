@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -317,3 +318,20 @@ def test_the_driver_refuses_to_resume_a_deck_directory(tmp_path):
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "written by `granjet deck`" in proc.stderr and "in.resume.lmp" in proc.stderr
     assert not (out / "ledger.csv").exists()
+
+
+@pytest.mark.lammps
+def test_deck_stops_on_a_grain_faster_than_the_bound(tmp_path, monkeypatch, lammps_available):
+    # as the driver does (test_skipped_contacts): with no speed allowed, the jet's next
+    # grains reach the target from outside `near` in the first chunks, and the deck's loop
+    # must quit with the engine error's exit status and say why, before logging the chunk
+    monkeypatch.setattr(decks, "SPEED_BOUND", 0.0)
+    out = deck.write_deck(tiny(), tmp_path / "deck")
+    proc = subprocess.run([lmp(), "-in", deck.DECK], cwd=out, capture_output=True, text=True)
+    assert proc.returncode == 3, proc.stdout[-2000:]
+    assert "granjet: ERROR: a grain came within reach of the target from farther than 0.6 d" \
+        in proc.stdout
+    rows = [ln for ln in (out / deck.LEDGER).read_text().splitlines()
+            if ln and not ln.startswith("#")]
+    step = int(re.search(r"chunk ending at step (\d+)", proc.stdout).group(1))
+    assert all(int(r.split(",")[0]) < step for r in rows)  # the wrong chunk is not logged

@@ -44,6 +44,8 @@ def _resting_stack(tmp_path, n, force, with_wall_columns=True):
             lmp.command(f"set atom {k + 1} diameter {d[k]}")
         lmp.command("set group all density/disc 1.0")
         lmp.command("group mobile type 1")
+        for renew in decks.RENEW_GROUPS:  # as the driver does before every chunk
+            lmp.command(renew)
         lmp.command(f"group top id {n}")
         lmp.command(f"fix push top addforce 0.0 {-force} 0.0")
         lmp.command("fix calm all viscous 5.0")

@@ -207,12 +207,13 @@ class LammpsDriver:
                 cmd = f"run {n} pre yes post no"
                 if stick:
                     cmd += f' every {every} "include stick.lmp"'
-                for renew in decks.RENEW_RIGID:
+                for renew in decks.RENEW_GROUPS:
                     self.command(renew)
                 natoms = self.lmp.get_natoms()
                 t0 = time.perf_counter()
                 self.command(cmd)
                 dt_wall = time.perf_counter() - t0
+                self._check_speed_bound(step, cmd)
                 step += n
                 state["step"] = step
                 state["wall_seconds"] += dt_wall
@@ -254,6 +255,25 @@ class LammpsDriver:
                 signal.signal(signum, handler)
         self.lmp.close()
         return state
+
+    def _check_speed_bound(self, step: int, cmd: str) -> None:
+        """Stop if a grain not in ``near`` came within reach of the target in this chunk.
+
+        Its contacts with the target were not computed (see ``decks.near_margin``), so the
+        chunk is wrong; the checkpoints before it are not affected.
+        """
+        intruders = float(self.lmp.extract_fix("forces", 0, 1, 2))  # mean count per sample
+        if intruders > 0:
+            margin = decks.near_margin(self.meta["dt"], self.meta["steps"]["log_every"],
+                                       self.cfg.jet.polydispersity)
+            raise EngineError(
+                "run", cmd,
+                f"in the chunk from step {step}, a grain came within reach of the target "
+                f"from farther than {margin:g} d, faster than granjet.decks.SPEED_BOUND = "
+                f"{decks.SPEED_BOUND:g} U0, so its contacts with the target were not "
+                "computed; the run is stopped (its checkpoints before that step are "
+                "sound). No grain this fast is expected in a dense jet: please report it "
+                "with this run's config", run_dir=self.run_dir)
 
     @staticmethod
     def _main_thread() -> bool:

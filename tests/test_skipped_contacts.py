@@ -1,13 +1,18 @@
-"""The rigid feed's contacts are left out of the force computation without changing the flow.
+"""Contacts the deck leaves out of the force computation, without changing the flow.
 
-Above the flux line the jet is held rigid (its forces zeroed), so the forces between two
-of its grains are never used; the deck leaves those pairs out of the neighbour lists
-(``neigh_modify exclude group rigid rigid``, the group renewed before every chunk, see
-``granjet.decks.rigid_line``; the group's torques are zeroed too, so it does not turn).
-The same tiny jet is run with and without the exclusion (``neigh_modify exclude none``
-added to ``decks.RENEW_RIGID``); every grain's position and velocity in every dump frame
-must be the same, bit for bit, and so must the ledger's forces up to the order of the
-feed's sums.
+Two sets of contacts are never computed, and the same tiny jet run with them computed
+must move the same, bit for bit:
+
+* Above the flux line the jet is held rigid (its forces zeroed), so the forces between two
+  of its grains are never used; the deck leaves those pairs out of the neighbour lists
+  (``neigh_modify exclude group rigid rigid``, the group renewed before every chunk, see
+  ``granjet.decks.rigid_line``; the group's torques are zeroed too, so it does not turn).
+* The target's contacts are computed only for the grains that can reach it within the
+  chunk (group ``near``, ``granjet.decks.near_margin``); the others are checked every
+  sample, and a grain that reaches the target from outside ``near`` stops the run.
+
+The reference run adds ``neigh_modify exclude none`` and puts every grain in ``near`` (and
+none in ``far``) after ``decks.RENEW_GROUPS``.
 """
 
 from __future__ import annotations
@@ -17,26 +22,28 @@ import pytest
 
 from granjet import config, decks, run
 from granjet.dumps import list_dumps, read_frame
+from granjet.errors import EngineError
 
 pytestmark = [pytest.mark.lammps]
 
 
-def _tiny() -> config.Config:
+def _tiny(kind: str = "slip") -> config.Config:
     # the small jet, short: the column reaches the target (gap 1 d) at once, so the run has
     # impacts, a rigid column and grains crossing the flux line in every chunk
     return config.load(config.EXAMPLES / "small.toml").replace(**{
         "time.transient": 0.6, "time.average": 0.4, "output.dump_interval": 0.1,
-        "output.checkpoint_interval": 1.0, "analysis.blocks": 2})
+        "output.checkpoint_interval": 1.0, "analysis.blocks": 2, "target.kind": kind})
 
 
-@pytest.fixture(scope="module")
-def with_and_without(tmp_path_factory, lammps_available):
-    out = tmp_path_factory.mktemp("rigid")
-    excluded = run.run(_tiny(), out=out / "excluded", analyze=False)
+@pytest.fixture(scope="module", params=["slip", "stick"])
+def with_and_without(request, tmp_path_factory, lammps_available):
+    out = tmp_path_factory.mktemp(request.param)
+    excluded = run.run(_tiny(request.param), out=out / "excluded", analyze=False)
     mp = pytest.MonkeyPatch()
-    mp.setattr(decks, "RENEW_RIGID", decks.RENEW_RIGID + ("neigh_modify exclude none",))
+    mp.setattr(decks, "RENEW_GROUPS", decks.RENEW_GROUPS + (
+        "neigh_modify exclude none", "group near union all", "group far clear"))
     try:
-        computed = run.run(_tiny(), out=out / "computed", analyze=False)
+        computed = run.run(_tiny(request.param), out=out / "computed", analyze=False)
     finally:
         mp.undo()
     return excluded, computed
@@ -63,7 +70,7 @@ def test_grains_move_the_same_with_and_without_the_rigid_pairs(with_and_without)
     assert len(frames) >= 3 and [s for s, _ in frames] == [s for s, _ in
                                                            list_dumps(computed / "dumps")]
     flux_line = decks.lammps_variables(_tiny())["flux_line"]
-    crossing = 0
+    crossing = touching = 0
     for _, path in frames:
         a = read_frame(path, reader="numpy")
         b = read_frame(computed / "dumps" / path.name, reader="numpy")
@@ -71,12 +78,18 @@ def test_grains_move_the_same_with_and_without_the_rigid_pairs(with_and_without)
         # bit for bit: the pairs left out only ever pushed grains whose force is zeroed
         np.testing.assert_array_equal(a.pos, b.pos)
         np.testing.assert_array_equal(a.vel, b.vel)
+        # the target's force on each grain: computed for `near` only in one, for all in
+        # the other; every grain touching it was in `near`
+        np.testing.assert_array_equal(a.wall_force, b.wall_force)
+        touching += int(np.count_nonzero(np.any(a.wall_force != 0, axis=1)))
         below = a.pos[:, 1] < flux_line
         # the contact stress of the free grains is the same too; the rigid column's differs
         # (its internal contacts are not computed), and no analysis uses it
         np.testing.assert_array_equal(a.virial[below], b.virial[below])
         crossing += int(np.count_nonzero(np.abs(a.pos[:, 1] - flux_line) < 2.0))
     assert crossing > 0  # grains were near the flux line, where the exclusion ends
+    assert touching > 0  # and on the target (a few at a frame in this tiny jet; the
+    # ledger's target force, a sum over every fifth step, is compared below)
 
 
 def test_ledgers_agree(with_and_without):
@@ -90,5 +103,17 @@ def test_ledgers_agree(with_and_without):
     # opposite, so they cancel in the sum) are missing from one: equal to round-off of the
     # column's largest contact force, 1e-9 of the target force here
     np.testing.assert_array_equal(a["target_force"], b["target_force"])
+    assert np.count_nonzero(a["target_force"]) == len(a)  # the jet was on the target
     scale = np.abs(b["target_force"]).max()
     np.testing.assert_allclose(a["feed_force"], b["feed_force"], rtol=0, atol=1e-9 * scale)
+
+
+def test_a_grain_faster_than_the_bound_stops_the_run(tmp_path, monkeypatch, lammps_available):
+    # with no speed allowed, `near` is only the grains touching the target at a chunk's
+    # start; the jet's next grains reach it from outside within the first chunks, and
+    # the check must stop the run with a message saying so
+    monkeypatch.setattr(decks, "SPEED_BOUND", 0.0)
+    with pytest.raises(EngineError, match=r"came within reach of the target from farther "
+                                          r"than 0\.6 d, faster than granjet\.decks\."
+                                          r"SPEED_BOUND = 0 U0"):
+        run.run(_tiny(), out=tmp_path / "run", analyze=False)
