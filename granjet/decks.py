@@ -140,10 +140,12 @@ def rigid_line(flux_line: float, dt: float, log_every: int) -> float:
 
 #: the fastest a grain is assumed to move, in U0, when choosing which grains the target's
 #: contacts are computed for (:func:`near_margin`). The jet arrives at U0 and a perfect
-#: fluid leaves at U0; the fastest grain measured (README "Engine speed") was a splash of
-#: the first impact, at 3.0 U0, and after it no grain went faster than 2.3 U0. The deck
-#: checks the bound every sample; a grain that breaks it stops the run with an error.
-SPEED_BOUND = 5.0
+#: fluid leaves at U0; the fastest grains measured (README "Engine speed") were splashes
+#: of the first impact: 3.0 U0 in the default jet, 2.4 U0 onto a stick target, 3.9 U0 with
+#: elastic frictionless grains (e = 1, mu = 0). The margin's cost hardly depends on its
+#: width, so the bound is set well above those. The deck checks it every sample; a grain
+#: that breaks it stops the run with an error.
+SPEED_BOUND = 10.0
 
 
 def near_margin(dt: float, log_every: int, polydispersity: float) -> float:
