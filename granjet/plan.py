@@ -22,9 +22,11 @@ EJECTA_AREA = 1.25
 #: a just-jammed packing of these disks (measured, packing.py)
 PHI_JAMMED = 0.842
 #: atom-steps/s of one serial LAMMPS run of the default deck when another job shares this
-#: 2-core machine (bench/bench_engine.py, 2026-12-15: 12.9 and 14.8 M over the default's
-#: first 4 D_tar/U0; rounded down for the steady jet, which holds more contacts)
-THROUGHPUT = 12e6
+#: 2-core machine (2026-12-15, commit bddf609: bench/bench_engine.py 18.1 and 18.5 M over
+#: the default's first 4 D_tar/U0 beside the default run, which averaged 18.0 M over its
+#: 15 D_tar/U0 beside the benchmark; at cf3f07c 16.3 and 18.5 M beside another run;
+#: the mean, 17.7 M, rounded down)
+THROUGHPUT = 17e6
 
 
 def estimate(cfg: config_mod.Config, throughput: float = THROUGHPUT) -> dict:
