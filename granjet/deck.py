@@ -106,7 +106,8 @@ def lammps_standalone(cfg: config_mod.Config, meta: dict, resume: bool = False) 
         "lammps/deck.lmp.j2", standalone=True,
         restart="checkpoints/restart.*.bin" if resume else None,
         schedule=feed_schedule(cfg, meta), feed_commands=feed, end=s["end"],
-        checkpoint_every=s["checkpoint_every"], stick_every=decks.stick_every(cfg),
+        checkpoint_every=s["checkpoint_every"],
+        chunk_command=decks.chunk_command(cfg, s["log_every"]),
         renew_groups=decks.RENEW_GROUPS, deck_name=DECK, resume_name=RESUME, **variables)
 
 

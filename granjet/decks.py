@@ -239,6 +239,22 @@ def stick_every(cfg: Config) -> int:
     return max(1, int(cfg.grains.steps_per_collision // 3))
 
 
+def chunk_command(cfg: Config, steps: int) -> str:
+    """The LAMMPS command that runs one chunk of ``steps`` steps (driver and deck alike).
+
+    A chunk starts with a full set-up (``pre yes``: atoms sorted, neighbour lists built,
+    forces computed afresh), so a run resumed at a chunk's start is the run never stopped.
+    A stick target's update (:func:`lammps_stick`) runs between segments of
+    :func:`stick_every` steps (``run every``); ``pre no`` makes those segments one
+    continuous integration: LAMMPS sets up a run's first segment whatever ``pre`` says,
+    and with ``pre yes`` it would set up every segment again (a force evaluation and all
+    the fixes' set-ups every few steps, which halved a stick run's speed).
+    """
+    if cfg.target.kind == "stick":
+        return f'run {steps} pre no post no every {stick_every(cfg)} "include stick.lmp"'
+    return f"run {steps} pre yes post no"
+
+
 def lammps_stick() -> str:
     """LAMMPS commands that stop, for good, the grains touching a stick target."""
     return render("lammps/stick.lmp.j2")

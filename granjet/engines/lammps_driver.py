@@ -188,11 +188,8 @@ class LammpsDriver:
         elif self.rank == 0:
             truncate_after(self.run_dir, state["step"])
         self._insitu_start(state)
-        stick = self.cfg.target.kind == "stick"
-        if stick:
-            if self.rank == 0:
-                (self.run_dir / "stick.lmp").write_text(decks.lammps_stick())
-            every = decks.stick_every(self.cfg)
+        if self.cfg.target.kind == "stick" and self.rank == 0:
+            (self.run_dir / "stick.lmp").write_text(decks.lammps_stick())
         bar = self._progress(state["step"], s["end"])
         step = state["step"]
         previous = ({s: signal.signal(s, self._on_signal) for s in STOP_SIGNALS}
@@ -200,13 +197,10 @@ class LammpsDriver:
         try:
             while step < s["end"]:
                 n = min(s["log_every"], s["end"] - step)
-                # Every chunk starts with a full set-up (pre yes: atoms sorted, neighbour
-                # lists built, forces computed afresh). It costs one force evaluation per
-                # ~2000 steps, and it makes a serial run resumed from any checkpoint bitwise
-                # identical to one never stopped: the resumed run starts the same way.
-                cmd = f"run {n} pre yes post no"
-                if stick:
-                    cmd += f' every {every} "include stick.lmp"'
+                # Every chunk starts with a full set-up (decks.chunk_command). It costs one
+                # force evaluation per chunk, and it makes a serial run resumed from any
+                # checkpoint bitwise identical to one never stopped.
+                cmd = decks.chunk_command(self.cfg, n)
                 for renew in decks.RENEW_GROUPS:
                     self.command(renew)
                 natoms = self.lmp.get_natoms()
