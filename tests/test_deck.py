@@ -322,7 +322,7 @@ def test_the_driver_refuses_to_resume_a_deck_directory(tmp_path):
 
 @pytest.mark.lammps
 def test_deck_stops_on_a_grain_faster_than_the_bound(tmp_path, monkeypatch, lammps_available):
-    # as the driver does (test_skipped_contacts): with no speed allowed, the jet's next
+    # as the driver does (test_shortcuts): with no speed allowed, the jet's next
     # grains reach the target from outside `near` in the first chunks, and the deck's loop
     # must quit with the engine error's exit status and say why, before logging the chunk
     monkeypatch.setattr(decks, "SPEED_BOUND", 0.0)

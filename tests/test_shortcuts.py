@@ -1,18 +1,21 @@
-"""Contacts the deck leaves out of the force computation, without changing the flow.
+"""What the deck skips for speed, without changing the flow: the same tiny jet, run as
+the deck runs it and with the shortcut undone, must move the same, bit for bit.
 
-Two sets of contacts are never computed, and the same tiny jet run with them computed
-must move the same, bit for bit:
-
-* Above the flux line the jet is held rigid (its forces zeroed), so the forces between two
-  of its grains are never used; the deck leaves those pairs out of the neighbour lists
-  (``neigh_modify exclude group rigid rigid``, the group renewed before every chunk, see
-  ``granjet.decks.rigid_line``; the group's torques are zeroed too, so it does not turn).
-* The target's contacts are computed only for the grains that can reach it within the
-  chunk (group ``near``, ``granjet.decks.near_margin``); the others are checked every
-  sample, and a grain that reaches the target from outside ``near`` stops the run.
-
-The reference run adds ``neigh_modify exclude none`` and puts every grain in ``near`` (and
-none in ``far``) after ``decks.RENEW_GROUPS``.
+* Contacts left out. Above the flux line the jet is held rigid (its forces zeroed), so
+  the forces between two of its grains are never used; the deck leaves those pairs out of
+  the neighbour lists (``neigh_modify exclude group rigid rigid``, the group renewed before
+  every chunk, see ``granjet.decks.rigid_line``; the group's torques are zeroed too, so it
+  does not turn). The target's contacts are computed only for the grains that can reach
+  it within the chunk (group ``near``, ``granjet.decks.near_margin``); the others are
+  checked every sample, and a grain that reaches the target from outside ``near`` stops
+  the run. Undone: ``neigh_modify exclude none`` and every grain in ``near`` (none in
+  ``far``) after ``decks.RENEW_GROUPS``.
+* Set-ups left out. A stick target's update runs between segments of a few steps (``run
+  N pre no post no every M "include stick.lmp"``, ``decks.chunk_command``). With ``pre
+  no`` LAMMPS sets up only the chunk's first segment; with ``pre yes`` it would set up
+  every segment again (forces computed afresh from the full-step velocities, every few
+  steps). The slip jet's chunks, cut into such segments with a command that changes
+  nothing between them, must be the uncut run.
 """
 
 from __future__ import annotations
@@ -35,18 +38,54 @@ def _tiny(kind: str = "slip") -> config.Config:
         "output.checkpoint_interval": 1.0, "analysis.blocks": 2, "target.kind": kind})
 
 
+def _segmented(cfg: config.Config, n: int, stick_chunk=decks.chunk_command) -> str:
+    """A chunk cut into a stick chunk's segments, with a command that does nothing between
+    them (``stick_chunk``: the deck's own, whatever the variant patches in)."""
+    return stick_chunk(cfg.replace(**{"target.kind": "stick"}), n).replace(
+        '"include stick.lmp"', '"variable nothing equal 0"')
+
+
+#: how each variant of the tiny jet differs from the deck's own run ("deck")
+VARIANTS = {
+    "deck": {},
+    "computed": {"RENEW_GROUPS": decks.RENEW_GROUPS + (
+        "neigh_modify exclude none", "group near union all", "group far clear")},
+    "segmented": {"chunk_command": _segmented},
+}
+
+
+@pytest.fixture(scope="module")
+def jets(tmp_path_factory, lammps_available):
+    """``jets(kind, variant)``: the run directory of the tiny jet, each run once."""
+    out, made = tmp_path_factory.mktemp("jets"), {}
+
+    def jet(kind: str, variant: str = "deck"):
+        if (kind, variant) not in made:
+            with pytest.MonkeyPatch.context() as mp:
+                for name, value in VARIANTS[variant].items():
+                    mp.setattr(decks, name, value)
+                made[kind, variant] = run.run(_tiny(kind), out=out / f"{kind}-{variant}",
+                                              analyze=False)
+        return made[kind, variant]
+
+    return jet
+
+
 @pytest.fixture(scope="module", params=["slip", "stick"])
-def with_and_without(request, tmp_path_factory, lammps_available):
-    out = tmp_path_factory.mktemp(request.param)
-    excluded = run.run(_tiny(request.param), out=out / "excluded", analyze=False)
-    mp = pytest.MonkeyPatch()
-    mp.setattr(decks, "RENEW_GROUPS", decks.RENEW_GROUPS + (
-        "neigh_modify exclude none", "group near union all", "group far clear"))
-    try:
-        computed = run.run(_tiny(request.param), out=out / "computed", analyze=False)
-    finally:
-        mp.undo()
-    return excluded, computed
+def with_and_without(request, jets):
+    return jets(request.param), jets(request.param, "computed")
+
+
+def _frame_pairs(a_dir, b_dir):
+    """The two runs' frames, step by step (the same steps and grains in both)."""
+    frames = list_dumps(a_dir / "dumps")
+    assert len(frames) >= 3
+    assert [s for s, _ in frames] == [s for s, _ in list_dumps(b_dir / "dumps")]
+    for _, path in frames:
+        a = read_frame(path, reader="numpy")
+        b = read_frame(b_dir / "dumps" / path.name, reader="numpy")
+        np.testing.assert_array_equal(a.ids, b.ids)
+        yield a, b
 
 
 def test_the_rigid_column_has_no_contacts_computed(with_and_without):
@@ -64,17 +103,11 @@ def test_the_rigid_column_has_no_contacts_computed(with_and_without):
     assert np.count_nonzero(np.any(b.virial[high] != 0, axis=1)) > 10
 
 
-def test_grains_move_the_same_with_and_without_the_rigid_pairs(with_and_without):
+def test_grains_move_the_same_with_and_without_the_contacts_left_out(with_and_without):
     excluded, computed = with_and_without
-    frames = list_dumps(excluded / "dumps")
-    assert len(frames) >= 3 and [s for s, _ in frames] == [s for s, _ in
-                                                           list_dumps(computed / "dumps")]
     flux_line = decks.lammps_variables(_tiny())["flux_line"]
     crossing = touching = 0
-    for _, path in frames:
-        a = read_frame(path, reader="numpy")
-        b = read_frame(computed / "dumps" / path.name, reader="numpy")
-        np.testing.assert_array_equal(a.ids, b.ids)
+    for a, b in _frame_pairs(excluded, computed):
         # bit for bit: the pairs left out only ever pushed grains whose force is zeroed
         np.testing.assert_array_equal(a.pos, b.pos)
         np.testing.assert_array_equal(a.vel, b.vel)
@@ -117,3 +150,20 @@ def test_a_grain_faster_than_the_bound_stops_the_run(tmp_path, monkeypatch, lamm
                                           r"than 0\.6 d, faster than granjet\.decks\."
                                           r"SPEED_BOUND = 0 U0"):
         run.run(_tiny(), out=tmp_path / "run", analyze=False)
+
+
+def test_segments_of_a_chunk_are_one_continuous_run(jets):
+    # the segments are a stick chunk's (pre no), several to a chunk
+    segmented = _segmented(_tiny(), 2025)
+    every = decks.stick_every(_tiny("stick"))
+    assert segmented == f'run 2025 pre no post no every {every} "variable nothing equal 0"'
+    assert 1 < every < decks.steps(_tiny())["log_every"]
+    whole, cut = jets("slip"), jets("slip", "segmented")
+    for a, b in _frame_pairs(whole, cut):
+        np.testing.assert_array_equal(a.pos, b.pos)
+        np.testing.assert_array_equal(a.vel, b.vel)
+        np.testing.assert_array_equal(a.virial, b.virial)
+    la = np.genfromtxt(whole / "ledger.csv", delimiter=",", names=True)
+    lb = np.genfromtxt(cut / "ledger.csv", delimiter=",", names=True)
+    for col in ("atoms", "mass", "target_force", "feed_force"):
+        np.testing.assert_array_equal(la[col], lb[col])
