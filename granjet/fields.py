@@ -134,11 +134,14 @@ def fold_half(pos, vel, virial):
     pos, vel, virial : new arrays of the same shapes.
     """
     pos, vel, virial = np.array(pos, float), np.array(vel, float), np.array(virial, float)
-    left = pos[:, 0] < 0
-    pos[left, 0] *= -1
-    vel[left, 0] *= -1
-    virial[left, 2] *= -1
+    pos[:, 0], vel[:, 0], virial[:, 2] = _folded(pos[:, 0], vel[:, 0], virial[:, 2])
     return pos, vel, virial
+
+
+def _folded(x, vx, sxy):
+    """x, vx and sxy under the fold: their signs flipped where x < 0 (new arrays)."""
+    sign = np.where(x < 0, -1.0, 1.0)
+    return x * sign, vx * sign, sxy * sign
 
 
 def bin_sums(grid: Grid, pos, vel, mass, radius, virial) -> np.ndarray:
@@ -164,10 +167,8 @@ def bin_sums(grid: Grid, pos, vel, mass, radius, virial) -> np.ndarray:
     virial = np.asarray(virial, float)
     x, y, vx, vy = pos[:, 0], pos[:, 1], vel[:, 0], vel[:, 1]
     sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
-    if grid.folded:
-        # fold_half's reflection, on the columns that change sign (the same numbers)
-        sign = np.where(x < 0, -1.0, 1.0)
-        x, vx, sxy = x * sign, vx * sign, sxy * sign
+    if grid.folded:  # fold_half's reflection, on the columns it changes only
+        x, vx, sxy = _folded(x, vx, sxy)
     ny, nx = grid.shape
     h = grid.bin_size
     ix = np.floor((x - grid.x_edges[0]) / h).astype(np.int64)

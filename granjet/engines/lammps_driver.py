@@ -390,7 +390,7 @@ class LammpsDriver:
         lmp, lib = self.lmp, self._lammps_module()
         n = int(lmp.extract_global("nlocal"))
 
-        def local(array, cols):  # LAMMPS's own memory, nlocal rows (None if nlocal = 0)
+        def local(array, cols):  # LAMMPS's own memory, nlocal rows (none if nlocal = 0)
             return np.zeros((0, cols)) if n == 0 else np.asarray(array)[:n].reshape(n, cols)
 
         ids = local(lmp.numpy.extract_atom("id"), 1)[:, 0]
