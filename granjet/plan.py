@@ -25,7 +25,7 @@ PHI_JAMMED = 0.842
 #: 2-core machine (2026-12-15, commit bddf609: bench/bench_engine.py 18.1 and 18.5 M over
 #: the default's first 4 D_tar/U0 beside the default run, which averaged 18.0 M over its
 #: 15 D_tar/U0 beside the benchmark; at cf3f07c 16.3 and 18.5 M beside another run;
-#: the mean, 17.7 M, rounded down)
+#: the mean of those five, 17.8 M, rounded down)
 THROUGHPUT = 17e6
 
 
