@@ -21,5 +21,5 @@ PY=${PYTHON:-python3}
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e ".[test]"
-.venv/bin/python -c "import granjet.engines.lammps_lib as m; print('setup: LAMMPS', m.lammps_version())"
+.venv/bin/python -c "import granjet.runtime.lammps as m; print('setup: LAMMPS', m.lammps_version())"
 echo "setup: done; granjet is at .venv/bin/granjet"

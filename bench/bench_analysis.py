@@ -39,10 +39,11 @@ from pathlib import Path
 import numpy as np
 
 from granjet import __version__
-from granjet.dumps import COLUMNS, WALL_COLUMNS, DumpSeries, dump_path, read_frame, write_dump
-from granjet.ejecta import EjectaAngle
-from granjet.fields import CoarseGrain, run_together
-from granjet.provenance import versions
+from granjet.fields.dumps import (COLUMNS, WALL_COLUMNS, DumpSeries, dump_path, read_frame,
+    write_dump)
+from granjet.fields.ejecta import EjectaAngle
+from granjet.fields.coarse import CoarseGrain, run_together
+from granjet.rundir.provenance import versions
 
 BOX = (-150.0, 150.0, -120.0, 300.0)
 DT = 0.002
@@ -78,7 +79,7 @@ def write_frames(root: Path, atoms: int, frames: int) -> dict[str, Path]:
 def read_mdanalysis(d: Path) -> int:
     """MDAnalysis alone: one DumpReader per file (each file holds one frame, which the
     reader parses when it opens), touching positions and the extra columns."""
-    from granjet.dumps import _planar_dump_reader
+    from granjet.fields.dumps import _planar_dump_reader
 
     reader_class = _planar_dump_reader()  # the stock DumpReader needs a z column
     total = 0

@@ -21,8 +21,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from granjet import config, deck, run
+from granjet import config
+from granjet.deck import standalone as deck
 from granjet.engines.lammps_driver import LammpsDriver
+from granjet.deck.prepare import prepare
 
 
 def main() -> None:
@@ -30,7 +32,7 @@ def main() -> None:
                                    "output.dump_interval": 0.1,
                                    "output.checkpoint_interval": 0.6, "analysis.blocks": 2})
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-"))
-    run_dir = run.prepare(cfg, tmp / "driver")
+    run_dir = prepare(cfg, tmp / "driver")
     plain = deck.write_deck(cfg, out=tmp / "plain")
     lmp = Path(sys.prefix) / "bin" / "lmp"
 

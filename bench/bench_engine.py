@@ -35,8 +35,10 @@ from pathlib import Path
 import numpy as np
 
 from common import short
-from granjet import config, decks, run
-from granjet.contact import GRAIN_DENSITY
+from granjet import config
+from granjet.workflow import run
+from granjet.config.contact import GRAIN_DENSITY
+from granjet.config.contact import contact
 
 
 def jet(cfg: config.Config, out: Path) -> dict:
@@ -51,9 +53,9 @@ def jet(cfg: config.Config, out: Path) -> dict:
 
 def plain_box(cfg: config.Config, atoms: int, steps: int, seed: int = 1) -> float:
     """Seconds for ``steps`` steps of a periodic box of ``atoms`` of the jet's disks."""
-    from granjet.engines.lammps_lib import open_lammps
+    from granjet.runtime.lammps import open_lammps
 
-    c = decks.contact(cfg)
+    c = contact(cfg)
     a = cfg.jet.polydispersity
     phi = cfg.jet.packing_fraction or 0.80  # just jammed: a dense but flowing box
     mean_area = math.pi / 4 * (1 + a * a / 3)  # <d^2> of d uniform in [1-a, 1+a]

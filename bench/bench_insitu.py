@@ -31,8 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from granjet import analysis, config, insitu, run
-from granjet.dumps import DumpSeries
+from granjet.fields.ejecta import ejecta_margin
+from granjet.analysis import pipeline as analysis
+from granjet import config
+from granjet.fields import insitu
+from granjet.workflow import run
+from granjet.fields.dumps import DumpSeries
 
 # the paper's scale (README, issue 12): ~3e5 grains; a 1200 x 1400 d box in 2.5 d bins,
 # folded: 240 x 560 bins
@@ -55,16 +59,16 @@ def _binning_seconds(run_dir: Path, info: dict, cfg) -> float:
     """What the driver's binning costs on the run's frames: insitu.frame_sums of each dump
     frame's arrays (the driver's extraction from LAMMPS is views and a sort by id); the
     frames' virials already hold the wall term, so the values differ, the work does not."""
-    frames = list(DumpSeries(run_dir / "dumps", dt=float(info["dt"]),
-                             first_step=int(info["avg_start_step"]), reader="numpy"))
+    frames = list(DumpSeries(run_dir / "dumps", dt=info.dt,
+                             first_step=info.avg_start_step, reader="numpy"))
     grid = insitu.grid(info, cfg)
     t = time.perf_counter()
     for f in frames:
         insitu.frame_sums(grid, pos=f.pos, vel=f.vel, mass=f.mass, radius=f.radius,
                           pair_virial=f.virial, types=f.types, wall_force=f.wall_force,
                           wall_point=np.zeros_like(f.pos),
-                          target_width=float(info["target_width"]),
-                          margin=0.25 * float(info["jet_width"]))
+                          target_width=info.target_width,
+                          margin=ejecta_margin(info.jet_width))
     return time.perf_counter() - t
 
 

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from common import short
-from granjet import config, run
+from granjet import config
+from granjet.workflow import run
 
 
 def ledger(cfg: config.Config, out: Path, ranks: int) -> np.ndarray:

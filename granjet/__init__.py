@@ -14,10 +14,9 @@ From Python::
 ``granjet.examples()`` lists the shipped configs. Messages go to the logger "granjet".
 """
 
-__version__ = "0.1.0"
-
-from .api import Config, Fields, Run, examples, open_run, simulate  # noqa: E402
-from .errors import ConfigError, EngineError, GranjetError, InputFileError  # noqa: E402
+from granjet.api import Config, Fields, Run, examples, open_run, simulate
+from granjet.errors import ConfigError, EngineError, GranjetError, InputFileError
+from granjet.version import __version__
 
 __all__ = ["Config", "ConfigError", "EngineError", "Fields", "GranjetError",
            "InputFileError", "Run", "__version__", "examples", "open_run", "simulate"]

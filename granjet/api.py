@@ -20,17 +20,20 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import Config
-from . import rundir
-from .errors import InputFileError
+from granjet import rundir
+from granjet.config import Config, load
+from granjet.config.shipped import examples as shipped_examples
+from granjet.errors import InputFileError
+from granjet.rundir.lock import holder
+
+# The stages that simulate, analyse and read fields are imported where they are used:
+# they bring h5py, MDAnalysis and matplotlib, which `import granjet` does without.
 
 __all__ = ["Config", "Fields", "Run", "examples", "open_run", "simulate"]
 
 
 def examples() -> dict[str, str]:
     """The shipped example configs: name -> what it is (``Config.load(name)`` loads one)."""
-    from .shipped import examples as shipped_examples
-
     return shipped_examples()
 
 
@@ -63,7 +66,7 @@ def simulate(config: Config | str | Path | None = None, out: str | Path | None =
         A bad config, a busy or occupied run directory, an engine failure; the message
         says which and what to do.
     """
-    from .run import run
+    from granjet.workflow.run import run
 
     return Run(run(config, out=out, ranks=ranks, engine=engine, overwrite=overwrite,
                    analyze=analyze))
@@ -96,13 +99,17 @@ class Run:
     @cached_property
     def config(self) -> Config:
         """The run's resolved config (``config.toml``)."""
-        from .config import load
-
         return load(self.path / rundir.CONFIG_FILE)
 
     @property
     def info(self) -> dict:
-        """``run.json``: step counts, time step, contact law, packing, provenance."""
+        """``run.json`` as a dict: step counts, time step, contact law, packing, provenance
+        (:attr:`record` is the same, typed)."""
+        return self.record.to_dict()
+
+    @property
+    def record(self) -> rundir.RunRecord:
+        """The run record (``run.json``), typed: :class:`granjet.rundir.RunRecord`."""
         return rundir.read_run(self.path)
 
     @property
@@ -115,9 +122,7 @@ class Run:
         """One of ``"prepared"`` (never started), ``"running"`` (a live process holds the
         run directory), ``"stopped"`` (started, not finished, nobody running it: resume
         it), ``"complete"`` (simulated, not analysed) and ``"analysed"``."""
-        from .lock import holder
-
-        state = self.info.get("status")
+        state = self.record.status
         who = holder(self.path)
         if state != "complete" and who is not None:
             return "running"
@@ -144,16 +149,16 @@ class Run:
         granjet.dumps.Frame
             Positions (d), velocities (U0), radii, masses, contact virials of one frame.
         """
-        from .dumps import DumpSeries
+        from granjet.fields.dumps import DumpSeries
 
         if self.config.output.fields == "insitu":
             raise InputFileError(f"run directory {self.path}: kept no per-grain dump frames "
                                  "(output.fields = 'insitu': the grains were binned during "
                                  "the run, insitu.h5)")
-        info = self.info
-        first = int(info["avg_start_step"]) if window else None
-        yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=float(info["dt"]),
-                              first_step=first, last_step=int(info["end_step"]),
+        info = self.record
+        first = info.avg_start_step if window else None
+        yield from DumpSeries(self.path / rundir.DUMPS_DIR, dt=info.dt,
+                              first_step=first, last_step=info.end_step,
                               skip_broken=skip_broken, reader=reader)
 
     def fields(self) -> "Fields":
@@ -164,14 +169,14 @@ class Run:
                 source: str | None = None) -> dict:
         """(Re-)analyse the run, as ``granjet analyze`` (``source``: its ``--from``);
         returns the numbers."""
-        from .analysis import analyze
+        from granjet.analysis.pipeline import analyze
 
         return analyze(self.path, complete_frames=complete_frames, figures=figures,
                        source=source)
 
     def resume(self, ranks: int | None = None, analyze: bool = True) -> "Run":
         """Continue a stopped run from its last checkpoint, as ``granjet run --resume``."""
-        from .run import run
+        from granjet.workflow.run import run
 
         run(resume=self.path, ranks=ranks, analyze=analyze)
         return self
@@ -206,7 +211,7 @@ class Fields(Mapping):
     @classmethod
     def read(cls, path: str | Path) -> "Fields":
         """Read a ``fields.h5``."""
-        from .h5io import read_field_attrs, read_fields
+        from granjet.fields.h5io import read_field_attrs, read_fields
 
         x, y, data, attrs = read_fields(path)
         described = read_field_attrs(path)

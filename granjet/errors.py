@@ -3,17 +3,39 @@
 Every error a user can cause (a bad setting, a missing file, an engine failure) is a
 :class:`GranjetError`; the CLI prints its message on one line and exits non-zero.
 Anything else is a bug and keeps its traceback.
+
+A message that names an argument of the function the user called spells it with
+:func:`arg`: read from Python it is the argument's name (``out``), printed by the command
+line it is the flag that sets it (``--out``, :meth:`GranjetError.render`).
 """
 
 from __future__ import annotations
 
 import signal
 
+#: delimits an argument's name in a message (see :func:`arg`)
+_ARG = "\x1f"
+
+
+def arg(name: str) -> str:
+    """``name``, a keyword argument of the library call, marked inside an error message."""
+    return f"{_ARG}{name}{_ARG}"
+
 
 class GranjetError(Exception):
     """Base class: a message meant for the user, printed without a traceback."""
 
     exit_code = 2
+
+    def render(self, names: dict[str, str] | None = None) -> str:
+        """The message with each argument (:func:`arg`) spelled as ``names`` says (the
+        command line's flags), or as the library's own argument name."""
+        parts = super().__str__().split(_ARG)
+        names = names or {}
+        return "".join(names.get(p, p) if k % 2 else p for k, p in enumerate(parts))
+
+    def __str__(self) -> str:
+        return self.render()
 
 
 class ConfigError(GranjetError):

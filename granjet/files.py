@@ -21,7 +21,7 @@ import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 
-from .errors import InputFileError, OutputError
+from granjet.errors import InputFileError, OutputError
 
 
 def output_error(path, exc: OSError) -> OutputError:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import sys
 import time
+from tqdm import tqdm
 
 
 class LogProgress:
@@ -57,7 +58,5 @@ def bar(total: int, initial: int, desc: str, file=None):
     file = file if file is not None else sys.stderr
     if not file.isatty():
         return LogProgress(total, initial, desc, file=file)
-    from tqdm import tqdm
-
     return tqdm(total=total, initial=initial, unit="step", unit_scale=True,
                 dynamic_ncols=True, desc=desc, file=file, mininterval=1.0)

@@ -6,7 +6,7 @@ Usage: python postprocess/fig2a_temperature.py RUN_DIR
 
 import sys
 
-from granjet.analysis import report
+from granjet.analysis.report import report
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:

@@ -7,15 +7,15 @@ Writes fig2b_temperature_vs_grain_size.png in the current directory.
 
 import sys
 
-from granjet import plots
-from granjet.analysis import load_analysis
-from granjet.provenance import versions
+from granjet.analysis import plots
+from granjet.analysis.pipeline import load_analysis
+from granjet.rundir.provenance import versions
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         sys.exit(__doc__)
     runs = [load_analysis(d) for d in sys.argv[1:]]
-    size = [1.0 / info["target_width"] for info, _ in runs]  # D_grain/D_tar, d = 1
+    size = [1.0 / info.target_width for info, _ in runs]  # D_grain/D_tar, d = 1
     keys = ("temperature_warm", "temperature_hot")
     ax = plots.series(
         size, [[a[k] for _, a in runs] for k in keys],

@@ -9,16 +9,16 @@ import sys
 
 import numpy as np
 
-from granjet import plots
-from granjet.analysis import load_analysis
+from granjet.analysis import plots
+from granjet.analysis.pipeline import load_analysis
 from granjet.euler import JetImpact
-from granjet.provenance import versions
+from granjet.rundir.provenance import versions
 
 if __name__ == "__main__":
     if len(sys.argv) < 2:
         sys.exit(__doc__)
     runs = [load_analysis(d) for d in sys.argv[1:]]
-    ratio = [info["target_width"] / info["jet_width"] for info, _ in runs]
+    ratio = [info.target_width / info.jet_width for info, _ in runs]
     r = np.geomspace(0.1, 10, 200)
     euler = [math.degrees(JetImpact(v).ejecta_angle) for v in r]
     ax = plots.series(

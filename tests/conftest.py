@@ -8,6 +8,21 @@ import shutil
 import pytest
 
 
+def write_record(run_dir, cfg=None, **changes) -> None:
+    """A run.json as prepare writes it, without making a packing (one made-up piece of
+    the configured length), with ``changes`` to its fields (``status="complete"``)."""
+    import dataclasses
+
+    from granjet import config
+    from granjet.deck.prepare import run_record
+    from granjet.rundir import write_run
+
+    cfg = cfg or config.load()
+    record = run_record(cfg, {}, 0.84, cfg.tile_length,
+                        [dict(file="tile.0.data", n=1, mass=1.0)])
+    write_run(run_dir, dataclasses.replace(record, **changes))
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _packing_cache(tmp_path_factory):
     # Tests never touch the user's cache (~/.cache/granjet); one cache per session.
@@ -17,7 +32,7 @@ def _packing_cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def lammps_available():
     try:
-        from granjet.engines.lammps_lib import lammps_module
+        from granjet.runtime.lammps import lammps_module
 
         lammps_module()
     except Exception as exc:  # noqa: BLE001 - any failure to load means: no engine
@@ -36,7 +51,8 @@ def small_run(tmp_path_factory, lammps_available):
     tests (about 20 s on one core): (run directory, summary dict)."""
     import json
 
-    from granjet import config, run
+    from granjet import config
+    from granjet.workflow import run
 
     out = tmp_path_factory.mktemp("runs") / "small"
     run_dir = run.run(config.EXAMPLES / "small.toml", out=out)
@@ -48,7 +64,8 @@ def small_mpi_run(tmp_path_factory, lammps_available):
     """The small jet of ``small_run`` on 2 MPI ranks: (run directory, summary dict)."""
     import json
 
-    from granjet import config, run
+    from granjet import config
+    from granjet.workflow import run
 
     out = tmp_path_factory.mktemp("runs") / "small-mpi"
     run_dir = run.run(config.EXAMPLES / "small.toml", out=out, ranks=2)

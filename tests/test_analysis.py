@@ -6,6 +6,7 @@ packing filling the Euler fluid, each grain moving with the Euler velocity at it
 analysis must then agree with Euler up to the binning and sampling errors.
 """
 
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -14,12 +15,15 @@ import h5py
 import numpy as np
 import pytest
 
-from granjet import compare
-from granjet.analysis import analyze, report
-from granjet.dumps import dump_path, write_dump
+from granjet.euler import compare
+from granjet.analysis.pipeline import analyze
+from granjet.analysis.report import report
+from granjet.fields.dumps import dump_path, write_dump
 from granjet.errors import InputFileError
+from granjet.deck.prepare import run_record
 from granjet.euler import JetImpact
-from granjet.fields import Grid, derive
+from granjet.rundir import write_run
+from granjet.fields.coarse import Grid, derive
 
 D_JET = 10.0
 RADIUS = 0.475
@@ -87,12 +91,14 @@ def make_run(run_dir: Path, frames=20, seed=0) -> Path:
         if step < START:  # transient frames, outside the window: would spoil everything
             g["vel"] = -g["vel"]
         write_dump(dump_path(run_dir / "dumps", step), step, box, **g)
-    info = {"dt": DT, "time_unit": D_JET, "avg_start_step": START, "end_step": steps[-1],
-            "dump_every": EVERY, "grain_density": 1.0, "jet_density": PHI,
-            "packing_fraction": PHI, "jet_width": D_JET, "target_width": D_JET,
-            "target_thickness": 4.0, "box": list(box), "engine": "lammps",
-            "status": "complete"}
-    (run_dir / "run.json").write_text(json.dumps(info))
+    # the record prepare would write, with the synthetic run's steps and box
+    record = run_record(cfg, {}, PHI, cfg.tile_length, [dict(file="tile.0.data", n=0,
+                                                             mass=1.0)])
+    record = dataclasses.replace(
+        record, dt=DT, time_unit=D_JET, avg_start_step=START, end_step=steps[-1],
+        dump_every=EVERY, jet_density=PHI, packing_fraction=PHI, box=list(box),
+        status="complete")
+    write_run(run_dir, record)
     (run_dir / "summary.json").write_text(json.dumps({"engine": {"steps": steps[-1]},
                                                       "wall_time": 12.5}))
     return run_dir

@@ -15,7 +15,7 @@ import pytest
 
 import granjet
 from granjet import ConfigError, InputFileError
-from granjet.analysis import analyze
+from granjet.analysis.pipeline import analyze
 
 from test_analysis import D_JET, make_run
 
@@ -85,7 +85,7 @@ def test_open_run_gives_config_summary_status_frames(analysed):
 def test_status_follows_the_run(analysed, tmp_path):
     import shutil
 
-    from granjet.lock import RunLock
+    from granjet.rundir.lock import RunLock
 
     copy = Path(shutil.copytree(analysed, tmp_path / "copy"))
     info = json.loads((copy / "run.json").read_text())

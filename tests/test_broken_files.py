@@ -17,12 +17,14 @@ import h5py
 import numpy as np
 import pytest
 
-from granjet import run
-from granjet.analysis import analyze, load_analysis, load_run_info, report, update_summary
+from granjet.analysis.pipeline import analyze, load_analysis, load_run_info, update_summary
+from granjet.analysis.report import report
 from granjet.files import write_json_atomic
-from granjet.dumps import dump_path, read_frame
+from granjet.fields.dumps import dump_path, read_frame
 from granjet.errors import InputFileError, OutputError
-from granjet.h5io import read_fields, write_fields
+from granjet.fields.h5io import read_fields, write_fields
+from granjet.rundir.summary import simulation_summary
+from granjet import rundir
 from test_analysis import EVERY, START, make_run
 
 ENOSPC = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
@@ -186,7 +188,7 @@ def test_simulation_summary_with_a_truncated_run_json(analysed, tmp_path):
     run_dir = _bare_run(tmp_path, analysed)
     _break_json(run_dir / "run.json", "truncated")
     with pytest.raises(InputFileError) as err:
-        run.simulation_summary(run_dir)
+        simulation_summary(run_dir)
     assert str(err.value).startswith(f"run file {run_dir / 'run.json'}: not valid JSON, "
                                      "truncated or corrupt (Unterminated string starting at")
 
@@ -217,7 +219,7 @@ def _ledger(path, how):
 def test_broken_ledger_is_named(tmp_path, how, message):
     _ledger(tmp_path / "ledger.csv", how)
     with pytest.raises(InputFileError) as err:
-        run.read_ledger(tmp_path)
+        rundir.read_ledger(tmp_path)
     assert str(err.value).startswith(f"ledger {tmp_path / 'ledger.csv'}: {message}")
 
 
@@ -226,7 +228,7 @@ def test_broken_ledger_is_named(tmp_path, how, message):
 def test_broken_ledger_is_named_on_one_line(tmp_path, how):
     _ledger(tmp_path / "ledger.csv", how)
     with pytest.raises(InputFileError) as err:
-        run.read_ledger(tmp_path)
+        rundir.read_ledger(tmp_path)
     assert str(err.value).startswith(f"ledger {tmp_path / 'ledger.csv'}: ")
     assert "\n" not in str(err.value)
 

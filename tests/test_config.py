@@ -9,9 +9,12 @@ import sys
 import pytest
 import tomli_w
 
-from granjet import cli, config, decks
-from granjet.rundir import RUN_KEYS
+from granjet import cli
+from granjet import config
+from granjet.deck.prepare import run_record
 from granjet.errors import ConfigError, InputFileError
+from granjet.config.contact import contact
+from granjet.config import derived
 
 
 def test_default_and_examples_load():
@@ -125,9 +128,9 @@ def test_bad_values_in_a_file_give_one_line_and_exit_2(tmp_path, capsys, monkeyp
 
 def test_interval_of_one_step_is_allowed():
     cfg = config.load()
-    step = decks.contact(cfg).dt / cfg.time_unit
+    step = contact(cfg).dt / cfg.time_unit
     cfg = cfg.replace(**{"output.log_interval": step})
-    assert decks.steps(cfg)["log_every"] == 1
+    assert derived.steps(cfg)["log_every"] == 1
 
 
 def _write(path, content):
@@ -166,7 +169,6 @@ def test_file_errors(tmp_path, content, error, message):
     assert message.format(path=path, dir=tmp_path) in str(err.value)
 
 
-RUN_JSON = {key: 1.0 for key in RUN_KEYS}
 
 
 @pytest.fixture
@@ -175,7 +177,10 @@ def places(tmp_path):
     prior = tmp_path / "prior"
     prior.mkdir()
     (prior / "config.toml").write_text(config.load().to_toml())
-    (prior / "run.json").write_text(json.dumps(RUN_JSON))
+    # the record of a run prepared and never started (no packing made: one made-up piece)
+    record = run_record(config.load(), {}, 0.84, 20.0, [dict(file="tile.0.data", n=1,
+                                                             mass=1.0)])
+    (prior / "run.json").write_text(json.dumps(record.to_dict()))
     not_a_run = tmp_path / "not_a_run"
     not_a_run.mkdir()
     (not_a_run / "notes.txt").write_text("hello\n")

@@ -24,8 +24,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjet import config, deck, decks, run
+from granjet import config
+from granjet.deck import standalone as deck
+from granjet.deck import render as decks
+from granjet.workflow import run
 from granjet.errors import InputFileError
+from granjet.engines import deck_run
+from granjet.config import derived
+from granjet import rundir
+from granjet.deck.prepare import run_record
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 
@@ -59,8 +66,8 @@ def frames(run_dir: Path) -> dict[str, bytes]:
 def _meta(cfg):
     """run.json's entries the deck reads, for a config whose packing is one tile of the
     configured length (what `granjet run` would find out by making the packing)."""
-    return dict(steps=decks.steps(cfg), tile_length=cfg.tile_length,
-                tiles=[dict(file=decks.tile_file(0), n=100, mass=80.0)])
+    return run_record(cfg, {}, 0.84, cfg.tile_length,
+                      [dict(file=rundir.tile_file(0), n=100, mass=80.0)])
 
 
 def test_deck_golden():
@@ -80,8 +87,8 @@ def test_schedule_is_the_drivers_rule():
     cfg = tiny()
     meta = _meta(cfg)
     entries = deck.feed_schedule(cfg, meta)
-    feed = decks.feed(cfg, meta["tile_length"])
-    s = meta["steps"]
+    feed = decks.feed(cfg, meta.tile_length)
+    s = meta.steps
     # replay the driver: Feed.due at step 0 and after every chunk
     last, k = None, 0
     for step in [0] + list(range(s["log_every"], s["end"] + 1, s["log_every"])):
@@ -95,7 +102,7 @@ def test_schedule_is_the_drivers_rule():
 def test_stick_deck_includes_the_stick_update():
     cfg = tiny().replace(**{"target.kind": "stick"})
     text = deck.lammps_standalone(cfg, _meta(cfg))
-    assert f'every {decks.stick_every(cfg)} "include stick.lmp"' in text
+    assert f'every {derived.stick_every(cfg)} "include stick.lmp"' in text
     resume = deck.lammps_standalone(cfg, _meta(cfg), resume=True)
     assert "read_restart    checkpoints/restart.*.bin" in resume
     assert "delay $((step+1)*(step+1>" in resume
@@ -110,7 +117,7 @@ def test_ledger_of_a_resumed_deck_run(tmp_path):
     path.write_text("# header: '# start STEP ATOMS' starts an invocation\n# start 0 90\n"
                     + _row(10, 1.0) + _row(20, 2.0) + _row(30, 3.0)
                     + "# start 20 100\n" + _row(30, 0.5) + _row(40, 1.5))
-    start, rows = deck.read_deck_ledger(path)
+    start, rows = deck_run.read_deck_ledger(path)
     assert start == 90
     assert [r["step"] for r in rows] == [10, 20, 30, 40]
     # the stopped invocation's row 30 is replaced; wall time continues from row 20's
@@ -122,16 +129,16 @@ def test_corrupt_deck_ledger_names_the_line(tmp_path):
     path = tmp_path / deck.LEDGER
     path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5\n" + _row(30, 2.0))
     with pytest.raises(InputFileError, match=r"deck.ledger.csv: line 3: not a ledger row"):
-        deck.read_deck_ledger(path)
+        deck_run.read_deck_ledger(path)
     # a last row cut short by a kill is no row yet; so is one a resumed run wrote after
     path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5")
-    assert [r["step"] for r in deck.read_deck_ledger(path)[1]] == [10]
+    assert [r["step"] for r in deck_run.read_deck_ledger(path)[1]] == [10]
     path.write_text("# start 0 90\n" + _row(10, 1.0) + "20,100,100,10.5,2.5# start 10 100\n"
                     + _row(20, 0.5))
-    assert [r["wall_seconds"] for r in deck.read_deck_ledger(path)[1]] == [1.0, 1.5]
+    assert [r["wall_seconds"] for r in deck_run.read_deck_ledger(path)[1]] == [1.0, 1.5]
     path.write_text("# start 0 90\n" + _row(10, 1.0) + "# start 20 100\n")
     with pytest.raises(InputFileError, match="resumed at step 20"):
-        deck.read_deck_ledger(path)
+        deck_run.read_deck_ledger(path)
 
 
 # -- real runs ---------------------------------------------------------------------------
@@ -173,7 +180,7 @@ def _wait_for(predicate, proc, what, timeout=600):
 def deck_mpi(tmp_path_factory, lammps_available):
     """The tiny jet's deck under ``mpiexec -n 2 lmp -in``, SIGKILLed after its first
     checkpoint once it has gone past it, resumed by hand, then ``granjet analyze``."""
-    from granjet.engines.lammps_lib import mpiexec
+    from granjet.runtime.lammps import mpiexec
 
     out = deck.write_deck(tiny(), out=tmp_path_factory.mktemp("deck") / "mpi")
     launcher = [mpiexec(), "-n", "2", lmp(), "-var", "xranks", "2"]  # as run.sh does
@@ -232,7 +239,7 @@ def test_serial_deck_is_the_driver_byte_for_byte(deck_serial, driver_serial):
     mine, theirs = frames(out), frames(driver_serial)
     assert len(mine) == len(theirs) == 11
     assert mine == theirs
-    a, b = run.read_ledger(out), run.read_ledger(driver_serial)
+    a, b = rundir.read_ledger(out), rundir.read_ledger(driver_serial)
     for name in a:
         if name == "wall_seconds":
             continue
@@ -260,7 +267,7 @@ def test_serial_deck_is_the_driver_byte_for_byte(deck_serial, driver_serial):
 def test_mpi_deck_resumed_by_hand_is_the_mpi_driver(deck_mpi, driver_mpi, deck_serial):
     out, ck, killed_at = deck_mpi
     assert killed_at > ck  # the killed invocation had written rows the resumed one redid
-    led = run.read_ledger(out)
+    led = rundir.read_ledger(out)
     meta = json.loads((out / "run.json").read_text())
     s = meta["steps"]
     assert list(led["step"]) == list(range(s["log_every"], s["end"] + 1, s["log_every"]))
@@ -295,7 +302,7 @@ def test_liggghts_deck_by_plain_liggghts_is_the_liggghts_engine(tmp_path, ligggh
     granjet("analyze", out)
     ref = run.run(tiny(), out=tmp_path / "engine", engine="liggghts", analyze=False)
     assert frames(out) == frames(ref) and len(frames(out)) == 11
-    a, b = run.read_ledger(out), run.read_ledger(ref)
+    a, b = rundir.read_ledger(out), rundir.read_ledger(ref)
     for name in a:
         if name != "wall_seconds":
             np.testing.assert_array_equal(a[name], b[name], err_msg=name)
@@ -325,7 +332,7 @@ def test_deck_stops_on_a_grain_faster_than_the_bound(tmp_path, monkeypatch, lamm
     # as the driver does (test_shortcuts): with no speed allowed, the jet's next
     # grains reach the target from outside `near` in the first chunks, and the deck's loop
     # must quit with the engine error's exit status and say why, before logging the chunk
-    monkeypatch.setattr(decks, "SPEED_BOUND", 0.0)
+    monkeypatch.setattr(derived, "SPEED_BOUND", 0.0)
     out = deck.write_deck(tiny(), tmp_path / "deck")
     proc = subprocess.run([lmp(), "-in", deck.DECK], cwd=out, capture_output=True, text=True)
     assert proc.returncode == 3, proc.stdout[-2000:]

@@ -9,7 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjet import config, decks
+from granjet import config
+from granjet.deck import render as decks
+from granjet.config.contact import contact
+from granjet.config import derived
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 
@@ -43,17 +46,17 @@ def test_missing_template_variable_is_an_error():
 
 def test_rigidity_sets_stiffness_and_time_step():
     cfg = config.load()
-    c = decks.contact(cfg)
+    c = contact(cfg)
     m_max = math.pi * 0.6**2
     # a head-on undamped wall collision of the heaviest grain at U0 reaches exactly the bound
     assert math.isclose(math.sqrt(m_max / c.kn), cfg.grains.max_overlap, rel_tol=1e-12)
-    stiffer = decks.contact(cfg.replace(**{"grains.max_overlap": cfg.grains.max_overlap / 2}))
+    stiffer = contact(cfg.replace(**{"grains.max_overlap": cfg.grains.max_overlap / 2}))
     assert math.isclose(stiffer.kn, 4 * c.kn, rel_tol=1e-12)
     assert math.isclose(stiffer.dt, c.dt / 2, rel_tol=1e-12)  # dt ~ 1/sqrt(kn)
 
 
 def test_step_counts_align():
-    s = decks.steps(config.load())
+    s = derived.steps(config.load())
     assert s["avg_start"] % s["dump_every"] == 0 and s["end"] % s["dump_every"] == 0
     assert s["dump_every"] % s["log_every"] == 0 and s["checkpoint_every"] % s["log_every"] == 0
     assert s["end"] > s["avg_start"] > 0
@@ -104,8 +107,8 @@ def test_cadences_are_the_configured_ones(name):
     step counts were floored.) Slack: half the base cadence, plus 1e-3 for the rounding
     of the chunk itself to whole steps."""
     cfg = config.load(config.EXAMPLES / f"{name}.toml")
-    s = decks.steps(cfg)
-    unit = cfg.time_unit / decks.contact(cfg).dt  # steps per D_tar/U0
+    s = derived.steps(cfg)
+    unit = cfg.time_unit / contact(cfg).dt  # steps per D_tar/U0
     chunk, dump = s["log_every"] / unit, s["dump_every"] / unit
     assert s["dump_every"] % s["log_every"] == 0 and s["checkpoint_every"] % s["log_every"] == 0
     assert s["avg_start"] % s["dump_every"] == 0 and s["end"] % s["dump_every"] == 0

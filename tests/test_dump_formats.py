@@ -18,11 +18,15 @@ import h5py
 import numpy as np
 import pytest
 
-from granjet import config, deck, decks, run
-from granjet.analysis import analyze
-from granjet.dumps import FORMATS, DumpSeries, dump_path, list_dumps, read_frame, write_dump
+from granjet import config
+from granjet.deck import standalone as deck
+from granjet.deck import render as decks
+from granjet.workflow import run
+from granjet.analysis.pipeline import analyze
+from granjet.fields.dumps import FORMATS, DumpSeries, dump_path, list_dumps, read_frame, write_dump
 from granjet.engines.checkpoint import truncate_after
 from granjet.errors import ConfigError, InputFileError
+from granjet.config import derived
 from test_deck import tiny, _meta
 
 BOX = (-30.0, 30.0, -25.0, 60.0)
@@ -167,7 +171,7 @@ def test_config_rejects_a_bad_format(changes, message):
 ])
 def test_decks_write_the_format(fmt, line):
     cfg = tiny().replace(**{"output.dump_format": fmt})
-    every = decks.steps(cfg)["dump_every"]
+    every = derived.steps(cfg)["dump_every"]
     for text in (decks.lammps_deck(cfg), deck.lammps_standalone(cfg, _meta(cfg))):
         dump = [ln for ln in text.splitlines() if ln.startswith("dump ")]
         assert len(dump) == 1 and dump[0].startswith(line.format(every=every))

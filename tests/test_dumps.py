@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from granjet.dumps import DumpSeries, dump_path, read_frame, write_dump
+from granjet.fields.dumps import DumpSeries, dump_path, read_frame, write_dump
 from granjet.errors import InputFileError
 
 BOX = (-30.0, 30.0, -25.0, 60.0)

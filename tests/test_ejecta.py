@@ -6,7 +6,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from granjet.ejecta import EjectaAngle, stream_sums
+from granjet.fields.ejecta import EjectaAngle, stream_sums
 
 D_JET, D_TAR = 20.0, 20.0
 

@@ -2,7 +2,8 @@
 
 import pytest
 
-from granjet import config, engines
+from granjet import config
+from granjet import engines
 from granjet.engines.base import Engine
 
 

@@ -11,8 +11,8 @@ import pytest
 
 from granjet.errors import GranjetError
 from granjet.euler import JetImpact
-from granjet.fields import (SUMS, CoarseGrain, Grid, bin_sums, derive, edge_region,
-                            fold_half, noise_floor)
+from granjet.fields.coarse import (SUMS, CoarseGrain, Grid, bin_sums, derive, edge_region,
+    fold_half, noise_floor)
 from test_fields import _lattice  # the shared symmetric lattice of grains per bin
 
 
@@ -308,3 +308,41 @@ def test_edge_region_is_the_bins_near_the_edges_above_the_target():
     assert mask.sum() == 12 and np.array_equal(mask, mask[:, ::-1])
     folded = edge_region(Grid.covering((-20, 20, -5, 10), 1.0, fold=True), D_tar, radius)
     assert folded.sum() == 6
+
+
+# -- the early deceleration on the axis ------------------------------------------------------
+
+def _axis_rows():
+    """Bin-centre heights of a 2.5 d bin column on a 20 d jet, in D_jet, and Euler's
+    centre-line speed there."""
+    y = (np.arange(40) + 0.5) * 2.5 / 20.0
+    return y, JetImpact(1.0).centerline(y)
+
+
+def test_departure_height_finds_a_known_step_and_ignores_the_feed():
+    from granjet.analysis.pipeline import departure_height
+
+    y, euler = _axis_rows()
+    rng = np.random.default_rng(3)
+    dem = euler + rng.normal(0, 0.003, y.size)  # noise a seventh of the 0.02 U0 threshold
+    dem[y < 1.5] -= 0.05                        # decelerated below 1.5 D_jet
+    dem[y > 4.0] += 0.5                         # the rigid feed above the flux line
+    h = departure_height(dem, euler, y, below=4.0)
+    # the crossing is interpolated between the two rows that straddle the step (centres
+    # 1.4375 and 1.5625 D_jet): within half a bin (0.0625 D_jet) of it
+    assert 1.4375 <= h <= 1.5625
+    # Euler against itself (the exact field sampled without noise): no departure
+    assert math.isnan(departure_height(euler, euler, y, below=4.0))
+
+
+def test_axis_profile_and_pressure_excess_of_a_known_field():
+    from granjet.analysis.pipeline import axis_profile
+
+    # a field that is 2 on the axis columns and 7 elsewhere: the axis mean is 2
+    field = np.full((5, 6), 7.0)
+    axis = np.zeros((5, 6), bool)
+    axis[:, :2] = True
+    field[:, :2] = 2.0
+    axis[0] = False  # a row without axis bins is NaN, not 0
+    prof = axis_profile(field, axis)
+    assert math.isnan(prof[0]) and np.all(prof[1:] == 2.0)

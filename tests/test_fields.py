@@ -7,8 +7,8 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from granjet.fields import (SUMS, CoarseGrain, Grid, ResultsNotComputed, bin_sums,
-                            block_error, derive, fold_half)
+from granjet.fields.coarse import (SUMS, CoarseGrain, Grid, ResultsNotComputed, bin_sums,
+    block_error, derive, fold_half)
 
 H = 2.0  # bin side, d
 

@@ -15,11 +15,18 @@ import shutil
 import numpy as np
 import pytest
 
-from granjet import analysis, config, decks, insitu, run
-from granjet.dumps import DumpSeries
+from granjet.analysis import pipeline as analysis
+from granjet import config
+from granjet.deck import render as decks
+from granjet.fields import insitu
+from granjet.workflow import run
+from granjet.fields.dumps import DumpSeries
 from granjet.engines.lammps_driver import LammpsDriver
 from granjet.errors import ConfigError, GranjetError, InputFileError
-from granjet.fields import SUMS, CoarseGrain, Grid, bin_sums, derive, fold_half
+from granjet.fields.coarse import SUMS, CoarseGrain, Grid, bin_sums, derive, fold_half
+from granjet.config.contact import contact
+from granjet.config import derived
+from granjet.analysis.report import report
 
 SMALL = config.EXAMPLES / "small.toml"
 # frames at 1.0, 1.1, ..., 1.6 D_tar/U0 (4 blocks); checkpoints every 0.3 (0.3, ..., 1.5,
@@ -43,8 +50,8 @@ def runs(tmp_path_factory, lammps_available):
     base = tmp_path_factory.mktemp("insitu")
     ref, killed = base / "both", base / "killed"
     cfg = tiny("both")
-    every = decks.steps(cfg)["dump_every"]
-    kill_step = round(KILL_AFTER * cfg.time_unit / decks.contact(cfg).dt / every) * every
+    every = derived.steps(cfg)["dump_every"]
+    kill_step = round(KILL_AFTER * cfg.time_unit / contact(cfg).dt / every) * every
     frame = LammpsDriver._insitu_frame
 
     def frame_then_copy(self, step):
@@ -64,7 +71,7 @@ def runs(tmp_path_factory, lammps_available):
     (killed / "config.toml").write_text(tiny("insitu").to_toml())
     state = json.loads((killed / "checkpoints" / "state.json").read_text())
     assert json.loads((killed / "run.json").read_text())["status"] == "running"
-    assert cfg.time.transient * cfg.time_unit / decks.contact(cfg).dt < state["step"] \
+    assert cfg.time.transient * cfg.time_unit / contact(cfg).dt < state["step"] \
         < kill_step  # killed inside the window, past a checkpoint
     partial = insitu.InSituSums.load(killed / "insitu.h5")
     assert partial.steps[-1] == state["step"]
@@ -86,10 +93,10 @@ def _posthoc(run_dir):
     """The post-hoc analysis's raw sums of the run's dump frames, and the frames."""
     info = analysis.load_run_info(run_dir)
     cfg = config.load(run_dir / "config.toml")
-    frames = DumpSeries(run_dir / "dumps", dt=float(info["dt"]),
-                        first_step=int(info["avg_start_step"]),
-                        last_step=int(info["end_step"]), reader="numpy")
-    cg = CoarseGrain(frames, info["box"], bin_size=cfg.analysis.bin_size,
+    frames = DumpSeries(run_dir / "dumps", dt=info.dt,
+                        first_step=info.avg_start_step,
+                        last_step=info.end_step, reader="numpy")
+    cg = CoarseGrain(frames, info.box, bin_size=cfg.analysis.bin_size,
                      fold=cfg.analysis.fold, blocks=min(cfg.analysis.blocks, len(frames)))
     return cg.run().results, list(frames), info
 
@@ -138,7 +145,7 @@ def test_insitu_sums_equal_the_posthoc_sums_of_the_same_run(both):
     np.testing.assert_array_equal(ours.frames_per_block, r.frames_per_block)
     np.testing.assert_array_equal(ours.grid.x_edges, r.grid.x_edges)
     np.testing.assert_array_equal(ours.grid.y_edges, r.grid.y_edges)
-    bound = _envelope(r.grid, frames, info["box"])
+    bound = _envelope(r.grid, frames, info.box)
     worst = {}
     for k, name in enumerate(SUMS):
         a, b = ours.sums[:, k].sum(axis=0), r.sums[:, k].sum(axis=0)
@@ -166,11 +173,11 @@ def test_insitu_fields_equal_the_posthoc_fields(both):
     ours = insitu.InSituSums.load(both / "insitu.h5")
     r, frames, info = _posthoc(both)
     grid = r.grid
-    kw = dict(rho_jet=float(info["jet_density"]), target_width=float(info["target_width"]),
+    kw = dict(rho_jet=info.jet_density, target_width=info.target_width,
               min_samples=20, wall="slip")
     a = derive(ours.sums.sum(axis=0), ours.n_frames, grid, **kw)
     b = derive(r.sums.sum(axis=0), r.n_frames, grid, **kw)
-    bound = _envelope(grid, frames, info["box"])
+    bound = _envelope(grid, frames, info.box)
     total = r.sums.sum(axis=0)
     names = ("ux", "uy", "speed", "pressure", "temperature", "packing_fraction", "density",
              "sigma_xx", "sigma_yy", "sigma_xy")
@@ -244,7 +251,7 @@ def test_insitu_only_run_writes_no_dumps_and_says_what_it_lacks(killed_and_resum
     assert a["fields_source"] == "insitu" and set(a["unavailable"]) == {"snapshot", "frames"}
     assert "output.fields = 'insitu'" in a["unavailable"]["snapshot"]
     with pytest.raises(GranjetError, match="kept no per-grain dumps"):
-        analysis.report(out, only=["snapshot"])
+        report(out, only=["snapshot"])
     with pytest.raises(InputFileError, match="keeps no per-grain dumps"):
         analysis.analyze(out, figures=False, source="dumps")
 
@@ -274,7 +281,7 @@ def test_insitu_needs_lammps_and_the_driver():
 
 
 def test_deck_refuses_insitu(tmp_path):
-    from granjet.deck import write_deck
+    from granjet.deck.standalone import write_deck
 
     with pytest.raises(ConfigError, match=r"output.fields = 'both': must be 'dumps' for "
                                           r"`granjet deck`"):
@@ -283,7 +290,6 @@ def test_deck_refuses_insitu(tmp_path):
 
 
 def test_deck_keeps_the_dump_only_when_asked():
-    from granjet import decks
 
     for mode in ("dumps", "insitu", "both"):
         lines = decks.lammps_deck(config.load(SMALL).replace(**{"output.fields": mode}))

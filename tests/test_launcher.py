@@ -26,7 +26,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjet import config, launcher, run
+from granjet import config
+from granjet.runtime import mpi as launcher
+from granjet.workflow import run
+from granjet import rundir
 
 pytestmark = [pytest.mark.lammps, pytest.mark.mpi]
 
@@ -85,7 +88,7 @@ def test_launched_run_is_one_run_on_two_ranks(launched, own_ranks):
     assert "Traceback" not in proc.stderr
     # rank 0 alone speaks: one plan line, one report
     assert proc.stderr.count("granjet: plan:") == 1, proc.stderr
-    assert proc.stdout.count("run directory:") == 1, proc.stdout
+    assert len(re.findall(r"^run directory *:", proc.stdout, re.M)) == 1, proc.stdout
     assert "on 2 rank(s)" in proc.stdout
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "complete" and meta["ranks"] == 2
@@ -100,7 +103,7 @@ def test_launched_run_is_one_run_on_two_ranks(launched, own_ranks):
     assert ours and ours.keys() == theirs.keys()
     for name in ours:
         assert ours[name] == theirs[name], f"dumps/{name} differs from the --np 2 run's"
-    a, b = run.read_ledger(out), run.read_ledger(own_ranks)
+    a, b = rundir.read_ledger(out), rundir.read_ledger(own_ranks)
     for column in a:
         if column not in COST:
             np.testing.assert_array_equal(a[column], b[column], err_msg=column)
@@ -137,7 +140,8 @@ def test_sigterm_stops_every_rank_and_the_launcher_resumes(tiny_toml, own_ranks,
     assert 0 < stopped_at < json.loads((out / "run.json").read_text())["end_step"]
     resumed = launch("run", "--resume", out, "--no-analyze")
     assert resumed.returncode == 0, resumed.stderr
-    assert resumed.stdout.count("run directory:") == 1 and "on 2 rank(s)" in resumed.stdout
+    assert len(re.findall(r"^run directory *:", resumed.stdout, re.M)) == 1
+    assert "on 2 rank(s)" in resumed.stdout
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "complete" and meta["ranks"] == 2
     assert frames(out).keys() == frames(own_ranks).keys()
@@ -195,8 +199,9 @@ def test_without_the_wheels_mpi_the_message_says_what_to_install():
     """A liblammps.so that cannot find an MPI library, and no wheel MPI to load for it:
     one message naming the library and the ways to install LAMMPS (run in a fresh
     process: this one has loaded the wheel's MPI already)."""
-    code = ("import sys; from pathlib import Path; import granjet.engines.lammps_lib as m; "
-            "m.wheel_libmpi = lambda: Path('/nonexistent/libmpi.so.12'); "
+    code = ("import sys; from pathlib import Path; import granjet.runtime.lammps as m; "
+            "import granjet.runtime.mpi as mpi; "
+            "mpi.wheel_libmpi = lambda: Path('/nonexistent/libmpi.so.12'); "
             "from granjet.errors import GranjetError\n"
             "try:\n    m.lammps_module()\nexcept GranjetError as e:\n    print(e)\n")
     # the wheel's `import lammps` puts <venv>/lib on LD_LIBRARY_PATH of this process (its
@@ -207,11 +212,11 @@ def test_without_the_wheels_mpi_the_message_says_what_to_install():
     assert proc.returncode == 0, proc.stderr
     assert "liblammps.so cannot be loaded" in proc.stdout and "libmpi.so.12" in proc.stdout, \
         proc.stdout + proc.stderr
-    assert "make install-python" in proc.stdout and "Running on a cluster" in proc.stdout
+    assert "make install-python" in proc.stdout and "docs/cluster.md" in proc.stdout
 
 
 def test_np_without_the_wheels_mpiexec_says_to_use_the_sites_launcher(monkeypatch, tmp_path):
-    from granjet.engines import lammps_lib
+    from granjet.runtime import lammps as lammps_lib
     from granjet.errors import GranjetError
 
     monkeypatch.setattr(sys, "prefix", str(tmp_path))

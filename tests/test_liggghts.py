@@ -19,9 +19,12 @@ import numpy as np
 import pytest
 
 from granjet import config as config_mod
-from granjet import decks
 from granjet.engines import liggghts as lg
 from granjet.errors import EngineError
+from granjet.config.contact import contact
+from granjet.config import derived
+from granjet import rundir
+from granjet.deck.prepare import run_record
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 
@@ -36,14 +39,11 @@ def small_config(**changes) -> config_mod.Config:
     return cfg.replace(**changes) if changes else cfg
 
 
-def fake_meta(cfg: config_mod.Config, tile_mass: float = 118.08, pieces: int = 3) -> dict:
-    """The parts of run.json the deck needs, without making a packing."""
-    s = decks.steps(cfg)
-    tiles = [dict(file=decks.tile_file(k), n=150, mass=tile_mass) for k in range(pieces)]
-    return dict(steps=s, avg_start_step=s["avg_start"], dt=decks.contact(cfg).dt,
-                time_unit=cfg.time_unit, tiles=tiles,
-                tile_length=cfg.tile_length,
-                flux_line=cfg.domain.gap + cfg.domain.upstream * cfg.jet.width)
+def fake_meta(cfg: config_mod.Config, tile_mass: float = 118.08, pieces: int = 3):
+    """The run record prepare would write, for pieces of the configured length, without
+    making a packing."""
+    tiles = [dict(file=rundir.tile_file(k), n=150, mass=tile_mass) for k in range(pieces)]
+    return run_record(cfg, {}, 0.84, pieces * cfg.tile_length, tiles)
 
 
 def check_golden(name: str, text: str) -> None:
@@ -99,7 +99,7 @@ def test_resume_deck_reads_the_restart_and_skips_the_past():
 
 def test_contact_matches_lammps_at_the_reference_mass():
     cfg = small_config()
-    c, lc = decks.contact(cfg), lg.liggghts_contact(cfg)
+    c, lc = contact(cfg), lg.liggghts_contact(cfg)
     ln_e = math.log(c.restitution)
     for gamman, m_eff in ((lc.gamman_pair, 0.5 * lc.mass_mean), (lc.gamman_wall, lc.mass_mean)):
         # LAMMPS coeff_restitution damping: 2 beta sqrt(m_eff kn)
@@ -115,16 +115,16 @@ def test_schedule_feeds_a_steady_jet():
     cfg = small_config()
     meta = fake_meta(cfg)
     sched = lg.schedule(cfg, meta)
-    s = meta["steps"]
+    s = meta.steps
     total = sum(len(b) for b in sched.feeds.values()) * cfg.tile_length
     # the column fed must cover the initial column plus U0 * run time, to within a tile
-    column = decks.box(cfg)[3] - cfg.domain.gap
-    assert total == pytest.approx(column + s["end"] * meta["dt"], abs=2 * cfg.tile_length)
+    column = derived.box(cfg)[3] - cfg.domain.gap
+    assert total == pytest.approx(column + s["end"] * meta.dt, abs=2 * cfg.tile_length)
     assert sched.checkpoints[-1] == s["end"]
     assert all(st % s["log_every"] == 0 for st in sched.feeds)
     # the pieces of the periodic packing are fed in turn, 0, 1, 2, 0, ...
     order = [k for st in sorted(sched.feeds) for _, k in sched.feeds[st]]
-    assert order == [i % len(meta["tiles"]) for i in range(len(order))]
+    assert order == [i % len(meta.tiles) for i in range(len(order))]
 
 
 def test_fix_dump_header(tmp_path):
@@ -151,7 +151,7 @@ def test_last_error_picks_liggghts_message():
 @pytest.fixture(scope="module")
 def small_run(tmp_path_factory, liggghts_bin):
     """A real small jet (D_jet = 12 d, 6 + 3 D_tar/U0): about 40 s of LIGGGHTS."""
-    from granjet.run import prepare
+    from granjet.deck.prepare import prepare
 
     run_dir = tmp_path_factory.mktemp("lg") / "small"
     prepare(small_config(**{"run.engine": "liggghts"}), run_dir)
@@ -161,7 +161,8 @@ def small_run(tmp_path_factory, liggghts_bin):
 
 @pytest.mark.liggghts
 def test_small_run_ledger_and_flux(small_run):
-    from granjet.run import read_ledger, simulation_summary
+    from granjet.rundir import read_ledger
+    from granjet.rundir.summary import simulation_summary
 
     led = read_ledger(small_run)
     meta = json.loads((small_run / "run.json").read_text())
@@ -191,7 +192,7 @@ def test_small_run_ledger_and_flux(small_run):
 
 @pytest.mark.liggghts
 def test_small_run_dumps_and_physics(small_run):
-    from granjet.dumps import list_dumps, read_frame
+    from granjet.fields.dumps import list_dumps, read_frame
 
     meta = json.loads((small_run / "run.json").read_text())
     frames = list_dumps(small_run / "dumps")
@@ -224,7 +225,7 @@ def test_small_run_dumps_and_physics(small_run):
 
 @pytest.mark.liggghts
 def test_engine_error_carries_liggghts_message(tmp_path, liggghts_bin, monkeypatch):
-    from granjet.run import prepare
+    from granjet.deck.prepare import prepare
 
     run_dir = tmp_path / "broken"
     prepare(small_config(**{"run.engine": "liggghts"}), run_dir)
@@ -254,7 +255,7 @@ def test_mpi_is_refused_with_the_reason(tmp_path):
     run_dir.mkdir()
     cfg = small_config(**{"run.engine": "liggghts"})
     (run_dir / "config.toml").write_text(cfg.to_toml())
-    (run_dir / "run.json").write_text(json.dumps(fake_meta(cfg)))
+    (run_dir / "run.json").write_text(json.dumps(fake_meta(cfg).to_dict()))
     with pytest.raises(GranjetError, match="FixContactHistoryMesh"):
         lg.run_liggghts(run_dir, ranks=2, progress=False)
 
@@ -265,12 +266,12 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     uninterrupted run's (the restart carries positions, velocities and contact history)."""
     import signal
 
-    from granjet.run import read_ledger
+    from granjet.rundir import read_ledger
 
     run_dir = tmp_path / "res"
     shutil.copytree(small_run, run_dir, ignore=shutil.ignore_patterns(
         "dumps", "checkpoints", "ledger.csv", "*.liggghts", "log.liggghts", "liggghts.out"))
-    sched = lg.schedule(small_config(), json.loads((run_dir / "run.json").read_text()))
+    sched = lg.schedule(small_config(), rundir.read_run(run_dir))
     kill_after = sched.checkpoints[0] + 5 * sched.log_every
     original = lg._read_lines
 

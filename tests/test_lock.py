@@ -17,14 +17,16 @@ from pathlib import Path
 
 import pytest
 
-from granjet import config, lock, run
-from granjet.lock import RunDirBusy, RunLock
+from conftest import write_record
+from granjet import config, rundir
+from granjet.rundir import lock
+from granjet.rundir.lock import RunDirBusy, RunLock
 
 SMALL = config.EXAMPLES / "small.toml"
 
 HOLD = """
 import sys, time
-from granjet.lock import RunLock
+from granjet.rundir.lock import RunLock
 RunLock(sys.argv[1], "test holder").acquire()
 print("locked", flush=True)
 time.sleep(600)
@@ -47,10 +49,7 @@ def _fake_run_dir(path: Path) -> Path:
     """A run directory as far as the commands read it before they take the lock."""
     path.mkdir()
     (path / "config.toml").write_text(config.load(SMALL).to_toml())
-    (path / "run.json").write_text(
-        '{"status": "running", "dt": 0.01, "avg_start_step": 100, "end_step": 200, '
-        '"jet_density": 0.84, "packing_fraction": 0.84, "jet_width": 12, '
-        '"target_width": 12, "target_thickness": 4, "box": [-21, 21, -15, 63]}')
+    write_record(path, config.load(SMALL), status="running")
     return path
 
 
@@ -112,5 +111,5 @@ def test_resume_during_a_live_run_is_refused_and_after_sigkill_it_goes_on(
         first.wait()
     out = granjet("run", "--resume", run_dir, "--no-analyze")
     assert out.returncode == 0, out.stderr
-    steps = run.read_ledger(run_dir)["step"]
+    steps = rundir.read_ledger(run_dir)["step"]
     assert (steps[1:] > steps[:-1]).all(), "the ledger has duplicate or unordered rows"

@@ -13,9 +13,11 @@ import h5py
 import pytest
 
 from granjet import config
-from granjet.analysis import analyze, print_numbers
-from granjet.fmt import format_error
-from granjet.cli import build_parser
+from conftest import write_record
+from granjet.analysis.pipeline import analyze
+from granjet.cli.commands import print_numbers
+from granjet.analysis.numbers import format_error
+from granjet.cli.main import build_parser
 
 from test_analysis import make_run
 
@@ -45,7 +47,7 @@ def test_analyze_of_a_config_file_says_it_wants_a_run_directory(tmp_path):
 def _finished(run_dir: Path, analysed: bool) -> Path:
     run_dir.mkdir()
     (run_dir / "config.toml").write_text(config.load(SMALL).to_toml())
-    (run_dir / "run.json").write_text(json.dumps({"status": "complete"}))
+    write_record(run_dir, status="complete")
     (run_dir / "summary.json").write_text(json.dumps(
         {"simulation": {}, **({"analysis": {}} if analysed else {})}))
     return run_dir
@@ -70,7 +72,7 @@ def test_running_a_finished_run_again_says_it_is_complete(tmp_path, analysed):
 
 def test_running_a_stopped_run_again_says_resume(tmp_path):
     run_dir = _finished(tmp_path / "stopped", analysed=False)
-    (run_dir / "run.json").write_text(json.dumps({"status": "running"}))
+    write_record(run_dir, status="running")
     text = _one_line_error(granjet("run", "small", "--out", run_dir))
     assert f"has not finished; continue it with `granjet run --resume {run_dir}`" in text
 

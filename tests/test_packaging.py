@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 import granjet
-from granjet import config, shipped
+from granjet import config
+from granjet.config import shipped
 from granjet.errors import InputFileError
 
 REPO = Path(__file__).resolve().parent.parent
@@ -42,12 +43,27 @@ def test_a_file_in_the_working_directory_wins_over_an_example(tmp_path, monkeypa
     assert config.load("small").seed == 99
 
 
-def test_examples_command_lists_every_example_with_its_first_comment(tmp_path):
+def test_examples_command_lists_every_example_whole_with_its_cost(tmp_path):
     out = subprocess.run([sys.executable, "-m", "granjet.cli", "examples"], cwd=tmp_path,
                          capture_output=True, text=True, check=True).stdout
+    # one entry per example: its name, then (wrapped) its description and its cost
+    entries = {}
+    for line in out.splitlines()[:-1]:
+        if line[:1] != " ":
+            name, _, text = line.partition(" ")
+            entries[name] = text.strip()
+        else:
+            entries[name] += " " + line.strip()
     for path in sorted((REPO / "inputs" / "examples").glob("*.toml")):
-        first = path.read_text().splitlines()[0].lstrip("#").strip()
-        assert re.search(rf"^{path.stem} +{re.escape(first)}$", out, re.M), (path, out)
+        # the comment's first sentence, whole: its lines up to the first full stop
+        words = []
+        for line in path.read_text().splitlines():
+            words.append(line.lstrip("#").strip())
+            if words[-1].endswith("."):
+                break
+        text = entries[path.stem]
+        assert text.startswith(" ".join(words)), (path, text)
+        assert re.search(r"\(~[\d.]+ (min|h|days) on one core\)$", text), text
 
 
 def test_config_command_takes_an_example_name_from_anywhere(tmp_path):
@@ -58,7 +74,7 @@ def test_config_command_takes_an_example_name_from_anywhere(tmp_path):
 
 
 def test_templates_are_read_through_importlib_resources():
-    from granjet import decks
+    from granjet.deck import render as decks
 
     text, filename, _ = shipped.template_source("lammps/feed.lmp.j2")
     assert "{{" in text and filename.endswith("feed.lmp.j2")
@@ -96,5 +112,5 @@ def test_python_version_licence_and_one_version():
     assert project["license"] == "MIT" and (REPO / "LICENSE").is_file()
     assert "version" not in project and "version" in project["dynamic"]
     assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {
-        "attr": "granjet.__version__"}
+        "attr": "granjet.version.__version__"}
     assert re.fullmatch(r"\d+\.\d+\.\d+", granjet.__version__)

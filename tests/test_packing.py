@@ -15,8 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjet import packing as pk
+from granjet.config.derived import PHI_JAMMED
+from granjet.packing import jamming as pk
 from granjet.errors import ConfigError, EngineError
+from granjet.deck.prepare import prepare
 
 W, L = 12.0, 24.0
 PHI = 0.82           # for the diameter tests and a loose packing
@@ -43,7 +45,7 @@ PSI6_BOUND = 0.5
 
 def _lammps_or_skip():
     try:
-        from granjet.engines.lammps_lib import lammps_module
+        from granjet.runtime.lammps import lammps_module
 
         lammps_module()
     except Exception as exc:  # GranjetError or a loader error: say why
@@ -214,9 +216,9 @@ def test_deck_renders_with_strict_undefined():
 def test_jammed_packing_geometry_and_fraction(packing):
     p = packing
     assert p.width == W
-    # The period is where it jammed: N was chosen for PHI_ESTIMATE, so L_J / L is
-    # PHI_ESTIMATE / phi_J, within a few standard deviations of phi_J.
-    assert p.length == pytest.approx(L * pk.PHI_ESTIMATE / p.packing_fraction, rel=1e-12)
+    # The period is where it jammed: N was chosen for PHI_JAMMED, so L_J / L is
+    # PHI_JAMMED / phi_J, within a few standard deviations of phi_J.
+    assert p.length == pytest.approx(L * PHI_JAMMED / p.packing_fraction, rel=1e-12)
     assert abs(p.length / L - 1) < 0.02
     assert abs(p.packing_fraction - PHI_J_SMALL) < PHI_J_BAND
     assert np.all((p.x >= -W / 2) & (p.x < W / 2))
@@ -230,7 +232,7 @@ def test_jammed_packing_is_overlap_free_isostatic_and_amorphous(packing):
     assert {"n", "packing_fraction", "max_overlap", "hexatic_order", "width", "length",
             "seed", "jammed", "rattler_fraction", "contact_number", "protocol"} <= set(s)
     assert s["jammed"] is True
-    assert s["max_overlap"] <= pk.OVERLAP_JAMMED
+    assert s["max_overlap"] <= pk.PROTOCOL_MAX_OVERLAP
     assert 0 < s["protocol"]["pressure"] <= 2.5 * pk.PRESSURE_TARGET
     # Isostatic: frictionless jammed disks have z = 4 contacts per non-rattler at the
     # jamming point (4 (N'-1)/N' exactly; Delta z ~ sqrt(p) above it, ~1e-3 here).
@@ -363,7 +365,7 @@ def test_lammps_error_becomes_engine_error(tmp_path, monkeypatch):
 
 @pytest.mark.lammps
 def test_data_file_round_trips_through_read_data(packing, tmp_path):
-    from granjet.engines.lammps_lib import open_lammps
+    from granjet.runtime.lammps import open_lammps
 
     path = tmp_path / "jet.data"
     pk.write_lammps_data(packing, path, density=1.0)
@@ -413,7 +415,7 @@ def test_packing_for_config_uses_jet_settings(cache):
 def test_a_jammed_tile_is_refused_naming_the_packing_fraction(tmp_path, monkeypatch):
     """A tile that cannot relax (here: two disks 0.01 d into each other) stops the run
     before anything is written; the message names jet.packing_fraction."""
-    from granjet import config, run
+    from granjet import config
 
     jammed = pk.Packing(width=10.0, length=10.0, polydispersity=0.0, seed=1,
                         x=np.array([0.0, 0.99]), y=np.array([5.0, 5.0]),
@@ -423,6 +425,6 @@ def test_a_jammed_tile_is_refused_naming_the_packing_fraction(tmp_path, monkeypa
     cfg = config.load().replace(**{"jet.packing_fraction": 0.82})
     with pytest.raises(ConfigError, match=r"jet.packing_fraction = 0.82: the packing tile "
                                           r"jams at this fraction \(largest overlap 1.0e-02 d"):
-        run.prepare(cfg, tmp_path / "run")
+        prepare(cfg, tmp_path / "run")
     assert list(tmp_path.iterdir()) == []  # no run directory, no half-prepared one
-    pk.check_not_jammed(pk.JAMMED_OVERLAP, 0.82)  # at the bound: fine
+    pk.check_not_jammed(pk.RUN_MAX_OVERLAP, 0.82)  # at the bound: fine

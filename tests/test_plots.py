@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from granjet import plots
+from granjet.analysis import plots
 
 
 # -- no pyplot, no backend switch ---------------------------------------------------------
@@ -25,12 +25,11 @@ def test_import_and_drawing_leave_the_backend_and_pyplot_alone(tmp_path):
     code = f"""
 import sys, matplotlib
 matplotlib.use("svg")
-import granjet.plots, granjet.analysis, granjet.euler_report, granjet.studies
-from granjet.euler import JetImpact
-ax = granjet.plots.series([1, 2], [[1, 2]], [[0.1, 0.1]], xlabel="x", ylabel="y",
-                          labels=["a"])
-granjet.plots.save(ax, r"{tmp_path / 's.png'}")
-granjet.euler_report.euler_report(1.0, plot=r"{tmp_path / 'e.png'}")
+import granjet.cli.main, granjet.analysis.report, granjet.studies.paper
+from granjet.analysis import euler_report, plots
+ax = plots.series([1, 2], [[1, 2]], [[0.1, 0.1]], xlabel="x", ylabel="y", labels=["a"])
+plots.save(ax, r"{tmp_path / 's.png'}")
+euler_report.euler_report(1.0, plot=r"{tmp_path / 'e.png'}")
 assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
 assert "matplotlib.pyplot" not in sys.modules
 """
@@ -161,8 +160,22 @@ def test_legends_are_off_the_data():
     line = np.column_stack([0.5 + t, t])
     ax = plots.free_surface([line], [(0.5 + t, t - 0.05)], **GEO)
     assert not _overlaps_data(ax)
-    ax = plots.target_pressure([0.1, 0.3], [0.5, 0.4], [0.01, 0.01], [0.5, 0.45])
+    ax = plots.target_pressure([0.1, 0.3], [0.5, 0.4], [0.01, 0.01], [0.0, 0.2, 0.4],
+                               [0.5, 0.47, 0.4], strip=0.2)
     assert not _overlaps_data(ax)
+
+
+def test_target_pressure_draws_euler_as_a_curve_and_dem_as_strips():
+    curve_x = np.linspace(0, 0.5, 101)
+    ax = plots.target_pressure([0.125, 0.375], [0.45, 0.3], [0.01, 0.02], curve_x,
+                               0.5 * (1 - 4 * curve_x ** 2), strip=0.25)
+    euler = [line for line in ax.get_lines() if len(line.get_xdata()) == 101]
+    assert len(euler) == 1  # the curve, not a polyline through the strip centres
+    # each DEM point spans its strip: horizontal error bars of half the strip's width
+    bars = [c for c in ax.collections if len(c.get_segments()) == 2]
+    widths = sorted({round(float(abs(seg[1][0] - seg[0][0])), 6)
+                     for c in bars for seg in c.get_segments()})
+    assert 0.25 in widths
 
 
 def test_free_surface_near_target_drops_the_jet_top():
@@ -187,7 +200,8 @@ def drawn(tmp_path_factory):
     sys.path.insert(0, str(Path(__file__).parent))
     from test_analysis import make_run
 
-    from granjet.analysis import analyze, report
+    from granjet.analysis.pipeline import analyze
+    from granjet.analysis.report import report
 
     run_dir = make_run(tmp_path_factory.mktemp("plots") / "tiny", frames=12)
     analyze(run_dir, figures=False)
@@ -267,7 +281,7 @@ def test_euler_writes_a_figure_only_when_asked(tmp_path):
 # -- the studies' figures (made from a sweep table) ---------------------------------------
 
 def test_study_figures_from_a_synthetic_table(tmp_path):
-    from granjet import studies
+    from granjet.studies import figures as studies
 
     def point(**kw):
         p = {"seeds": [1, 2], "jet.width": 20.0, "psi0_euler_deg": 54.24}

@@ -26,8 +26,10 @@ import h5py
 import numpy as np
 import pytest
 
-from granjet import config, run
+from granjet import config
+from granjet.workflow import run
 from granjet.errors import InputFileError
+from granjet import rundir
 
 pytestmark = [pytest.mark.lammps]
 
@@ -69,7 +71,7 @@ def assert_same_run(run_dir, reference, why=""):
     for name in ours:
         assert (run_dir / "dumps" / name).read_bytes() == \
             (ref_dir / "dumps" / name).read_bytes(), f"dumps/{name} differs {why}"
-    a, b = run.read_ledger(run_dir), run.read_ledger(ref_dir)
+    a, b = rundir.read_ledger(run_dir), rundir.read_ledger(ref_dir)
     for column in a:
         if column not in COST:
             np.testing.assert_array_equal(a[column], b[column], err_msg=f"{column} {why}")
@@ -159,12 +161,12 @@ def interrupted(tmp_path_factory, lammps_available):
 def test_ctrl_c_checkpoints_and_says_how_to_resume(interrupted):
     out, rc, text = interrupted
     assert rc == 130, text
-    assert f"stopped by SIGINT at step {run.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
+    assert f"stopped by SIGINT at step {rundir.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
            f"written; resume with: granjet run --resume {out}" in text
     assert len([ln for ln in text.splitlines() if ln.startswith("granjet: stopped")]) == 1
     assert "Traceback" not in text
     state = json.loads((out / "checkpoints" / "state.json").read_text())
-    last = int(run.read_ledger(out)["step"][-1])
+    last = int(rundir.read_ledger(out)["step"][-1])
     assert state["step"] == state["checkpoint_step"] == last  # stopped where it checkpointed
     assert (out / "checkpoints" / state["restart"]).exists()
     assert json.loads((out / "run.json").read_text())["status"] == "running"
@@ -210,7 +212,7 @@ def test_mpi_run_stopped_by_sigterm_resumes_identical_to_never_stopping(small_mp
     out = tmp_path / "mpi"
     rc, text = interrupt(out, tmp_path / "mpi.log", "--np", "2", rows=70, sig=signal.SIGTERM)
     assert rc == 143, text
-    assert f"stopped by SIGTERM at step {run.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
+    assert f"stopped by SIGTERM at step {rundir.read_ledger(out)['step'][-1]:.0f}, checkpoint " \
            f"written; resume with: granjet run --resume {out}" in text
     run.run(resume=out, ranks=2)
     assert_same_run(out, small_mpi_run, "(2 ranks, resumed after SIGTERM)")
@@ -271,7 +273,7 @@ def test_the_disk_space_estimate_is_generous_but_not_wild(small_run):
     """The warning before a run that may not fit uses an estimate of its dump bytes: it
     must not be below what the run really writes, nor so far above that it cries wolf."""
     run_dir = small_run[0]
-    meta = json.loads((run_dir / "run.json").read_text())
+    meta = rundir.read_run(run_dir)
     written = sum(p.stat().st_size for p in (run_dir / "dumps").iterdir())
     estimate = run.estimated_output_bytes(meta)
     assert written <= estimate <= 3 * written, (written, estimate)

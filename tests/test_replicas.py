@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from granjet.replicas import combine
+from granjet.studies.replicas import combine
 
 
 def _summary(run_dir, seed, psi0, err):

@@ -12,8 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from granjet import config, run
-from granjet.dumps import list_dumps, read_frame
+from granjet import config
+from granjet.workflow import run
+from granjet.fields.dumps import list_dumps, read_frame
 from granjet.errors import InputFileError
 
 pytestmark = [pytest.mark.lammps]

@@ -4,9 +4,9 @@ the deck runs it and with the shortcut undone, must move the same, bit for bit.
 * Contacts left out. Above the flux line the jet is held rigid (its forces zeroed), so
   the forces between two of its grains are never used; the deck leaves those pairs out of
   the neighbour lists (``neigh_modify exclude group rigid rigid``, the group renewed before
-  every chunk, see ``granjet.decks.rigid_line``; the group's torques are zeroed too, so it
+  every chunk, see ``granjet.config.derived.rigid_line``; the group's torques are zeroed too, so it
   does not turn). The target's contacts are computed only for the grains that can reach
-  it within the chunk (group ``near``, ``granjet.decks.near_margin``); the others are
+  it within the chunk (group ``near``, ``granjet.config.derived.near_margin``); the others are
   checked every sample, and a grain that reaches the target from outside ``near`` stops
   the run. Undone: ``neigh_modify exclude none`` and every grain in ``near`` (none in
   ``far``) after ``decks.RENEW_GROUPS``.
@@ -23,9 +23,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granjet import config, decks, run
-from granjet.dumps import list_dumps, read_frame
+from granjet import config
+from granjet.deck import render as decks
+from granjet.workflow import run
+from granjet.fields.dumps import list_dumps, read_frame
 from granjet.errors import EngineError
+from granjet.config import derived
 
 pytestmark = [pytest.mark.lammps]
 
@@ -145,9 +148,9 @@ def test_a_grain_faster_than_the_bound_stops_the_run(tmp_path, monkeypatch, lamm
     # with no speed allowed, `near` is only the grains touching the target at a chunk's
     # start; the jet's next grains reach it from outside within the first chunks, and
     # the check must stop the run with a message saying so
-    monkeypatch.setattr(decks, "SPEED_BOUND", 0.0)
+    monkeypatch.setattr(derived, "SPEED_BOUND", 0.0)
     with pytest.raises(EngineError, match=r"came within reach of the target from farther "
-                                          r"than 0\.6 d, faster than granjet\.decks\."
+                                          r"than 0\.6 d, faster than granjet\.config\.derived\."
                                           r"SPEED_BOUND = 0 U0"):
         run.run(_tiny(), out=tmp_path / "run", analyze=False)
 
@@ -155,9 +158,9 @@ def test_a_grain_faster_than_the_bound_stops_the_run(tmp_path, monkeypatch, lamm
 def test_segments_of_a_chunk_are_one_continuous_run(jets):
     # the segments are a stick chunk's (pre no), several to a chunk
     segmented = _segmented(_tiny(), 2025)
-    every = decks.stick_every(_tiny("stick"))
+    every = derived.stick_every(_tiny("stick"))
     assert segmented == f'run 2025 pre no post no every {every} "variable nothing equal 0"'
-    assert 1 < every < decks.steps(_tiny())["log_every"]
+    assert 1 < every < derived.steps(_tiny())["log_every"]
     whole, cut = jets("slip"), jets("slip", "segmented")
     for a, b in _frame_pairs(whole, cut):
         np.testing.assert_array_equal(a.pos, b.pos)

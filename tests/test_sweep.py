@@ -14,10 +14,11 @@ import time
 import numpy as np
 import pytest
 
-from granjet import config, studies
-from granjet.analysis import dead_zone_height
+from granjet import config
+from granjet.studies import figures as studies
+from granjet.analysis.pipeline import dead_zone_height
 from granjet.errors import ConfigError
-from granjet.sweep import Point, average, grid, parse_set
+from granjet.studies.sweep import Point, average, grid, parse_set
 
 # A jet small and short enough for a test: D_jet = 10 d for 2 D_tar/U0 (about 20 s a run).
 TINY = """seed = 7
@@ -209,7 +210,7 @@ def test_sweep_plan_runs_nothing(tmp_path):
 
 
 def test_paper_command_makes_every_figure_and_the_index(tmp_path, monkeypatch):
-    from granjet import paper
+    from granjet.studies import paper
 
     tiny = {"about": "test: D_jet = 10-12 d, 2 D_tar/U0",
             "base": {"seed": 7, "time.transient": 1.0, "time.average": 1.0,
@@ -260,7 +261,7 @@ def test_paper_scale_writes_a_cluster_job(tmp_path):
 def test_plan_predicts_the_small_jets_cost(small_run):
     """The geometric estimate (plan.py, calibrated at D_jet = 20 and 40 d on the default
     geometry) against a jet it was not calibrated on: the small example, D_jet = 12 d."""
-    from granjet import plan
+    from granjet.config import plan
 
     run_dir, summary = small_run
     est = plan.estimate(config.load(run_dir / "config.toml"))

@@ -6,16 +6,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from granjet import config, decks
-from granjet.dumps import read_frame, wall_virial
+from granjet import config
+from granjet.deck import render as decks
+from granjet.fields.dumps import read_frame, wall_virial
 from granjet.euler import JetImpact
-from granjet.target import momentum_balance, strip_edges, target_profile, window_means
+from granjet.fields.target import momentum_balance, strip_edges, target_profile, window_means
+from granjet.config.contact import contact
 
 
 # -- the wall term of a grain's stress ---------------------------------------------------
 
 def _lammps(lammps_available):
-    from granjet.engines.lammps_lib import open_lammps
+    from granjet.runtime.lammps import open_lammps
 
     return open_lammps(("-log", "none", "-screen", "none", "-nocite"))
 
@@ -171,14 +173,14 @@ def test_binary_restitution_is_the_configured_one(lammps_available):
     -0.005..+0.0015 (0.8/1.2 pair: 0.8954; wall, d = 0.8: 0.9015) and it shrinks with the
     step (+-0.001 at dt/4), so +-0.006 is the discretisation bound, not a fudge."""
     cfg = config.load(None)
-    c = decks.contact(cfg)
+    c = contact(cfg)
     for d1, d2 in ((0.8, 0.8), (1.2, 1.2), (0.8, 1.2)):
         e = _collide(c, d1, d2)
         assert abs(e - cfg.grains.restitution) < 0.006, (d1, d2, e)
 
 
 def _collide(c, d1, d2):
-    from granjet.engines.lammps_lib import open_lammps
+    from granjet.runtime.lammps import open_lammps
 
     lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
     try:

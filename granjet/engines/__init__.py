@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from .base import Engine
+from granjet.engines.base import Engine
 
 #: ``run.engine`` name -> (module of granjet.engines, runner class)
 _RUNNERS = {

@@ -14,10 +14,10 @@ import json
 import shutil
 from pathlib import Path
 
-from ..dumps import parse_name
-from ..files import write_text_atomic
-from ..errors import EngineError, GranjetError, InputFileError, OutputError
-from ..rundir import CHECKPOINTS_DIR, DUMPS_DIR, LEDGER_FILE, STATE_FILE, TARGET_FILE
+from granjet.fields.dumps import parse_name
+from granjet.files import write_text_atomic
+from granjet.errors import EngineError, GranjetError, InputFileError, OutputError, arg
+from granjet.rundir import CHECKPOINTS_DIR, DUMPS_DIR, LEDGER_FILE, STATE_FILE, TARGET_FILE
 
 # what LAMMPS and LIGGGHTS print when a write fails for want of space
 _FULL_DISK_MESSAGES = ("No space left on device", "Disk full", "I/O error while writing")
@@ -27,7 +27,7 @@ def load_state(run_dir: Path, engine: str) -> dict:
     """The state of the last checkpoint in ``run_dir``, written by ``engine``."""
     path = Path(run_dir) / CHECKPOINTS_DIR / STATE_FILE
     if not path.exists():
-        raise GranjetError(f"--resume {run_dir}: no checkpoint yet ({path} is missing)")
+        raise GranjetError(f"{arg('resume')} {run_dir}: no checkpoint yet ({path} is missing)")
     try:
         state = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError, OSError) as exc:

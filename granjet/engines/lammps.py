@@ -10,9 +10,12 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..errors import EngineError, Stopped
-from ..launcher import world
-from .base import Engine
+from granjet.errors import EngineError, Stopped
+from granjet.runtime.mpi import world
+from granjet.engines.base import Engine
+from granjet.runtime.lammps import lammps_version
+from granjet.engines.lammps_driver import LammpsDriver
+from granjet.runtime.lammps import mpiexec
 
 
 class LammpsEngine(Engine):
@@ -23,18 +26,14 @@ class LammpsEngine(Engine):
     supports_mpi = True
 
     def version(self) -> str:
-        from .lammps_lib import lammps_version
-
         return lammps_version()
 
     def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
         run_dir = Path(run_dir)
         if ranks == world().size:  # this process alone, or as one rank of a site's launcher
-            from .lammps_driver import LammpsDriver
 
             LammpsDriver(run_dir, resume=resume).run()
             return
-        from .lammps_lib import mpiexec
 
         cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m",
                "granjet.engines.lammps_driver", str(run_dir)] + (["--resume"] if resume else [])

@@ -16,27 +16,33 @@ The run directory is prepared by :func:`granjet.run.prepare`: ``config.toml``,
 
 from __future__ import annotations
 
-import json
+import argparse
 import os
 import shutil
 import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .. import config as config_mod
-from .. import decks, insitu, provenance
-from ..errors import EngineError, GranjetError, InputFileError, Stopped
-from ..files import atomic_file, write_json_atomic
-from ..launcher import world
-from ..rundir import LEDGER_COLUMNS  # noqa: F401 - its home was here; still importable
-from ..rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, INSITU_FILE, LEDGER_FILE,
-                      RUN_FILE, STATE_FILE, TARGET_FILE, ledger_header, ledger_line,
-                      target_header)
-from .checkpoint import full_disk_error, load_state, truncate_after
-from .lammps_lib import open_lammps
+from granjet import config as config_mod
+from granjet.config import derived
+from granjet.deck import render as decks
+from granjet.engines.checkpoint import full_disk_error, load_state, truncate_after
+from granjet.errors import EngineError, GranjetError, InputFileError, Stopped
+from granjet.fields import insitu
+from granjet.fields.ejecta import ejecta_margin
+from granjet.files import atomic_file, write_json_atomic
+from granjet.progress import bar
+from granjet.rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, INSITU_FILE, LEDGER_FILE,
+                            STATE_FILE, TARGET_FILE, ledger_header, ledger_line, read_run,
+                            target_header)
+from granjet.rundir import provenance
+from granjet.runtime.lammps import lammps_module, open_lammps
+from granjet.runtime.mpi import world
+from scipy.spatial import cKDTree
 
 # signals that stop a run cleanly: Ctrl-C, and SIGTERM, which schedulers send before a kill
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -45,8 +51,6 @@ X_RANKS = 2
 
 def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
     """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none."""
-    from scipy.spatial import cKDTree
-
     if len(x) < 2:
         return 0.0
     pts = np.column_stack([x, y])
@@ -81,12 +85,8 @@ class LammpsDriver:
     def __init__(self, run_dir: str | Path, resume: bool = False, progress: bool = True):
         self.run_dir = Path(run_dir).resolve()
         self.cfg = config_mod.load(self.run_dir / CONFIG_FILE)
-        self.meta = json.loads((self.run_dir / RUN_FILE).read_text())
-        if "tiles" not in self.meta or "target_strips" not in self.meta:
-            raise InputFileError(
-                f"run file {self.run_dir / RUN_FILE}: prepared by an older granjet (no "
-                "jet pieces or target strips); start the run over with --overwrite")
-        self.feed = decks.feed(self.cfg, self.meta["tile_length"])
+        self.meta = read_run(self.run_dir)
+        self.feed = decks.feed(self.cfg, self.meta.tile_length)
         self.resume = resume
         self.show_progress = progress
         self.lmp = None
@@ -118,7 +118,7 @@ class LammpsDriver:
         if ranks != launched:  # e.g. a LAMMPS built without MPI, under a launcher
             raise EngineError("setup", "open LAMMPS", f"LAMMPS sees {ranks} rank(s) where MPI "
                               f"has {launched} processes: this LAMMPS is not built on the MPI "
-                              "that started them (README: Running on a cluster)",
+                              "that started them (docs/cluster.md)",
                               run_dir=self.run_dir)
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
@@ -150,7 +150,7 @@ class LammpsDriver:
         """Put the next pieces of jet on top while they fit (pieces in turn, see Feed)."""
         last = (state["tile_bottom"], state["tile_step"]) if state["tiles"] else None
         bottoms = self.feed.due(last, step)
-        tiles = self.meta["tiles"]
+        tiles = self.meta.tiles
         for bottom in bottoms:
             piece = tiles[state["tiles"] % len(tiles)]
             self.commands(decks.lammps_feed(piece["file"], bottom), "feed")
@@ -171,7 +171,7 @@ class LammpsDriver:
     def _run(self) -> dict:
         state = self._load_state()
         self._open(state)
-        s = self.meta["steps"]
+        s = self.meta.steps
         ckdir = self.run_dir / CHECKPOINTS_DIR
         if self.rank == 0:
             ckdir.mkdir(exist_ok=True)
@@ -182,7 +182,7 @@ class LammpsDriver:
             if self.rank == 0:
                 truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
                 (self.run_dir / LEDGER_FILE).write_text(ledger_header() + "\n")
-                strips = len(self.meta["target_strips"]) - 1
+                strips = len(self.meta.target_strips) - 1
                 (self.run_dir / TARGET_FILE).write_text(target_header(strips) + "\n")
             self._add_tiles(0, state)
         elif self.rank == 0:
@@ -221,7 +221,7 @@ class LammpsDriver:
                 if bar is not None:
                     bar.update(n)
                     bar.set_postfix_str(
-                        f"t={step * self.meta['dt'] / self.meta['time_unit']:.2f} D_tar/U0, "
+                        f"t={step * self.meta.dt / self.meta.time_unit:.2f} D_tar/U0, "
                         f"{natoms} grains, "
                         f"{natoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
                 stop = self._agreed_stop()
@@ -253,26 +253,25 @@ class LammpsDriver:
     def _check_speed_bound(self, step: int, cmd: str) -> None:
         """Stop if a grain not in ``near`` came within reach of the target in this chunk.
 
-        Its contacts with the target were not computed (see ``decks.near_margin``), so the
-        chunk is wrong; the checkpoints before it are not affected.
+        Its contacts with the target were not computed (see
+        ``granjet.config.derived.near_margin``), so the chunk is wrong; the checkpoints
+        before it are not affected.
         """
         intruders = float(self.lmp.extract_fix("forces", 0, 1, 2))  # mean count per sample
         if intruders > 0:
-            margin = decks.near_margin(self.meta["dt"], self.meta["steps"]["log_every"],
+            margin = derived.near_margin(self.meta.dt, self.meta.steps["log_every"],
                                        self.cfg.jet.polydispersity)
             raise EngineError(
                 "run", cmd,
                 f"in the chunk from step {step}, a grain came within reach of the target "
-                f"from farther than {margin:g} d, faster than granjet.decks.SPEED_BOUND = "
-                f"{decks.SPEED_BOUND:g} U0, so its contacts with the target were not "
+                f"from farther than {margin:g} d, faster than granjet.config.derived.SPEED_BOUND "
+                f"= {derived.SPEED_BOUND:g} U0, so its contacts with the target were not "
                 "computed; the run is stopped (its checkpoints before that step are "
                 "sound). No grain this fast is expected in a dense jet: please report it "
                 "with this run's config", run_dir=self.run_dir)
 
     @staticmethod
     def _main_thread() -> bool:
-        import threading
-
         return threading.current_thread() is threading.main_thread()
 
     def _on_signal(self, signum, frame) -> None:
@@ -291,8 +290,6 @@ class LammpsDriver:
     def _progress(self, start: int, end: int):
         if self.rank != 0 or not self.show_progress:
             return None
-        from ..progress import bar
-
         return bar(end, start, f"{self.cfg.target.kind} jet")
 
     def _log(self, step: int, state: dict) -> None:
@@ -304,7 +301,7 @@ class LammpsDriver:
         # chunk means of fix ave/time (the same on every rank: global values)
         forces = [float(self.lmp.extract_fix("forces", 0, 1, i)) for i in range(2)]
         profile = list(self.lmp.extract_variable("profile", None, 2))  # LMP_VAR_VECTOR
-        strips = len(self.meta["target_strips"]) - 1
+        strips = len(self.meta.target_strips) - 1
         if len(profile) != strips:
             raise EngineError("run", "variable profile vector f_strips[3]",
                               f"LAMMPS made {len(profile)} strips over the target where "
@@ -312,9 +309,9 @@ class LammpsDriver:
                               "analysis.bin_size that divides D_tar/2", run_dir=self.run_dir)
         if self.rank != 0:
             return
-        g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta["flux_line"],
-                           0.5 * self.meta["target_width"], self.meta["target_thickness"])
-        row = (step, step * self.meta["dt"] / self.meta["time_unit"], n, g["mass"],
+        g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta.flux_line,
+                           0.5 * self.meta.target_width, self.meta.target_thickness)
+        row = (step, step * self.meta.dt / self.meta.time_unit, n, g["mass"],
                g["mass_above"], state["inserted_mass"], g["in_target"], g["wall_overlap"],
                g["pair_overlap"], forces[0], forces[1], state["wall_seconds"],
                state["atom_steps"])
@@ -375,7 +372,7 @@ class LammpsDriver:
                                  f": names no in-situ sums of the frames up to step "
                                  f"{state['step']}; start the run over with --overwrite")
         self.insitu = insitu.InSituSums(insitu.grid(self.meta, self.cfg), win,
-                                        0.25 * float(self.meta["jet_width"]))
+                                        ejecta_margin(self.meta.jet_width))
         if state["step"] == 0 and win.first_step == 0:  # the window opens at step 0
             self.command("run 0 pre yes post no")
             self._insitu_frame(0)
@@ -387,7 +384,7 @@ class LammpsDriver:
         if self.insitu.window.block(step) is None:
             return 0.0
         t0 = time.perf_counter()
-        lmp, lib = self.lmp, self._lammps_module()
+        lmp, lib = self.lmp, lammps_module()
         n = int(lmp.extract_global("nlocal"))
 
         def local(array, cols):  # LAMMPS's own memory, nlocal rows (none if nlocal = 0)
@@ -407,7 +404,7 @@ class LammpsDriver:
             radius=local(lmp.numpy.extract_atom("radius"), 1)[order, 0],
             pair_virial=sa[:, [0, 1, 3]], types=local(lmp.numpy.extract_atom("type"), 1)[order, 0],
             wall_force=wall[:, 1:3], wall_point=wall[:, 4:6],
-            target_width=float(self.meta["target_width"]), margin=self.insitu.margin)
+            target_width=self.meta.target_width, margin=self.insitu.margin)
         if int(lmp.extract_setting("world_size")) > 1:
             from mpi4py import MPI
 
@@ -417,12 +414,6 @@ class LammpsDriver:
         if self.rank == 0:
             self.insitu.add(step, flat)
         return time.perf_counter() - t0
-
-    @staticmethod
-    def _lammps_module():
-        from .lammps_lib import lammps_module
-
-        return lammps_module()
 
     def _insitu_save(self, state: dict) -> str | None:
         """Write the in-situ sums so far beside the checkpoint's restart file (rank 0) and
@@ -450,8 +441,6 @@ class LammpsDriver:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point for ``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``."""
-    import argparse
-
     p = argparse.ArgumentParser(prog="granjet.engines.lammps_driver")
     p.add_argument("run_dir")
     p.add_argument("--resume", action="store_true")

@@ -10,7 +10,7 @@ checkpoints. Every decision in the loop follows from the step count alone, exact
 the LAMMPS driver, so granjet computes the schedule (feed steps, checkpoint steps) up
 front and writes it into the deck as index variables.
 
-Files this engine adds to a run directory prepared by :func:`granjet.run.prepare`:
+Files this engine adds to a run directory prepared by :func:`granjet.deck.prepare.prepare`:
 
 ``in.jet.liggghts``
     the rendered deck (``in.resume.liggghts`` when resuming);
@@ -28,7 +28,8 @@ Files this engine adds to a run directory prepared by :func:`granjet.run.prepare
 ``ledger.csv``, ``dumps/``, ``checkpoints/``
     as for LAMMPS.
 
-The package is split by job: :mod:`.deck` (contact law, schedule, input files, the deck),
+The package is split by job: :mod:`granjet.deck.liggghts` (contact law, schedule, input
+files, the deck: the deck stage's),
 :mod:`.process` (the binary, its version, the pseudo-terminal), :mod:`.output` (its
 ``GRANJET`` lines, errors and dumps) and :mod:`.runner` (the run loop,
 :class:`LiggghtsEngine`). Their names are re-exported here.
@@ -69,16 +70,17 @@ below):
 
 from __future__ import annotations
 
-from . import deck, output, process, runner
-from .deck import (_RAW_COLUMNS, DUMP_COLUMNS, DUMP_FORMAT, FEED_ID_BASE, TYPE_MOBILE,
-                   TYPE_STUCK, TYPE_TARGET, ZHALF, LiggghtsContact, Schedule,
-                   liggghts_contact, liggghts_deck, liggghts_stick, liggghts_variables,
-                   plate_stl, read_tile, restitution_spread, schedule, write_feed_dump,
-                   write_inputs)
-from .output import (_CHECKPOINT, _LEDGER, fill_pair_overlap, finish_dumps, fix_dump_header,
-                     last_error, pair_overlap_from_dumps)
-from .process import LIGGGHTS, _read_lines, _spawn_pty, liggghts_binary, liggghts_version
-from .runner import LiggghtsEngine, LiggghtsRun, run_liggghts
+from granjet.deck import liggghts as deck
+from granjet.engines.liggghts import output, process, runner
+from granjet.deck.liggghts import (_RAW_COLUMNS, DUMP_COLUMNS, DUMP_FORMAT, FEED_ID_BASE,
+    TYPE_MOBILE, TYPE_STUCK, TYPE_TARGET, ZHALF, LiggghtsContact, Schedule, liggghts_contact,
+    liggghts_deck, liggghts_stick, liggghts_variables, plate_stl, read_tile, restitution_spread,
+    schedule, write_feed_dump, write_inputs)
+from granjet.engines.liggghts.output import (_CHECKPOINT, _LEDGER, fill_pair_overlap,
+    finish_dumps, fix_dump_header, last_error, pair_overlap_from_dumps)
+from granjet.engines.liggghts.process import (LIGGGHTS, _read_lines, _spawn_pty, liggghts_binary,
+    liggghts_version)
+from granjet.engines.liggghts.runner import LiggghtsEngine, LiggghtsRun, run_liggghts
 
 __all__ = [
     "DUMP_COLUMNS", "DUMP_FORMAT", "FEED_ID_BASE", "LIGGGHTS", "TYPE_MOBILE", "TYPE_STUCK",

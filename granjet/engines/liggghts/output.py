@@ -9,10 +9,11 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-from ...files import atomic_file, write_text_atomic
-from ...rundir import DUMPS_DIR, LEDGER_COLUMNS, LEDGER_FILE
-from ..lammps_driver import max_pair_overlap
-from .deck import _RAW_COLUMNS, DUMP_COLUMNS, TYPE_STUCK
+from granjet.files import atomic_file, write_text_atomic
+from granjet.rundir import DUMPS_DIR, LEDGER_COLUMNS, LEDGER_FILE
+from granjet.engines.lammps_driver import max_pair_overlap
+from granjet.deck.liggghts import _RAW_COLUMNS, DUMP_COLUMNS, TYPE_STUCK
+from granjet.fields.dumps import list_dumps, read_frame
 
 _LEDGER = re.compile(r"^GRANJET ledger" + r" (\S+)" * 9)
 _CHECKPOINT = re.compile(r"^GRANJET checkpoint (\d+) (\S+)")
@@ -93,8 +94,6 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
 
 def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
     """The largest grain-grain overlap of every dump frame, by step."""
-    from ...dumps import list_dumps, read_frame
-
     out = {}
     for step, path in list_dumps(Path(run_dir) / DUMPS_DIR):
         fr = read_frame(path, reader="numpy", step=step)

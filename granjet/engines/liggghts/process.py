@@ -8,7 +8,11 @@ import re
 import shutil
 from pathlib import Path
 
-from ...errors import GranjetError
+from granjet.errors import GranjetError
+import subprocess
+import pty
+import termios
+import select
 
 #: the LIGGGHTS binary (Debian's package)
 LIGGGHTS = "/usr/bin/liggghts"
@@ -25,8 +29,6 @@ def liggghts_binary() -> str:
 
 def liggghts_version() -> str:
     """``LIGGGHTS-PUBLIC 3.8.0`` or similar, from ``liggghts -h``."""
-    import subprocess
-
     out = subprocess.run([liggghts_binary(), "-h"], capture_output=True, text=True,
                          timeout=30).stdout
     m = re.search(r"\(Version ([^,)]+)", out)
@@ -35,13 +37,9 @@ def liggghts_version() -> str:
 
 def _spawn_pty(argv: list[str], cwd: Path, env: dict):
     """Start argv on a new pseudo-terminal; return (process, master fd)."""
-    import pty
-    import subprocess
-
     master, slave = pty.openpty()
     try:
         # a wide, raw-ish terminal: no line wrapping games, no echo
-        import termios
 
         attrs = termios.tcgetattr(slave)
         attrs[3] &= ~termios.ECHO
@@ -57,8 +55,6 @@ def _spawn_pty(argv: list[str], cwd: Path, env: dict):
 
 def _read_lines(master: int, proc, on_line, out_file) -> None:
     """Read the pty until LIGGGHTS exits, calling on_line for every complete line."""
-    import select
-
     buf = b""
     while True:
         try:

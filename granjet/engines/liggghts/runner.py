@@ -4,7 +4,6 @@ dump frames, and say what went wrong if it fails."""
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import shutil
@@ -15,17 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ... import config as config_mod
-from ... import decks
-from ...errors import EngineError, GranjetError, InputFileError, Stopped
-from ...files import write_json_atomic
-from ...rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, RUN_FILE,
-                       STATE_FILE, ledger_header, ledger_line)
-from ..base import Engine
-from ..checkpoint import full_disk_error, load_state, truncate_after
-from .deck import read_tile, schedule, write_inputs
-from .output import _CHECKPOINT, _LEDGER, fill_pair_overlap, finish_dumps, last_error
-from .process import _read_lines, _spawn_pty, liggghts_binary, liggghts_version
+from granjet import config as config_mod
+from granjet.config.contact import GRAIN_DENSITY
+from granjet.errors import EngineError, GranjetError, Stopped
+from granjet.files import write_json_atomic
+from granjet.rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, STATE_FILE,
+                            ledger_header, ledger_line, read_run)
+from granjet.engines.base import Engine
+from granjet.engines.checkpoint import full_disk_error, load_state, truncate_after
+from granjet.deck.liggghts import read_tile, schedule, write_inputs
+from granjet.engines.liggghts.output import (_CHECKPOINT, _LEDGER, fill_pair_overlap,
+    finish_dumps, last_error)
+from granjet.engines.liggghts.process import (_read_lines, _spawn_pty, liggghts_binary,
+    liggghts_version)
+from granjet.progress import bar
 
 class LiggghtsRun:
     """Runs the jet of one prepared run directory with LIGGGHTS."""
@@ -34,11 +36,7 @@ class LiggghtsRun:
                  progress: bool = True):
         self.run_dir = Path(run_dir).resolve()
         self.cfg = config_mod.load(self.run_dir / CONFIG_FILE)
-        self.meta = json.loads((self.run_dir / RUN_FILE).read_text())
-        if "tiles" not in self.meta:
-            raise InputFileError(
-                f"run file {self.run_dir / RUN_FILE}: prepared by an older granjet (no jet "
-                "pieces); start the run over with --overwrite")
+        self.meta = read_run(self.run_dir)
         self.ranks = int(ranks)
         self.resume = resume
         self.show_progress = progress
@@ -54,14 +52,14 @@ class LiggghtsRun:
         if not added:
             return 0, 0.0, 0.0
         if not hasattr(self, "_tiles"):
-            self._tiles = [read_tile(self.run_dir / t["file"]) for t in self.meta["tiles"]]
+            self._tiles = [read_tile(self.run_dir / t["file"]) for t in self.meta.tiles]
         n, mass, above = 0, 0.0, 0.0
         for b, k in added:
             t = self._tiles[k]
-            m = decks.GRAIN_DENSITY * np.pi * (0.5 * t["diameter"]) ** 2
+            m = GRAIN_DENSITY * np.pi * (0.5 * t["diameter"]) ** 2
             n += len(t["x"])
             mass += float(m.sum())
-            above += float(m[t["y"] + b > self.meta["flux_line"]].sum())
+            above += float(m[t["y"] + b > self.meta.flux_line].sum())
         return n, mass, above
 
     # -- the command line ------------------------------------------------------------------
@@ -92,7 +90,7 @@ class LiggghtsRun:
         ckdir = self.run_dir / CHECKPOINTS_DIR
         ckdir.mkdir(exist_ok=True)
         (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
-        s = self.meta["steps"]
+        s = self.meta.steps
         if state is None:
             start, restart = 0, None
             truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
@@ -134,7 +132,7 @@ class LiggghtsRun:
                 # the deck prints the row before this step's feed (see the template)
                 fed_n, fed_mass, fed_above = self._fed(step)
                 atoms, mass, above = atoms + fed_n, mass + fed_mass, above + fed_above
-                row = (step, step * self.meta["dt"] / self.meta["time_unit"], atoms, mass, above,
+                row = (step, step * self.meta.dt / self.meta.time_unit, atoms, mass, above,
                        self.sched.inserted_mass(step), int(round(nin)), max(0.0, wall),
                        float("nan"), f_target, f_feed, state["wall_seconds"],
                        state["atom_steps"])
@@ -144,7 +142,7 @@ class LiggghtsRun:
                 if bar is not None and n > 0:
                     bar.update(n)
                     bar.set_postfix_str(
-                        f"t={step * self.meta['dt'] / self.meta['time_unit']:.2f} D_tar/U0, "
+                        f"t={step * self.meta.dt / self.meta.time_unit:.2f} D_tar/U0, "
                         f"{atoms} grains, "
                         f"{atoms * n / max(dt_wall, 1e-9) / 1e6:.1f} M atom-steps/s")
                 return
@@ -156,7 +154,7 @@ class LiggghtsRun:
                 write_json_atomic(ckdir / STATE_FILE, state)
                 if old and old != name:
                     (ckdir / old).unlink(missing_ok=True)
-                finish_dumps(self.run_dir, self.meta["avg_start_step"], upto=step,
+                finish_dumps(self.run_dir, self.meta.avg_start_step, upto=step,
                              stick=self.cfg.target.kind == "stick")
                 return
             if line.startswith("GRANJET done"):
@@ -186,7 +184,7 @@ class LiggghtsRun:
             ledger_fh.close()
             if bar is not None:
                 bar.close()
-        finish_dumps(self.run_dir, self.meta["avg_start_step"],
+        finish_dumps(self.run_dir, self.meta.avg_start_step,
                      stick=self.cfg.target.kind == "stick")
         if rc == 0 and done["flag"]:
             fill_pair_overlap(self.run_dir)
@@ -209,7 +207,6 @@ class LiggghtsRun:
     def _progress(self, start: int, end: int):
         if not self.show_progress:
             return None
-        from ...progress import bar
 
         return bar(end, start, f"{self.cfg.target.kind} jet (LIGGGHTS)")
 

@@ -1,0 +1,57 @@
+"""What a run will cost before it starts: grains in the box, steps, atom-steps, time.
+
+The estimate is geometric. In the steady state the box holds the jet column above the
+target (D_jet wide, from the target to the top of the feed, at the packing's area
+fraction) and the ejecta, whose area grows with the jet width squared and with the
+domain's extent beside and below the target. :data:`EJECTA_AREA` was measured on the
+default geometry: the steady grain count exceeds the column's by 3.15 D_jet^2 grains at
+D_jet = 20 d and 3.0 D_jet^2 at 40 d (3390 and 13320 grains in the box), i.e. 1.25 D_jet^2
+per D_jet of domain side plus depth. Atom-steps are counted with the steady grain count
+over the whole run (the start-up holds fewer grains), so they are an upper estimate by
+about 5 % for the default.
+"""
+
+from __future__ import annotations
+
+import math
+
+from granjet.config.contact import contact
+from granjet.config.derived import PHI_JAMMED
+from granjet.config.settings import Config
+
+#: bytes per grain per dump frame of the dump columns of jet.lmp.j2, by
+#: output.dump_format (measured: text 98 B on the default jet, 114 B on test_deck's tiny
+#: one; gzip 40 B there, LAMMPS's custom/gz at zlib's default level; binary 16 doubles,
+#: 128 B and a header)
+DUMP_BYTES_PER_GRAIN = {"text": 110, "gzip": 45, "binary": 130}
+
+
+#: ejecta grains per D_jet^2 per D_jet of (domain.side + domain.below), measured (above)
+EJECTA_AREA = 1.25
+#: atom-steps/s of one serial LAMMPS run of the default deck when another job shares this
+#: 2-core machine (2026-12-15, commit bddf609: bench/bench_engine.py 18.1 and 18.5 M over
+#: the default's first 4 D_tar/U0 beside the default run, which averaged 18.0 M over its
+#: 15 D_tar/U0 beside the benchmark; at cf3f07c 16.3 and 18.5 M beside another run;
+#: the mean of those five, 17.8 M, rounded down)
+THROUGHPUT = 17e6
+
+
+def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:
+    """Grains, steps, atom-steps and the predicted engine seconds of ``cfg``."""
+    a = cfg.jet.polydispersity
+    mean_area = math.pi / 4 * (1 + a * a / 3)  # <d^2> of diameters uniform in [1-a, 1+a]
+    phi = cfg.jet.packing_fraction or PHI_JAMMED
+    d_jet = cfg.jet.width
+    column = d_jet * (cfg.domain.upstream * d_jet + cfg.tile_length + cfg.domain.gap)
+    grains = phi * column / mean_area + EJECTA_AREA * d_jet ** 2 * (
+        cfg.domain.side + cfg.domain.below)
+    dt = contact(cfg).dt
+    steps = math.ceil((cfg.time.transient + cfg.time.average) * cfg.time_unit / dt)
+    atom_steps = grains * steps
+    frames = math.floor(cfg.time.average / cfg.output.dump_interval + 1e-9) + 1
+    if cfg.output.fields == "insitu":  # binned in the run: no per-grain dump frames
+        frames = 0
+    per_grain = DUMP_BYTES_PER_GRAIN[cfg.output.dump_format]
+    return {"grains": round(grains), "steps": steps, "atom_steps": atom_steps,
+            "dump_frames": frames, "dump_bytes": frames * grains * per_grain,
+            "throughput": throughput, "predicted_seconds": atom_steps / throughput}

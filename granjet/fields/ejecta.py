@@ -1,0 +1,150 @@
+"""The ejecta angle Psi0: the direction of the two outgoing streams.
+
+The streams are the grains that have passed the target: beyond its edge by a margin
+(``|x| > D_tar/2 + margin``), below its surface by the same margin (``y < -margin``),
+mobile (type 1) and moving away from the axis (``sign(x) vx > 0``). Without gravity they
+fly straight once there, so the direction of their mean velocity (mass-weighted) is the
+sheet's asymptotic direction. Psi0 is its angle from the downward jet axis -y, with the
+left stream mirrored onto the right one: ``Psi0 = atan2(sum m |vx|, -sum m vy)``.
+
+The margin defaults to D_jet/4: far enough from the edge that the streams have turned
+(the free streamlines straighten within about half a jet width), near enough that the
+streams are still in the box. The criterion misses sheets that do not go below the
+target surface, i.e. Psi0 close to 90 deg (D_tar/D_jet >~ 5).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from granjet.fields.coarse import FrameAnalysis, Results, block_error
+
+#: the streams' margin beyond the target's edge and below its surface, in D_jet
+EJECTA_MARGIN = 0.25
+
+
+def ejecta_margin(jet_width: float) -> float:
+    """The margin (d) of the streams of a jet ``jet_width`` d wide (the module docstring)."""
+    return EJECTA_MARGIN * float(jet_width)
+
+
+STREAM_SUMS = ("count", "mass", "mvx_out", "mvy")
+"""Per side (right, left): grain samples, mass, outward momentum sign(x) m vx, m vy."""
+
+
+def stream_sums(pos, vel, mass, types, target_width, margin) -> np.ndarray:
+    """Raw sums over the grains of the two outgoing streams of one frame.
+
+    Parameters
+    ----------
+    pos, vel : ndarray, shape (N, 2)
+        Positions (d) and velocities (U0).
+    mass : ndarray, shape (N,)
+    types : ndarray, shape (N,)
+        Grain types; only type 1 (mobile) grains count.
+    target_width : float
+        D_tar in d.
+    margin : float
+        Distance past the target edge and below its surface, in d.
+
+    Returns
+    -------
+    ndarray, shape (2, len(STREAM_SUMS))
+        Row 0 the right stream (x > 0), row 1 the left one.
+    """
+    x, y = pos[:, 0], pos[:, 1]
+    side = np.sign(x)
+    vx_out = side * vel[:, 0]
+    sel = ((np.abs(x) > 0.5 * target_width + margin) & (y < -margin) & (vx_out > 0)
+           & (np.asarray(types) == 1))
+    out = np.zeros((2, len(STREAM_SUMS)))
+    for row, s in enumerate((1.0, -1.0)):
+        k = sel & (side == s)
+        m = mass[k]
+        out[row] = (k.sum(), m.sum(), (m * vx_out[k]).sum(), (m * vel[k, 1]).sum())
+    return out
+
+
+def speed_from_sums(sums: np.ndarray) -> float:
+    """Speed of the streams' mean velocity, in U0, from stream sums (NaN if empty)."""
+    count, mass, mvx, mvy = sums
+    if count == 0:
+        return math.nan
+    return math.hypot(mvx, mvy) / mass
+
+
+def angle_from_sums(sums: np.ndarray) -> float:
+    """Psi0 in radians from stream sums of shape (len(STREAM_SUMS),) (NaN if empty)."""
+    count, _, mvx, mvy = sums
+    if count == 0:
+        return math.nan
+    return math.atan2(mvx, -mvy)
+
+
+class EjectaAngle(FrameAnalysis):
+    """Ejecta angle Psi0 of the two outgoing streams, with a block-average error bar.
+
+    Parameters
+    ----------
+    frames : sequence of Frame
+    target_width : float
+        D_tar in d.
+    jet_width : float
+        D_jet in d.
+    margin : float, optional
+        Past the target edge and below its surface, in d; default D_jet/4.
+    blocks : int
+        Blocks of frames for the error bar.
+
+    Attributes
+    ----------
+    results.psi0 : float
+        Both streams together, radians from the downward axis.
+    results.psi0_deg, results.psi0_err_deg : float
+        The same and its error bar (std over blocks / sqrt(blocks - 1)), degrees.
+    results.psi0_right_deg, results.psi0_left_deg : float
+        Each stream alone (a symmetry check), degrees.
+    results.block_psi0_deg : list of float
+    results.exit_speed, results.exit_speed_err : float
+        Speed of the streams' mean velocity (the exit speed; U0 in a perfect fluid), in
+        U0, and its block error.
+    results.samples : int
+        Grain samples in the streams over all frames.
+    results.sums : ndarray, shape (blocks, 2, len(STREAM_SUMS))
+    """
+
+    def __init__(self, frames, target_width, jet_width, margin=None, blocks=4):
+        super().__init__(frames, blocks)
+        self.target_width = float(target_width)
+        self.margin = ejecta_margin(jet_width) if margin is None else float(margin)
+
+    def _prepare(self):
+        self._sums = np.zeros((self.n_blocks, 2, len(STREAM_SUMS)))
+
+    def _single_frame(self):
+        f = self._frame
+        self._sums[self._block] += stream_sums(f.pos, f.vel, f.mass, f.types,
+                                               self.target_width, self.margin)
+
+    def _conclude(self):
+        self._results = ejecta_results(self._sums, self.margin, self.n_frames)
+
+
+def ejecta_results(sums, margin: float, n_frames: int) -> Results:
+    """:class:`EjectaAngle`'s results from per-block stream sums, shape (blocks, 2,
+    len(STREAM_SUMS)), however they were summed (over dump frames, or in the engine:
+    :mod:`granjet.insitu`); ``margin`` in d."""
+    sums = np.asarray(sums, float)
+    total = sums.sum(axis=0)
+    both = angle_from_sums(total.sum(axis=0))
+    blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in sums]
+    speeds = [speed_from_sums(b.sum(axis=0)) for b in sums]
+    return Results(
+        exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=block_error(speeds),
+        psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=block_error(blocks),
+        psi0_right_deg=math.degrees(angle_from_sums(total[0])),
+        psi0_left_deg=math.degrees(angle_from_sums(total[1])),
+        block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=float(margin),
+        sums=sums.copy(), n_frames=int(n_frames))

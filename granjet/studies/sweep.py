@@ -1,0 +1,360 @@
+"""Sweeps: a grid of configs, each point a run of its own, and one table of their numbers.
+
+A sweep varies dotted config keys over lists of values (``--set jet.width=10,14,20``)
+around a base config, times a list of seeds. Every point ``(values, seed)`` is a serial
+``granjet run`` in ``OUT/<key=value,...>/seed-<s>/`` (``OUT/seed-<s>/`` when nothing
+is varied: replicas), so a sweep is resumable exactly as a run is: running the same
+command again skips the analysed points, resumes the stopped ones from their
+checkpoints, and starts the rest. Up to ``jobs`` points run at once, one core each.
+
+A point that fails does not stop the sweep: the others go on, the table lists it with
+``status = "failed"`` and its log, and the command exits non-zero naming it.
+
+The table, ``OUT/sweep.csv`` and ``OUT/sweep.json``, has one row per point (the swept
+keys under their dotted names, ``seed``, ``status``, and the headline numbers of the
+point's summary with their block errors, wall time and atom-steps), and ``sweep.json``
+also one row per grid point averaged over its seeds (:func:`granjet.replicas.combine`'s
+rule: mean, seed-to-seed standard deviation, error of the mean).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Iterable
+
+from granjet import config as config_mod
+from granjet import log
+from granjet.config import plan as plan_mod
+from granjet import rundir
+from granjet.errors import ConfigError, EngineError, arg
+from granjet.files import write_json_atomic, write_text_atomic
+from granjet.analysis.numbers import as_float, in_table
+import ctypes
+from granjet.rundir import provenance
+
+@dataclass(frozen=True)
+class Point:
+    """One run of a sweep: dotted keys set to values, and a seed."""
+
+    values: tuple[tuple[str, object], ...]
+    seed: int
+
+    @property
+    def slug(self) -> str:
+        return ",".join(f"{k}={_show(v)}" for k, v in self.values) or "base"
+
+    def run_dir(self, out: Path) -> Path:
+        """``OUT/<key=value,...>/seed-<s>``; ``OUT/seed-<s>`` if nothing is varied (the
+        layout of replicas)."""
+        if not self.values:
+            return Path(out) / f"seed-{self.seed}"
+        return Path(out) / self.slug / f"seed-{self.seed}"
+
+    def config(self, base: config_mod.Config) -> config_mod.Config:
+        return base.replace(seed=self.seed, **dict(self.values), **{"run.ranks": 1})
+
+    def canonical(self, base: config_mod.Config) -> "Point":
+        """The same run named by what it changes from ``base`` only, keys sorted: points
+        of several studies that are one config share one run directory."""
+        data = base.to_dict()
+
+        def at(key):
+            node = data
+            for part in key.split("."):
+                node = node[part]
+            return node
+
+        kept = tuple(sorted((k, v) for k, v in self.values if at(k) != v))
+        return Point(kept, self.seed)
+
+
+def _show(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _parse_value(text: str):
+    text = text.strip()
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def parse_set(text: str, base: config_mod.Config) -> tuple[str, list]:
+    """``"jet.width=10,14"`` -> ``("jet.width", [10, 14])``, each value validated."""
+    key, sep, values = text.partition("=")
+    key = key.strip()
+    if not sep or not key or not values.strip():
+        raise ConfigError(f"--set {text!r}: must be KEY=V1,V2,... (e.g. jet.width=10,14,20)")
+    if key in ("seed", "run.ranks"):
+        raise ConfigError(f"--set {key}: not a sweep key (seeds come from --seeds, and "
+                          "every point runs on one rank)")
+    parsed = [_parse_value(v) for v in values.split(",")]
+    if len(set(map(repr, parsed))) != len(parsed):
+        raise ConfigError(f"--set {text!r}: a value is listed twice")
+    for value in parsed:
+        try:
+            base.replace(**{key: value})
+        except KeyError:
+            raise ConfigError(f"--set {key}: unknown setting; `granjet config` lists them") \
+                from None
+    return key, parsed
+
+
+def grid(sets: dict[str, list], seeds: Iterable[int]) -> list[Point]:
+    """The product of the value lists, times the seeds (the seeds vary fastest)."""
+    keys = list(sets)
+    return [Point(tuple(zip(keys, combo)), seed)
+            for combo in itertools.product(*(sets[k] for k in keys)) for seed in seeds]
+
+
+def status(point: Point, out: Path) -> str:
+    """``done`` (analysed), ``stopped`` (has a run.json), ``failed`` or ``todo``."""
+    run_dir = point.run_dir(out)
+    if rundir.ANALYSIS in rundir.read_summary(run_dir):
+        return "done"
+    if (run_dir.parent / f"seed-{point.seed}.failed").exists():
+        return "failed"
+    return "stopped" if (run_dir / rundir.RUN_FILE).exists() else "todo"
+
+
+def plan(base: config_mod.Config, points: list[Point], out: Path,
+         throughput: float = plan_mod.THROUGHPUT, jobs: int = 1) -> dict:
+    """The points, their status and predicted cost, without running anything."""
+    rows = []
+    for p in points:
+        est = plan_mod.estimate(p.config(base), throughput)
+        rows.append({"point": p.slug, "seed": p.seed, "status": status(p, out), **est})
+    left = sum(r["predicted_seconds"] for r in rows if r["status"] != "done")
+    longest = max([r["predicted_seconds"] for r in rows if r["status"] != "done"] or [0.0])
+    return {"points": rows, "atom_steps": sum(r["atom_steps"] for r in rows),
+            "predicted_seconds": max(left / max(1, jobs), longest), "jobs": jobs,
+            "throughput": throughput}
+
+
+def _die_with_parent():
+    """In the child: get SIGTERM if the sweep dies (so no orphan drives a run dir)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except Exception:  # not Linux: the sweep's Ctrl-C still stops its children
+        pass
+
+
+def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
+               progress: Callable[[str], None] = log.info,
+               label: str = "point", longest_first: bool = True) -> list[tuple[Point, str]]:
+    """Run every point not yet analysed, up to ``jobs`` at once; see the module.
+
+    ``longest_first``: start the costliest points first (so the last to finish is a short
+    one); False keeps the order of ``points`` (a priority order).
+
+    Returns the points that failed with their log files (the others are done).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = []
+    for p in points:
+        run_dir = p.run_dir(out)
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        path = run_dir.parent / f"seed-{p.seed}.toml"
+        cfg = p.config(base)
+        if (run_dir / rundir.CONFIG_FILE).exists() and \
+                config_mod.load(run_dir / rundir.CONFIG_FILE) != cfg:
+            raise ConfigError(f"{arg('out')} {out}: {run_dir} holds a run of another config; "
+                              f"pick another {arg('out')} for this sweep")
+        write_text_atomic(path, cfg.to_toml())
+        (run_dir.parent / f"seed-{p.seed}.failed").unlink(missing_ok=True)
+        if status(p, out) == "done":
+            continue
+        if (run_dir / rundir.RUN_FILE).exists():
+            cmd = ["run", "--resume", str(run_dir)]
+        else:
+            cmd = ["run", str(path), "--out", str(run_dir)]
+        todo.append((p, [sys.executable, "-m", "granjet.cli", *cmd]))
+    if longest_first:
+        todo.sort(key=lambda item: -plan_mod.estimate(item[0].config(base))["atom_steps"])
+    if todo:
+        progress(f"{len(todo)} of {len(points)} {label}s to run, {min(jobs, len(todo))} at once")
+    running: list[tuple[Point, subprocess.Popen, float]] = []
+    failed: list[tuple[Point, str]] = []
+    try:
+        while todo or running:
+            while todo and len(running) < max(1, jobs):
+                p, cmd = todo.pop(0)
+                how = "resuming" if "--resume" in cmd else "starting"
+                progress(f"{label} {p.slug} seed {p.seed}: {how}")
+                log_file = p.run_dir(out).parent / f"seed-{p.seed}.log"
+                with open(log_file, "ab") as fh:
+                    proc = subprocess.Popen(cmd, stdout=fh, stderr=fh,
+                                            preexec_fn=_die_with_parent)
+                running.append((p, proc, time.perf_counter()))
+            time.sleep(0.5)
+            for item in list(running):
+                p, proc, t0 = item
+                if proc.poll() is None:
+                    continue
+                running.remove(item)
+                log_file = p.run_dir(out).parent / f"seed-{p.seed}.log"
+                if proc.returncode != 0:
+                    (log_file.parent / f"seed-{p.seed}.failed").write_text(
+                        f"exit status {proc.returncode}; see {log_file.name}\n")
+                    failed.append((p, str(log_file)))
+                    progress(f"{label} {p.slug} seed {p.seed}: FAILED (exit status "
+                             f"{proc.returncode}); see {log_file}")
+                else:
+                    progress(f"{label} {p.slug} seed {p.seed}: done in "
+                             f"{time.perf_counter() - t0:.0f} s")
+    except KeyboardInterrupt:
+        for _, proc, _ in running:
+            proc.send_signal(signal.SIGINT)
+        for _, proc, _ in running:
+            proc.wait()
+        raise
+    return failed
+
+
+def row(point: Point, out: Path, base: config_mod.Config) -> dict:
+    """The table row of one point: swept keys, seed, status, numbers, cost."""
+    r = dict(point.values)
+    r.update(seed=point.seed, status=status(point, out),
+             run_dir=str(point.run_dir(out).resolve()))
+    if r["status"] == "failed":
+        r["log"] = str(point.run_dir(out).parent / f"seed-{point.seed}.log")
+    if r["status"] != "done":
+        return r
+    s = rundir.read_summary(point.run_dir(out))
+    a, sim = s[rundir.ANALYSIS], s[rundir.SIMULATION]
+    for num in in_table("sweep"):
+        section = a if num.section == rundir.ANALYSIS else sim
+        r[num.name] = as_float(section.get(num.name))
+        if num.err_key:
+            r[num.err_key] = as_float(section.get(num.err_key))
+    r["psi0_euler_deg"] = as_float(a.get("psi0_euler_deg"))
+    r["target_width"] = point.config(base).target_width
+    r["grain_to_target"] = 1.0 / r["target_width"]
+    return r
+
+
+def average(rows: list[dict], keys: list[str]) -> list[dict]:
+    """One row per grid point: the mean over its analysed seeds and the errors.
+
+    ``<num>_seed_sd`` is the seed-to-seed sample standard deviation (NaN for one seed),
+    ``<num>_block_err`` the mean block error, ``<num>_err`` the error of the mean:
+    max(seed sd, block error) / sqrt(seeds) (as :func:`granjet.replicas.combine`).
+    """
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(repr(r[k]) for k in keys), []).append(r)
+    result = []
+    for members in groups.values():
+        done = [m for m in members if m["status"] == "done"]
+        g = {k: members[0][k] for k in keys}
+        g.update(seeds=[m["seed"] for m in done], failed=[m["seed"] for m in members
+                                                          if m["status"] == "failed"],
+                 missing=[m["seed"] for m in members if m["status"] not in ("done",
+                                                                               "failed")])
+        if done:
+            g["target_width"] = done[0]["target_width"]
+            g["grain_to_target"] = done[0]["grain_to_target"]
+            g["psi0_euler_deg"] = done[0]["psi0_euler_deg"]
+        n = len(done)
+        for num in in_table("sweep"):
+            key = num.name
+            values = [m[key] for m in done if math.isfinite(m.get(key, math.nan))]
+            if not values or len(values) < n:
+                continue
+            mean = sum(values) / n
+            g[key] = mean
+            if not num.combine:
+                continue  # a cost: its mean is all there is
+            sd = (math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1
+                  else math.nan)
+            blocks = [m.get(num.err_key, math.nan) for m in done] if num.err_key else []
+            blocks = [b for b in blocks if math.isfinite(b)]
+            block = sum(blocks) / len(blocks) if blocks else math.nan
+            g[f"{key}_seed_sd"] = sd
+            g[f"{key}_block_err"] = block
+            spread = max(x for x in (sd, block, 0.0) if math.isfinite(x))
+            g[f"{key}_err"] = spread / math.sqrt(n)
+        result.append(g)
+    return result
+
+
+def table(base: config_mod.Config, points: list[Point], out: Path,
+          where: Path | None = None, keys: list[str] | None = None,
+          extra: dict | None = None) -> dict:
+    """Write ``sweep.csv`` and ``sweep.json`` (see the module) into ``where`` (default
+    ``out``, the directory of the points' runs) and return the table. ``keys``: the
+    columns naming a point (default every key the points set); a point that does not set
+    one has the base config's value."""
+    out = Path(out)
+    where = Path(where) if where is not None else out
+    where.mkdir(parents=True, exist_ok=True)
+    keys = keys or list(dict.fromkeys(k for p in points for k, _ in p.values))
+    rows = []
+    for p in points:
+        cfg = p.config(base).to_dict()
+        r = row(p, out, base)
+        for key in keys:
+            node = cfg
+            for part in key.split("."):
+                node = node[part]
+            r[key] = node
+        rows.append({**{k: r.pop(k) for k in keys}, **r})
+    result = {"keys": keys, "rows": rows, "points": average(rows, keys),
+              "base_config": base.to_dict(), **(extra or {}),
+              "versions": provenance.versions()}
+    write_json_atomic(where / "sweep.json", result)
+    columns = list(dict.fromkeys(c for r in rows for c in r))
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=columns, restval="", lineterminator="\n")
+    writer.writeheader()
+    for r in rows:
+        writer.writerow({k: (_show(v) if not isinstance(v, float) else f"{v:.6g}")
+                         for k, v in r.items()})
+    write_text_atomic(where / "sweep.csv", buf.getvalue())
+    return result
+
+
+def sweep(base: config_mod.Config, sets: dict[str, list], seeds: list[int], out: Path,
+          jobs: int = 1, progress: Callable[[str], None] = log.info
+          ) -> dict:
+    """Run the grid (see the module), write its table and return it.
+
+    Raises
+    ------
+    EngineError
+        After writing the table, if a point failed (naming it and its log).
+    """
+    points = grid(sets, seeds)
+    failed = run_points(base, points, out, jobs=jobs, progress=progress)
+    result = table(base, points, out)
+    if failed:
+        p, log_file = failed[0]
+        raise EngineError("sweep", f"point {p.slug} seed {p.seed}",
+                          f"{len(failed)} of {len(points)} points failed (listed in "
+                          f"{Path(out) / 'sweep.csv'}); see {log_file}; run the same command "
+                          "again to retry them", run_dir=Path(out), returncode=1)
+    return result
+
+
+def default_jobs() -> int:
+    return os.cpu_count() or 1
