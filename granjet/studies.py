@@ -8,6 +8,10 @@ Fits are weighted least squares (weights 1/err^2 from the points' errors of the 
 the parameters' errors come from the covariance, scaled up by the reduced chi^2 when the
 points scatter more than their errors say (never down), so an error bar here is at least
 what the spread of the points around the fit implies.
+
+The grain-size study also extrapolates with curvature allowed
+(:func:`extrapolation_fit`: linear, quadratic or ``X_inf + a delta^b``, chosen by chi^2,
+the model spread in the error) and draws one more figure per quantity beside its PNG.
 """
 
 from __future__ import annotations
@@ -91,7 +95,12 @@ def _seeds_note(points):
 def grain_size(table, path) -> tuple[Path, dict]:
     """Paper Fig. 2b and its continuum limit: T_G (warm, hot) against D_grain/D_tar,
     log-log with power-law fits; Psi0, the exit speed and the error norms against Euler
-    against D_grain/D_tar, each with a linear fit extrapolated to D_grain/D_tar -> 0."""
+    against D_grain/D_tar, each with a linear fit extrapolated to D_grain/D_tar -> 0.
+
+    Beside it, one figure per quantity of :data:`EXTRAPOLATED` with a fit that allows
+    curvature (:func:`grain_size_fits`); its numbers join each quantity's: ``fit``,
+    ``model``, ``chi2``, ``continuum_fit(_err)``, ``at_200_fit(_err)``, ``figure``. The
+    linear ``continuum``, ``continuum_err``, ``at_200`` (and T_G's ``power_law``) stay."""
     pts = _points(table, "grain_to_target")
     x = _col(pts, "grain_to_target")
     numbers: dict = {"grain_to_target": x.tolist()}
@@ -147,6 +156,8 @@ def grain_size(table, path) -> tuple[Path, dict]:
         ax.set_title(title)
         ax.legend(fontsize=7)
     fig.suptitle(f"grain size (D_tar = D_jet); {_seeds_note(pts)}", fontsize=9)
+    for key, fit in grain_size_fits(table, path).items():
+        numbers.setdefault(key, {}).update(fit)
     return plots.save(fig, path, _prov(table, "grain-size sweep")), numbers
 
 
@@ -229,3 +240,302 @@ def stick_slip(table, path) -> tuple[Path, dict]:
     fig.suptitle(f"stick against slip target, D_jet = {', '.join(f'{w:g}' for w in widths)} d;"
                  f" {_seeds_note(pts)}", fontsize=9)
     return plots.save(fig, path, _prov(table, "target-kind sweep")), numbers
+
+
+# -- extrapolation with curvature -------------------------------------------------------
+
+#: Bounds of the exponent b of ``X_inf + a delta^b``. Below 0.3 the term changes little
+#: over the decade of delta a sweep spans and trades off against X_inf (the fit cannot
+#: tell them apart); above 3 it is flat at small delta and the data see only X_inf.
+POWER_EXPONENT_BOUNDS = (0.3, 3.0)
+
+#: A model is acceptable when the probability of a chi^2 at least as large as its own
+#: (with its degrees of freedom) is at least this: the usual 5 % test.
+CHI2_ACCEPT_P = 0.05
+
+#: Models of :func:`extrapolation_fit`, in the order the rule tries them (fewest
+#: parameters first): name -> number of parameters.
+FIT_MODELS = {"linear": 2, "quadratic": 3, "power": 3}
+
+FIT_RULE = ("the fewest-parameter model (linear, then quadratic or power law) whose chi^2 "
+            f"has a p-value >= {CHI2_ACCEPT_P:g}; of two acceptable ones with as many "
+            "parameters the smaller chi^2; if none is acceptable, the smallest reduced "
+            "chi^2 (its errors scaled by it)")
+
+
+def _fit_weights(err, n):
+    """Errors to weigh with: a point without one gets the largest of the others; with
+    none at all every point weighs the same (and the scatter sets the errors)."""
+    good = np.isfinite(err) & (err > 0)
+    w_err = np.where(good, err, np.max(err[good]) if good.any() else 1.0)
+    return w_err, bool(good.any())
+
+
+def _model_basis(name, x, b=None):
+    """Design columns of a model linear in its parameters (for the power law at fixed b)."""
+    if name == "linear":
+        return np.vstack([np.ones_like(x), x]).T
+    if name == "quadratic":
+        return np.vstack([np.ones_like(x), x, x * x]).T
+    return np.vstack([np.ones_like(x), x ** b]).T
+
+
+def _wls(A, y, w_err):
+    """Weighted least squares: (parameters, covariance, chi^2)."""
+    Aw = A / w_err[:, None]
+    cov = np.linalg.inv(Aw.T @ Aw)
+    beta = cov @ (Aw.T @ (y / w_err))
+    chi2 = float(np.sum(((y - A @ beta) / w_err) ** 2))
+    return beta, cov, chi2
+
+
+def _power_law(x, y, w_err):
+    """X_inf + a x^b with b in POWER_EXPONENT_BOUNDS: (parameters [X_inf, a, b],
+    covariance 3x3, chi^2, b at a bound). b minimises the profile chi^2 (for fixed b the
+    model is linear): a grid, then a bounded scalar minimisation around its best point.
+    The covariance is the inverse of J^T W J at the minimum; with b at a bound it is the
+    one of (X_inf, a) at that b, b's row and column zero."""
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = POWER_EXPONENT_BOUNDS
+
+    def profile(b):
+        return _wls(_model_basis("power", x, b), y, w_err)[2]
+
+    grid = np.geomspace(lo, hi, 61)
+    chi = np.array([profile(b) for b in grid])
+    k = int(np.argmin(chi))
+    a_lo, a_hi = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
+    res = minimize_scalar(profile, bounds=(a_lo, a_hi), method="bounded",
+                          options={"xatol": 1e-8})
+    b = float(res.x) if res.fun <= chi[k] else float(grid[k])
+    beta, cov2, chi2 = _wls(_model_basis("power", x, b), y, w_err)
+    at_bound = bool(b - lo < 1e-6 * lo or hi - b < 1e-6 * hi)
+    cov = np.zeros((3, 3))
+    if at_bound:
+        cov[:2, :2] = cov2
+    else:
+        J = np.vstack([np.ones_like(x), x ** b, beta[1] * x ** b * np.log(x)]).T
+        Jw = J / w_err[:, None]
+        cov = np.linalg.inv(Jw.T @ Jw)
+    return np.array([beta[0], beta[1], b]), cov, chi2, at_bound
+
+
+def _gradient(name, params, x0):
+    """d X(x0) / d parameters."""
+    if name == "linear":
+        return np.array([1.0, x0])
+    if name == "quadratic":
+        return np.array([1.0, x0, x0 * x0])
+    _, a, b = params
+    return np.array([1.0, x0 ** b, a * x0 ** b * math.log(x0)])
+
+
+def model_value(fit: dict, x) -> tuple[np.ndarray, np.ndarray]:
+    """The chosen model of an :func:`extrapolation_fit` at ``x`` and its 1-sigma error
+    (from the scaled covariance, linearised); x > 0 for the power law, except x = 0."""
+    x = np.atleast_1d(np.asarray(x, float))
+    name, params = fit["model"], np.asarray(fit["params"], float)
+    cov = np.asarray(fit["cov"], float)
+    vals, errs = [], []
+    for x0 in x:
+        if name == "power" and x0 == 0.0:
+            g = np.array([1.0, 0.0, 0.0])
+            v = params[0]
+        else:
+            g = _gradient(name, params, x0)
+            v = (params[0] + params[1] * x0 ** params[2] if name == "power"
+                 else float(np.polyval(params[::-1], x0)))
+        vals.append(v)
+        errs.append(math.sqrt(max(float(g @ cov @ g), 0.0)))
+    return np.array(vals), np.array(errs)
+
+
+def extrapolation_fit(x, y, err, x_eval=1 / 200) -> dict:
+    """X(delta) fitted with curvature allowed, extrapolated to delta -> 0 and at ``x_eval``.
+
+    Models: ``linear`` X_inf + a delta, ``quadratic`` X_inf + a delta + c delta^2,
+    ``power`` X_inf + a delta^b (b in :data:`POWER_EXPONENT_BOUNDS`), weighted least
+    squares with weights 1/err^2. The one used is chosen by :data:`FIT_RULE`: a model
+    needs at least one degree of freedom to be tested, so with 3 points only the linear
+    one is, and with 2 it is the only one (chi^2 NaN). Errors come from the model's
+    covariance scaled by its reduced chi^2 when that is above 1 (never down), as in
+    :func:`linear_fit` (``x_inf_err_stat``, ``at_eval_err_stat``). ``model_spread`` is
+    how much the choice of model moves the extrapolation: the rms distance of the tested
+    models' X_inf from the chosen one's, weighted by their Akaike weights
+    ``exp(-AIC/2)``, ``AIC = chi^2 + 2 k`` (0 without a second tested model, or without
+    errors). The quoted ``x_inf_err`` and ``at_eval_err`` are the statistical error and
+    this spread added in quadrature: on a curved synthetic (tests/test_studies.py) the
+    statistical error alone understated the scatter of the extrapolation 3 to 5 times,
+    whenever a wrong model of the same order fitted the points as well.
+
+    Parameters
+    ----------
+    x, y, err : array_like, shape (n,)
+        delta = D_grain/D_tar (> 0), the quantity and its 1-sigma error (NaN or 0: no
+        error, see :func:`linear_fit`). Points with a non-finite x or y are dropped.
+    x_eval : float
+        Where to evaluate the fit besides delta = 0 (default 1/200, the paper's grains).
+
+    Returns
+    -------
+    dict
+        ``model``, ``x_inf``, ``x_inf_err``, ``at_eval``, ``at_eval_err``, ``x_eval``,
+        ``x_inf_err_stat``, ``at_eval_err_stat``,
+        ``chi2`` (reduced; NaN without a degree of freedom), ``dof``, ``p_value``,
+        ``params`` and ``cov`` (scaled; for :func:`model_value`), ``b_at_bound``,
+        ``model_spread``, ``model_spread_at_eval``, ``models`` (each tried model's
+        x_inf, x_inf_err, chi2, dof, p_value, acceptable), ``rule``, ``n``.
+    """
+    from scipy.stats import chi2 as chi2_dist
+
+    x, y, err = (np.asarray(v, float) for v in (x, y, err))
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y, err = x[ok], y[ok], err[ok]
+    n = int(x.size)
+    nan = math.nan
+    empty = {"model": None, "x_inf": nan, "x_inf_err": nan, "at_eval": nan,
+             "at_eval_err": nan, "x_eval": float(x_eval), "chi2": nan, "dof": 0,
+             "p_value": nan, "params": [], "cov": [], "b_at_bound": False,
+             "x_inf_err_stat": nan, "at_eval_err_stat": nan,
+             "model_spread": nan, "model_spread_at_eval": nan, "models": {},
+             "rule": FIT_RULE, "n": n}
+    if n < 2 or np.ptp(x) == 0:
+        return empty
+    if np.any(x <= 0):
+        raise ValueError(f"extrapolation_fit: delta must be > 0, got {x.min():g}")
+    w_err, has_errors = _fit_weights(err, n)
+    fits = {}
+    for name, k in FIT_MODELS.items():
+        dof = n - k
+        if dof < 0 or (dof == 0 and name != "linear"):
+            continue
+        if name == "power":
+            params, cov, chi2, at_bound = _power_law(x, y, w_err)
+        else:
+            params, cov, chi2 = _wls(_model_basis(name, x), y, w_err)
+            at_bound = False
+        red = chi2 / dof if dof > 0 else nan
+        p = float(chi2_dist.sf(chi2, dof)) if dof > 0 and has_errors else nan
+        if not has_errors:  # the scatter is all there is
+            scale = red if math.isfinite(red) else nan
+        else:
+            scale = max(1.0, red) if math.isfinite(red) else 1.0
+        fits[name] = dict(k=k, params=params, cov=cov * scale, chi2=red, dof=dof,
+                          p_value=p, acceptable=bool(p >= CHI2_ACCEPT_P), b_at_bound=at_bound)
+    chosen = None
+    for k in sorted(set(FIT_MODELS.values())):
+        ok_k = [m for m, f in fits.items() if f["k"] == k and f["acceptable"]]
+        if ok_k:
+            chosen = min(ok_k, key=lambda m: fits[m]["chi2"])
+            break
+    if chosen is None:
+        tested = [m for m, f in fits.items() if math.isfinite(f["chi2"])]
+        chosen = (min(tested, key=lambda m: (fits[m]["chi2"], fits[m]["k"])) if tested
+                  and has_errors else "linear")
+    out = dict(empty)
+    models = {}
+    for name, f in fits.items():
+        fit = {"model": name, "params": f["params"], "cov": f["cov"]}
+        v, e = model_value(fit, [0.0, x_eval])
+        models[name] = {"x_inf": float(v[0]), "x_inf_err": float(e[0]),
+                        "at_eval": float(v[1]), "at_eval_err": float(e[1]),
+                        "chi2": f["chi2"], "dof": f["dof"], "p_value": f["p_value"],
+                        "acceptable": f["acceptable"], "b_at_bound": f["b_at_bound"],
+                        "params": f["params"].tolist()}
+    c = models[chosen]
+    # Akaike weights of the tested models (chi^2 with the points' own errors + 2 k)
+    tested = [m for m in fits if fits[m]["dof"] > 0] if has_errors else []
+    aic = np.array([fits[m]["chi2"] * fits[m]["dof"] + 2 * fits[m]["k"] for m in tested])
+    w = np.exp(-0.5 * (aic - aic.min())) if tested else np.zeros(0)
+    w = w / w.sum() if tested else w
+    spread = math.sqrt(sum(wi * (models[m]["x_inf"] - c["x_inf"]) ** 2
+                           for wi, m in zip(w, tested))) if tested else 0.0
+    spread_eval = math.sqrt(sum(wi * (models[m]["at_eval"] - c["at_eval"]) ** 2
+                                for wi, m in zip(w, tested))) if tested else 0.0
+    for wi, m in zip(w, tested):
+        models[m]["akaike_weight"] = float(wi)
+    out.update(model=chosen, x_inf=c["x_inf"], x_inf_err=c["x_inf_err"],
+               at_eval=c["at_eval"], at_eval_err=c["at_eval_err"], chi2=c["chi2"],
+               dof=c["dof"], p_value=c["p_value"], params=c["params"],
+               cov=fits[chosen]["cov"].tolist(), b_at_bound=c["b_at_bound"],
+               model_spread=spread, model_spread_at_eval=spread_eval, models=models,
+               x_inf_err_stat=c["x_inf_err"], at_eval_err_stat=c["at_eval_err"])
+    out["x_inf_err"] = math.hypot(c["x_inf_err"], spread)
+    out["at_eval_err"] = math.hypot(c["at_eval_err"], spread_eval)
+    return out
+
+
+#: The quantities :func:`grain_size` extrapolates with :func:`extrapolation_fit`, each
+#: with its axis label and reference lines (value, label): the paper's number where the
+#: paper gives one, the perfect fluid's otherwise.
+EXTRAPOLATED = {
+    "psi0_deg": ("Psi0 (deg)", ((51.0, "paper's DEM 51 deg"),)),
+    "exit_speed": ("exit speed / U0", ((1.0, "Euler (no dissipation) 1"),)),
+    "temperature_warm": ("T_G warm / (rho_jet U0^2)", ()),
+    "temperature_hot": ("T_G target edge / (rho_jet U0^2)", ()),
+    "euler_speed_rms": ("|u| rms vs Euler (U0)", ((0.0, "Euler 0"),)),
+    "euler_pressure_rms": ("p rms vs Euler (rho U0^2)", ((0.0, "Euler 0"),)),
+}
+
+
+def _fit_figure(x, y, e, fit, label, refs, path, provenance) -> Path:
+    """One quantity against delta: the points, the chosen fit with its 1-sigma band from
+    delta = 0, its extrapolation and the reference lines."""
+    fig, ax = plots.figure(figsize=(6, 4.5))
+    ax.errorbar(x, y, yerr=e, fmt="o", color="k", capsize=3, label="DEM (mean over seeds)")
+    if fit["model"] is not None and math.isfinite(fit["x_inf"]):
+        xf = np.linspace(0.0, x.max() * 1.1, 200)
+        v, s = model_value(fit, xf)
+        ax.plot(xf, v, "-", color="tab:blue", lw=1,
+                label=f"{fit['model']} fit, chi2/dof {fit['chi2']:.2g} ({fit['dof']} dof)")
+        ax.fill_between(xf, v - s, v + s, color="tab:blue", alpha=0.25, lw=0,
+                        label="1 sigma (statistical)")
+        ax.errorbar([0.0], [fit["x_inf"]], yerr=[fit["x_inf_err"]], fmt="*", ms=10,
+                    color="tab:blue", capsize=3,
+                    label=f"X_inf {fit['x_inf']:.4g} +- {fit['x_inf_err']:.2g} "
+                          f"(model spread {fit['model_spread']:.2g})")
+        ax.errorbar([fit["x_eval"]], [fit["at_eval"]], yerr=[fit["at_eval_err"]], fmt="D",
+                    ms=5, color="tab:green", capsize=3,
+                    label=f"at D_grain/D_tar = 1/{1 / fit['x_eval']:g}: "
+                          f"{fit['at_eval']:.4g} +- {fit['at_eval_err']:.2g}")
+    for value, lab in refs:
+        ax.axhline(value, color="0.3", lw=1, ls=":", label=lab)
+    ax.axvline(1 / 200, color="0.6", lw=0.8, ls=":")
+    ax.set_xlim(left=-0.002)
+    ax.set_xlabel("delta = D_grain / D_tar")
+    ax.set_ylabel(label)
+    ax.set_title(f"{label}: extrapolation to delta -> 0", fontsize=9)
+    ax.legend(fontsize=7)
+    return plots.save(fig, path, provenance)
+
+
+def grain_size_fits(table, path) -> dict:
+    """:func:`extrapolation_fit` of each :data:`EXTRAPOLATED` quantity against
+    D_grain/D_tar, one figure each (``<path stem>_<key>.png`` beside ``path``).
+
+    Returns {key: {"fit": the fit, "continuum_fit", "continuum_fit_err" (X_inf and its
+    error, the model spread included), "at_200_fit", "at_200_fit_err", "model", "chi2"
+    (reduced), "figure"}}. For Psi0 the Euler value (psi0_euler_deg of the points)
+    is drawn too.
+    """
+    pts = _points(table, "grain_to_target")
+    x = _col(pts, "grain_to_target")
+    path = Path(path)
+    out = {}
+    for key, (label, refs) in EXTRAPOLATED.items():
+        if not pts or key not in pts[0]:
+            continue
+        y, e = _col(pts, key), _col(pts, key + "_err")
+        fit = extrapolation_fit(x, y, e, x_eval=1 / 200)
+        if key == "psi0_deg" and "psi0_euler_deg" in pts[0]:
+            refs = refs + ((pts[0]["psi0_euler_deg"],
+                            f"Euler {pts[0]['psi0_euler_deg']:.2f}"),)
+        fig = _fit_figure(x, y, e, fit, label, refs,
+                          path.with_name(f"{path.stem}_{key}{path.suffix or '.png'}"),
+                          _prov(table, f"grain-size sweep, {key}"))
+        out[key] = {"fit": fit, "model": fit["model"], "chi2": fit["chi2"],
+                    "continuum_fit": fit["x_inf"], "continuum_fit_err": fit["x_inf_err"],
+                    "at_200_fit": fit["at_eval"], "at_200_fit_err": fit["at_eval_err"],
+                    "figure": str(fig)}
+    return out

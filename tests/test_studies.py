@@ -1,0 +1,131 @@
+"""The grain-size extrapolation (granjet.studies.extrapolation_fit) on synthetic data
+whose continuum limit is known, and grain_size's numbers and figures from a synthetic
+sweep table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from granjet import studies
+
+X_INF = 54.24                     # Euler's Psi0 at D_tar = D_jet: the truth of the synthetics
+DELTA = 1 / np.array([10, 14, 20, 28, 40, 56, 80.0])   # D_grain/D_tar of the points
+SIGMA = 0.05                      # deg, the noise of every point (and its quoted error)
+DRAWS = 400
+
+
+def _curved(rng):
+    return X_INF - 30.0 * DELTA ** 0.7 + rng.normal(0.0, SIGMA, DELTA.size)
+
+
+def test_power_law_without_noise_is_recovered_exactly():
+    y = X_INF - 30.0 * DELTA ** 0.7
+    f = studies.extrapolation_fit(DELTA, y, np.full(DELTA.size, SIGMA))
+    assert f["model"] == "power"
+    # exact data: only the minimiser's tolerance (xatol 1e-8 in b) is left
+    assert f["params"][2] == pytest.approx(0.7, abs=1e-6)
+    assert f["x_inf"] == pytest.approx(X_INF, abs=1e-6)
+    assert f["at_eval"] == pytest.approx(X_INF - 30.0 * 200.0 ** -0.7, abs=1e-6)
+    assert f["chi2"] < 1e-10 and f["dof"] == 4
+
+
+def test_curved_synthetic_extrapolates_within_its_quoted_error():
+    # Pull (X_inf_fit - truth)/err over DRAWS noise draws: its sd should be about 1.
+    # Measured (seeds 1, 2, 20 of this draw): sd 1.04, 1.05, 1.13, 68 % within 1. It is
+    # a mixture: in the ~75 % of draws where the power law wins, the pulls have sd 0.6-0.7
+    # (the Akaike spread of the quadratic's extrapolation, 0.58 deg lower, is added to
+    # their error); in the ~25 % where the quadratic fits the points better, they sit
+    # near -2 (the spread covers only part of its bias). The sample sd of DRAWS pulls
+    # scatters by about 1/sqrt(2 DRAWS) = 0.035 for normal ones, more for this mixture
+    # (0.05 between the three seeds): [0.85, 1.25] is the measured range +- 3 of those.
+    rng = np.random.default_rng(20)
+    pulls, models, stat = [], [], []
+    for _ in range(DRAWS):
+        f = studies.extrapolation_fit(DELTA, _curved(rng), np.full(DELTA.size, SIGMA))
+        pulls.append((f["x_inf"] - X_INF) / f["x_inf_err"])
+        stat.append((f["x_inf"] - X_INF) / f["x_inf_err_stat"])
+        models.append(f["model"])
+    pulls = np.array(pulls)
+    assert 0.85 < pulls.std() < 1.25, pulls.std()
+    # the quadratic's wins bias the mean pull to -0.47..-0.57 (measured): less than
+    # the error, and far less than the bias without the spread
+    assert abs(pulls.mean()) < 0.75, pulls.mean()
+    # within 2 errors: 95 % for normal pulls, measured 88 % here (the quadratic's wins)
+    assert np.mean(np.abs(pulls) < 2) > 0.85
+    # the noise resolves the curvature: the straight line is never chosen (its chi^2
+    # is ~40 per dof here), the power law most of the time
+    assert "linear" not in models and models.count("power") > DRAWS / 2
+    # without the model spread the error understates the scatter badly (measured 3.7):
+    # the spread is needed, not decoration
+    assert np.std(stat) > 2.0
+
+
+def test_linear_synthetic_picks_the_linear_model():
+    # The linear model is acceptable (p >= 0.05) in 95 % of the draws by construction of
+    # the test; over 200 draws the rejected count is 10 +- 3.1 (binomial), so at least
+    # 180 linear choices is the expectation minus 3 sd.
+    rng = np.random.default_rng(21)
+    chosen, pulls = [], []
+    for _ in range(200):
+        y = X_INF - 30.0 * DELTA + rng.normal(0.0, SIGMA, DELTA.size)
+        f = studies.extrapolation_fit(DELTA, y, np.full(DELTA.size, SIGMA))
+        chosen.append(f["model"])
+        pulls.append((f["x_inf"] - X_INF) / f["x_inf_err"])
+    assert chosen.count("linear") >= 180
+    # with the spread of the curved models included the error can only be larger than
+    # the linear fit's alone: pulls at most as wide as unit normal ones (+3 sd of the sd)
+    assert np.std(pulls) < 1.0 + 3 / math.sqrt(400)
+
+
+def test_linear_choice_matches_linear_fit():
+    rng = np.random.default_rng(22)
+    y = X_INF - 30.0 * DELTA + rng.normal(0.0, SIGMA, DELTA.size)
+    e = np.full(DELTA.size, SIGMA)
+    f, lin = studies.extrapolation_fit(DELTA, y, e), studies.linear_fit(DELTA, y, e)
+    assert f["model"] == "linear"
+    assert f["x_inf"] == pytest.approx(lin["a"], rel=1e-12)
+    assert f["x_inf_err_stat"] == pytest.approx(lin["a_err"], rel=1e-9)
+    assert f["chi2"] == pytest.approx(lin["chi2"], rel=1e-9)
+
+
+def test_few_points_fall_back_to_what_can_be_tested():
+    e = np.full(3, SIGMA)
+    f = studies.extrapolation_fit(DELTA[:3], X_INF - 30 * DELTA[:3] ** 0.7, e)
+    # 3 points: only the straight line keeps a degree of freedom to be tested
+    assert f["model"] == "linear" and set(f["models"]) == {"linear"}
+    f = studies.extrapolation_fit(DELTA[:2], [50.0, 51.0], e[:2])
+    assert f["model"] == "linear" and math.isnan(f["chi2"])
+    f = studies.extrapolation_fit(DELTA[:1], [50.0], e[:1])
+    assert f["model"] is None and math.isnan(f["x_inf"])
+    with pytest.raises(ValueError, match="delta must be > 0"):
+        studies.extrapolation_fit([0.0, 0.1, 0.2], [1, 2, 3], [0.1] * 3)
+
+
+def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
+    rng = np.random.default_rng(23)
+    pts = []
+    for d in DELTA:
+        p = {"seeds": [1, 2], "jet.width": 1 / d, "grain_to_target": d,
+             "psi0_euler_deg": X_INF}
+        for k, v in (("psi0_deg", X_INF - 30 * d ** 0.7), ("exit_speed", 1 - 2 * d),
+                     ("temperature_warm", 0.1 * d), ("temperature_hot", 0.3 * d),
+                     ("euler_speed_rms", 0.5 * d ** 0.5), ("euler_pressure_rms", d)):
+            err = 0.01 * abs(v) + 1e-4
+            p[k], p[k + "_err"] = v + rng.normal(0, err), err
+        pts.append(p)
+    path, numbers = studies.grain_size({"versions": {}, "points": pts}, tmp_path / "gs.png")
+    assert path.exists()
+    for key in studies.EXTRAPOLATED:
+        n = numbers[key]
+        assert {"values", "errors", "at_200", "continuum_fit", "continuum_fit_err",
+                "at_200_fit", "at_200_fit_err", "model", "chi2", "fit"} <= set(n)
+        fig = tmp_path / f"gs_{key}.png"
+        assert n["figure"] == str(fig) and fig.read_bytes()[:4] == b"\x89PNG"
+    assert {"continuum", "continuum_err", "linear"} <= set(numbers["psi0_deg"])
+    assert "power_law" in numbers["temperature_warm"]
+    # Psi0's extrapolation recovers the truth it was made from, within its error
+    p = numbers["psi0_deg"]
+    assert abs(p["continuum_fit"] - X_INF) < 3 * p["continuum_fit_err"]
