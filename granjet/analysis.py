@@ -5,7 +5,10 @@
 (:class:`granjet.ejecta.EjectaAngle`), compares with the exact Euler solution
 (:mod:`granjet.compare`), writes ``fields.h5``, adds an ``"analysis"`` key to
 ``summary.json`` and makes the figures (:func:`report`). Each headline number comes with
-an error bar from block averages: std over blocks / sqrt(blocks - 1).
+an error bar from block averages: std over blocks / sqrt(blocks - 1); Psi0's and the
+exit speed's are the largest of that, half the difference of the two sheets and the
+per-frame series' correlation-time error (:data:`granjet.ejecta.ERROR_RULE`): blocks of
+one run share one packing, and their scatter understated the seed-to-seed one.
 
 Regions behind the headline numbers (all on the bin grid, lengths in d):
 
@@ -39,7 +42,7 @@ from . import compare
 from .files import read_json
 from .config import load as load_config
 from .dumps import DumpSeries, list_dumps, parse_name, read_frame, resolve_reader
-from .ejecta import EjectaAngle, ejecta_results
+from .ejecta import ERROR_RULE, EjectaAngle, ejecta_results
 from .errors import GranjetError, InputFileError
 from . import fields as fields_mod
 from .fields import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
@@ -364,6 +367,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
                exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
+               **_independent_errors(e),
                euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["axis"] & euler["euler_inside"].astype(bool),
@@ -477,8 +481,21 @@ _DEFINITIONS = {
     "dead_zone_height": "height above the target, in D_tar, at which the mean speed on "
                         "the axis (bins within D_tar/8 of it) first reaches 0.1 U0; _euler: "
                         "the same of the Euler field on the same bins",
-    "errors": "_err: std over blocks / sqrt(blocks - 1)",
+    "errors": "_err: std over blocks / sqrt(blocks - 1), except psi0_err_deg and "
+              "exit_speed_err (see psi0_error)",
+    "psi0_error": "psi0_err_deg, exit_speed_err: " + ERROR_RULE + "; each estimate "
+                  "under its own key (psi0_err_blocks_deg is the error bar before issue 20)",
 }
+
+
+def _independent_errors(e) -> dict:
+    """The estimates behind psi0_err_deg and exit_speed_err (ejecta.ERROR_RULE), under
+    their own keys; NaN where the ejecta results lack one (in-situ sums have no
+    per-frame series)."""
+    keys = ("psi0_err_blocks_deg", "psi0_err_sheets_deg", "psi0_err_frames_deg",
+            "psi0_tau_frames", "exit_speed_err_blocks", "exit_speed_err_sheets",
+            "exit_speed_err_frames")
+    return {k: e.get(k, math.nan) for k in keys}
 
 
 def _unavailable(cfg) -> dict:

@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from .fields import FrameAnalysis, Results, block_error
+from .fields import FrameAnalysis, Results, block_error, correlated_error
 
 STREAM_SUMS = ("count", "mass", "mvx_out", "mvy")
 """Per side (right, left): grain samples, mass, outward momentum sign(x) m vx, m vy."""
@@ -94,13 +94,18 @@ class EjectaAngle(FrameAnalysis):
     results.psi0 : float
         Both streams together, radians from the downward axis.
     results.psi0_deg, results.psi0_err_deg : float
-        The same and its error bar (std over blocks / sqrt(blocks - 1)), degrees.
+        The same and its error bar, degrees: the largest of the block error
+        (``psi0_err_blocks_deg``: std over blocks / sqrt(blocks - 1), the error bar
+        before issue 20), half the sheets' difference (``psi0_err_sheets_deg``) and the
+        per-frame series' correlation-time error (``psi0_err_frames_deg``), see
+        :data:`ERROR_RULE`.
     results.psi0_right_deg, results.psi0_left_deg : float
         Each stream alone (a symmetry check), degrees.
     results.block_psi0_deg : list of float
     results.exit_speed, results.exit_speed_err : float
         Speed of the streams' mean velocity (the exit speed; U0 in a perfect fluid), in
-        U0, and its block error.
+        U0, and its error by the same rule (``exit_speed_err_blocks``, ``_sheets``,
+        ``_frames``).
     results.samples : int
         Grain samples in the streams over all frames.
     results.sums : ndarray, shape (blocks, 2, len(STREAM_SUMS))
@@ -113,28 +118,83 @@ class EjectaAngle(FrameAnalysis):
 
     def _prepare(self):
         self._sums = np.zeros((self.n_blocks, 2, len(STREAM_SUMS)))
+        self._frame_sums = []
 
     def _single_frame(self):
         f = self._frame
-        self._sums[self._block] += stream_sums(f.pos, f.vel, f.mass, f.types,
-                                               self.target_width, self.margin)
+        s = stream_sums(f.pos, f.vel, f.mass, f.types, self.target_width, self.margin)
+        self._sums[self._block] += s
+        self._frame_sums.append(s)
 
     def _conclude(self):
-        self._results = ejecta_results(self._sums, self.margin, self.n_frames)
+        self._results = ejecta_results(self._sums, self.margin, self.n_frames,
+                                       frame_sums=np.array(self._frame_sums))
 
 
-def ejecta_results(sums, margin: float, n_frames: int) -> Results:
+#: How the quoted errors of Psi0 and the exit speed are made (summary.json's
+#: definitions). Blocks of one run are a few D_tar/U0 long and share one packing, so
+#: their scatter understates the error (default run: +-0.034 deg from the blocks, while
+#: its two sheets differ by 0.53 deg and reruns scatter by 0.3 deg).
+ERROR_RULE = ("the largest of: the block error (std over blocks / sqrt(blocks - 1), "
+              "_err_blocks); half the difference of the right and left sheets (_err_sheets: "
+              "two estimates made of different grains, so the mean of the two has that "
+              "error if they are independent); and, with per-frame sums, the "
+              "integrated-autocorrelation error of the per-frame series (_err_frames, "
+              "granjet.fields.correlated_error, linearised about the mean)")
+
+
+def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
+    """The estimates of :data:`ERROR_RULE` for Psi0 (deg) and the exit speed (U0), and
+    the quoted (largest) ones, from per-block sums (blocks, 2, k) and per-frame sums
+    (frames, 2, k) or None."""
+    total = sums.sum(axis=0)
+    blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in sums]
+    speeds = [speed_from_sums(b.sum(axis=0)) for b in sums]
+    out = {"psi0_err_blocks_deg": block_error(blocks),
+           "psi0_err_sheets_deg": 0.5 * abs(math.degrees(angle_from_sums(total[0])
+                                                         - angle_from_sums(total[1]))),
+           "exit_speed_err_blocks": block_error(speeds),
+           "exit_speed_err_sheets": 0.5 * abs(speed_from_sums(total[0])
+                                              - speed_from_sums(total[1])),
+           "psi0_err_frames_deg": math.nan, "exit_speed_err_frames": math.nan,
+           "psi0_tau_frames": math.nan}
+    if frame_sums is not None and len(frame_sums) >= 4:
+        f = np.asarray(frame_sums, float).sum(axis=1)       # (frames, k): both sheets
+        m, mvx, mvy = f[:, 1], f[:, 2], f[:, 3]
+        X, Y, M = mvx.mean(), mvy.mean(), m.mean()
+        r2 = X * X + Y * Y
+        if M > 0 and r2 > 0:
+            # the per-frame series whose mean moves Psi0 and the speed as their ratios
+            # of means do, to first order (the delta method)
+            z_psi = (-Y * mvx + X * mvy) / r2
+            s = math.sqrt(r2) / M
+            z_speed = (X * mvx + Y * mvy) / (s * M * M) - s * m / M
+            ce = correlated_error(z_psi)
+            out.update(psi0_err_frames_deg=math.degrees(ce["err"]), psi0_tau_frames=ce["tau"],
+                       exit_speed_err_frames=correlated_error(z_speed)["err"])
+    for key in ("psi0_err", "exit_speed_err"):
+        unit = "_deg" if key == "psi0_err" else ""
+        parts = [out[f"{key}_{k}{unit}"] for k in ("blocks", "sheets", "frames")]
+        parts = [v for v in parts if math.isfinite(v)]
+        out[f"{key}{unit}"] = max(parts) if parts else math.nan
+    return out
+
+
+def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None) -> Results:
     """:class:`EjectaAngle`'s results from per-block stream sums, shape (blocks, 2,
     len(STREAM_SUMS)), however they were summed (over dump frames, or in the engine:
-    :mod:`granjet.insitu`); ``margin`` in d."""
+    :mod:`granjet.insitu`); ``margin`` in d. ``frame_sums``, shape (frames, 2,
+    len(STREAM_SUMS)), the same per frame where they were kept (dump frames), adds the
+    correlation-time estimate to the errors (:data:`ERROR_RULE`)."""
     sums = np.asarray(sums, float)
     total = sums.sum(axis=0)
     both = angle_from_sums(total.sum(axis=0))
     blocks = [math.degrees(angle_from_sums(b.sum(axis=0))) for b in sums]
-    speeds = [speed_from_sums(b.sum(axis=0)) for b in sums]
+    errors = _psi0_and_speed_errors(sums, frame_sums)
     return Results(
-        exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=block_error(speeds),
-        psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=block_error(blocks),
+        exit_speed=speed_from_sums(total.sum(axis=0)), exit_speed_err=errors["exit_speed_err"],
+        psi0=both, psi0_deg=math.degrees(both), psi0_err_deg=errors["psi0_err_deg"],
+        **{k: v for k, v in errors.items() if k not in ("psi0_err_deg", "exit_speed_err")},
         psi0_right_deg=math.degrees(angle_from_sums(total[0])),
         psi0_left_deg=math.degrees(angle_from_sums(total[1])),
         block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=float(margin),

@@ -560,6 +560,61 @@ def block_error(values) -> float:
     return float(np.std(v) / math.sqrt(v.size - 1))
 
 
+def correlated_error(series, c: float = 5.0) -> dict:
+    """Error of the mean of a correlated series, from its integrated autocorrelation time.
+
+    ``tau = 1/2 + sum_{t=1}^{M} rho(t)`` with rho the normalised autocorrelation of the
+    series about its mean, summed up to the first window M >= c tau(M) (Sokal's
+    automatic window: long enough to hold the correlation, short enough that the noise
+    of rho at large t is not summed); ``err = sqrt(2 tau var / n)``. Unlike block errors
+    over a few long blocks, or many short ones, this needs no block length chosen in
+    advance: blocks shorter than the correlation time understate the error (their
+    means are correlated), and that is what block errors of one run do when the
+    correlation time is a good part of a block.
+
+    For an AR(1) series ``x_t = phi x_{t-1} + noise``, ``tau = (1 + phi) / (2 (1 - phi))``.
+    The estimate of tau has a relative standard deviation of about ``sqrt(2 (2M + 1) /
+    n)`` (Sokal), so it needs a series many correlation times long; with fewer than
+    ``c`` frames per correlation time it returns the window reached (``converged``
+    False) and an error that is a lower bound.
+
+    Parameters
+    ----------
+    series : array_like, shape (n,)
+        One value per frame, in time order (NaNs are dropped).
+    c : float
+        Window factor (5 is Sokal's; larger is less biased, noisier).
+
+    Returns
+    -------
+    dict
+        ``err`` (NaN with fewer than 4 finite values), ``tau`` (in frames, >= 1/2),
+        ``window``, ``n``, ``converged``.
+    """
+    x = np.asarray(series, float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n < 4:
+        return {"err": math.nan, "tau": math.nan, "window": 0, "n": n, "converged": False}
+    d = x - x.mean()
+    var = float(np.mean(d * d))
+    if var == 0.0:
+        return {"err": 0.0, "tau": 0.5, "window": 0, "n": n, "converged": True}
+    # autocorrelation by FFT, zero-padded so it is not circular
+    f = np.fft.rfft(d, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n] / (n * var)
+    tau, window, converged = 0.5, 0, False
+    for m in range(1, n):
+        tau += float(acf[m])
+        window = m
+        if m >= c * tau:
+            converged = True
+            break
+    tau = max(tau, 0.5)
+    return {"err": float(math.sqrt(2.0 * tau * var / n)), "tau": tau, "window": window,
+            "n": n, "converged": converged}
+
+
 # -- the analysis-class layer ---------------------------------------------------------
 
 class Results(dict):

@@ -56,3 +56,61 @@ def test_selection_excludes_jet_stuck_and_inward_grains():
     s = stream_sums(pos, vel, np.ones(5), types, D_TAR, 0.25 * D_JET)
     assert s[0, 0] == 1 and s[1, 0] == 1          # one outgoing grain on each side
     assert s[0, 2] == pytest.approx(0.8) and s[1, 2] == pytest.approx(0.8)
+
+
+def _asymmetric_frame(rng, psi_right, psi_left, n=200, noise=0.02, step=0):
+    """Two sheets at different angles (a run whose sheets disagree)."""
+    parts = []
+    for side, psi in ((1.0, psi_right), (-1.0, psi_left)):
+        d = np.array([math.sin(psi), -math.cos(psi)])
+        s = rng.uniform(0.3 * D_JET, 1.5 * D_JET, n)
+        pos = np.array([0.5 * D_TAR, 0.0]) + s[:, None] * d
+        vel = d + rng.normal(0, noise, (n, 2))
+        pos[:, 0] *= side
+        vel[:, 0] *= side
+        parts.append((pos, vel))
+    pos = np.concatenate([p[0] for p in parts])
+    vel = np.concatenate([p[1] for p in parts])
+    return SimpleNamespace(pos=pos, vel=vel, mass=np.ones(len(pos)),
+                           types=np.ones(len(pos), int), step=step)
+
+
+def test_sheets_that_disagree_set_the_error_not_the_blocks():
+    # Right sheet at 50 deg, left at 48 deg, steady: the blocks agree to ~0.01 deg, the
+    # sheets say the angle is known to 1 deg (half their difference).
+    rng = np.random.default_rng(5)
+    frames = [_asymmetric_frame(rng, math.radians(50.0), math.radians(48.0), step=k)
+              for k in range(16)]
+    r = EjectaAngle(frames, D_TAR, D_JET, blocks=4).run().results
+    assert r.psi0_err_blocks_deg < 0.05
+    # the sheets' angles are exact up to the velocity noise (0.02 U0 over 3200 grains per
+    # sheet: 0.02 deg), so half their difference is 1 deg to that
+    assert r.psi0_err_sheets_deg == pytest.approx(1.0, abs=0.02)
+    assert r.psi0_err_deg == max(r.psi0_err_blocks_deg, r.psi0_err_sheets_deg,
+                                 r.psi0_err_frames_deg)
+    assert r.psi0_err_deg == pytest.approx(1.0, abs=0.02)
+    # the old error bar is kept under its own name
+    from granjet.fields import block_error
+    assert r.psi0_err_blocks_deg == block_error(r.block_psi0_deg)
+
+
+def test_a_slow_wander_of_the_angle_is_seen_by_the_frame_series():
+    # Both sheets wander together as an AR(1) series of the angle (phi = 0.95 per frame,
+    # tau ~ 20 frames, sd 1 deg) over 400 frames: 4 blocks of 100 frames each hold ~5
+    # correlation times, so the blocks still see it roughly, while the frame series'
+    # correlation-time error follows the known error of the mean (within the 20-30 %
+    # scatter of one estimate from 20 correlation times: a factor 2 is over 3 sd).
+    rng = np.random.default_rng(6)
+    phi, n = 0.95, 400
+    wander = np.empty(n)
+    wander[0] = rng.normal()
+    for t in range(1, n):
+        wander[t] = phi * wander[t - 1] + math.sqrt(1 - phi * phi) * rng.normal()
+    frames = [_asymmetric_frame(rng, math.radians(50.0 + w), math.radians(50.0 + w),
+                                noise=0.001, step=k) for k, w in enumerate(wander)]
+    r = EjectaAngle(frames, D_TAR, D_JET, blocks=4).run().results
+    k = np.arange(1, n)
+    sem = math.sqrt((1 + 2 * np.sum((1 - k / n) * phi ** k)) / n)     # deg (sd 1 deg)
+    assert 0.5 * sem < r.psi0_err_frames_deg < 2.0 * sem
+    assert r.psi0_tau_frames > 5
+    assert r.psi0_err_deg >= r.psi0_err_frames_deg

@@ -231,3 +231,55 @@ def test_folded_and_unfolded_densities_agree():
     # Identical sums over mirror pairs: round-off only.
     for name in ("number_density", "packing_fraction", "density", "pressure", "ux", "uy"):
         np.testing.assert_allclose(b[name], a[name][:, right], rtol=1e-12, err_msg=name)
+
+
+# -- the error of a correlated series (correlated_error) ----------------------------------
+
+def _ar1(rng, phi, n, series=1):
+    """``series`` stationary AR(1) series x_t = phi x_{t-1} + e_t, e_t ~ N(0, 1)."""
+    x = np.empty((series, n))
+    x[:, 0] = rng.normal(0, 1 / math.sqrt(1 - phi * phi), series)
+    e = rng.normal(0, 1, (series, n))
+    for t in range(1, n):
+        x[:, t] = phi * x[:, t - 1] + e[:, t]
+    return x
+
+
+def _ar1_sem(phi, n):
+    """Exact standard error of the mean of n values of a stationary AR(1) series."""
+    k = np.arange(1, n)
+    return math.sqrt((1 + 2 * np.sum((1 - k / n) * phi ** k)) / (n * (1 - phi * phi)))
+
+
+@pytest.mark.parametrize("phi, n", [(0.0, 2000), (0.9, 4000)])
+def test_correlated_error_matches_the_known_error_of_an_ar1_mean(phi, n):
+    from granjet.fields import correlated_error
+
+    rng = np.random.default_rng(31)
+    xs = _ar1(rng, phi, n, series=100)
+    est = np.array([correlated_error(x)["err"] for x in xs])
+    taus = np.array([correlated_error(x)["tau"] for x in xs])
+    true = _ar1_sem(phi, n)
+    # One estimate scatters by sqrt(2 (2 M + 1) / n) in tau (Sokal; M ~ 5 tau): 10 % in
+    # the error at phi = 0.9 (tau 9.5, measured 10 %), 2 % at phi = 0; the mean of 100 by
+    # a tenth of that. The window (c = 5) truncates exp(-5 / tau...)-small tails and the
+    # mean's subtraction biases tau down by ~tau/n: below 2 %. 6 % covers both at 3 sd.
+    assert est.mean() == pytest.approx(true, rel=0.06)
+    assert taus.mean() == pytest.approx((1 + phi) / (2 * (1 - phi)), rel=0.12)
+    # the spread of the 100 series' own means agrees (its sd has 7 % scatter: 3 sd)
+    assert xs.mean(axis=1).std() == pytest.approx(true, rel=0.21)
+    if phi > 0:
+        # blocks of 8 frames (shorter than the correlation, tau ~ 9.5 frames) understate
+        # it: their means are correlated (measured: 0.57 of the true error).
+        naive = np.mean([block_error(x.reshape(-1, 8).mean(axis=1)) for x in xs])
+        assert naive < 0.75 * true
+
+
+def test_correlated_error_edge_cases():
+    from granjet.fields import correlated_error
+
+    assert math.isnan(correlated_error([1.0, 2.0, 3.0])["err"])
+    assert correlated_error(np.ones(10))["err"] == 0.0
+    # NaNs are dropped, not propagated
+    r = correlated_error([1.0, np.nan, 2.0, 1.5, 0.5, 1.2])
+    assert r["n"] == 5 and math.isfinite(r["err"])
