@@ -467,12 +467,13 @@ def extrapolation_fit(x, y, err, x_eval=1 / 200) -> dict:
 
 
 #: The quantities :func:`grain_size` extrapolates with :func:`extrapolation_fit`, each
-#: with its axis label and reference lines (value, label): the paper's number where the
-#: paper gives one, the perfect fluid's otherwise.
+#: with its axis label and reference lines (value, label) or points (value, label,
+#: delta): the paper's number where the paper gives one, the perfect fluid's otherwise.
 EXTRAPOLATED = {
     "psi0_deg": ("Psi0 (deg)", ((51.0, "paper's DEM 51 deg"),)),
     "exit_speed": ("exit speed / U0", ((1.0, "Euler (no dissipation) 1"),)),
-    "temperature_warm": ("T_G warm / (rho_jet U0^2)", ()),
+    "temperature_warm": ("T_G warm / (rho_jet U0^2)",
+                         ((1e-3, "paper: about 1e-3 at D_tar/D_grain = 200", 1 / 200),)),
     "temperature_hot": ("T_G target edge / (rho_jet U0^2)", ()),
     "euler_speed_rms": ("|u| rms vs Euler (U0)", ((0.0, "Euler 0"),)),
     "euler_pressure_rms": ("p rms vs Euler (rho U0^2)", ((0.0, "Euler 0"),)),
@@ -499,8 +500,11 @@ def _fit_figure(x, y, e, fit, label, refs, path, provenance) -> Path:
                     ms=5, color="tab:green", capsize=3,
                     label=f"at D_grain/D_tar = 1/{1 / fit['x_eval']:g}: "
                           f"{fit['at_eval']:.4g} +- {fit['at_eval_err']:.2g}")
-    for value, lab in refs:
-        ax.axhline(value, color="0.3", lw=1, ls=":", label=lab)
+    for ref in refs:
+        if len(ref) == 3:
+            ax.plot([ref[2]], [ref[0]], "s", mfc="none", color="tab:red", ms=8, label=ref[1])
+        else:
+            ax.axhline(ref[0], color="0.3", lw=1, ls=":", label=ref[1])
     ax.axvline(1 / 200, color="0.6", lw=0.8, ls=":")
     ax.set_xlim(left=-0.002)
     ax.set_xlabel("delta = D_grain / D_tar")
