@@ -500,11 +500,12 @@ def _fit_figure(x, y, e, fit, label, refs, path, provenance) -> Path:
                     ms=5, color="tab:green", capsize=3,
                     label=f"at D_grain/D_tar = 1/{1 / fit['x_eval']:g}: "
                           f"{fit['at_eval']:.4g} +- {fit['at_eval_err']:.2g}")
-    for ref in refs:
+    for k, ref in enumerate(refs):
         if len(ref) == 3:
             ax.plot([ref[2]], [ref[0]], "s", mfc="none", color="tab:red", ms=8, label=ref[1])
         else:
-            ax.axhline(ref[0], color="0.3", lw=1, ls=":", label=ref[1])
+            ax.axhline(ref[0], color=("tab:red", "0.2")[k % 2], lw=1, ls=(":", "-")[k % 2],
+                       label=ref[1])
     ax.axvline(1 / 200, color="0.6", lw=0.8, ls=":")
     ax.set_xlim(left=-0.002)
     ax.set_xlabel("delta = D_grain / D_tar")
