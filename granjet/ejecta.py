@@ -134,7 +134,12 @@ class EjectaAngle(FrameAnalysis):
 #: How the quoted errors of Psi0 and the exit speed are made (summary.json's
 #: definitions). Blocks of one run are a few D_tar/U0 long and share one packing, so
 #: their scatter understates the error (default run: +-0.034 deg from the blocks, while
-#: its two sheets differ by 0.53 deg and reruns scatter by 0.3 deg).
+#: its two sheets differ by 0.53 deg and reruns scatter by 0.3 deg). Measured on the small
+#: jet over seeds 7-12 (sd of Psi0 0.67 deg): the rms of (Psi0_i - mean)/err_i, times
+#: sqrt(6/5), is 3.2 with the block errors and 2.0 with this rule (1 expected, +-0.3 for
+#: six seeds). So it is still a lower bound there: what one 3 D_tar/U0 window of one
+#: packing holds fixed, no estimate inside the run can see; replicas with other seeds
+#: (``granjet run --replicas``) give the error to quote.
 ERROR_RULE = ("the largest of: the block error (std over blocks / sqrt(blocks - 1), "
               "_err_blocks); half the difference of the right and left sheets (_err_sheets: "
               "two estimates made of different grains, so the mean of the two has that "
