@@ -27,6 +27,14 @@ balanced and at rest:
    :data:`PRESSURE_TARGET` kn, whose largest overlap is at most :data:`OVERLAP_JAMMED`
    d (measured: 2e-6 to 5e-6 d). A jammed state every decompression of which unjams (a
    marginal one, seen at W = 12) restarts stage 3 one compression step denser.
+   Near jamming the pressure does not fall continuously on decompression: a state that
+   rearranges lands far below the band (W = 20, L = 160, seed 12345: from p/kn 2.2e-6
+   every decompression by 1e-6 to 4e-6 in phi gave 2.3e-8 to 3.5e-8), so the bracket can
+   close with no state in it. Measured: 5 of 23 seeds at W = 12 (L = 24, 36) restart
+   once; seed 12345 at W = 20 restarts once and converges after 814 s on one core
+   (22 relaxations, 2.1e6 FIRE steps; 1.4e5-2e5 per relaxation near phi_J at 3386
+   disks), against 40-50 s for the default seed 12347. Compressing a rearranged state
+   back up does not shortcut it: it stayed at p/kn ~2e-8 over 1.7e-5 in phi (12 steps).
 
 Because only y is compressed, the jammed period L is data-dependent: the number of disks
 is chosen from :data:`PHI_ESTIMATE` so that L is close to the length asked for, and

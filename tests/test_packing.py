@@ -426,3 +426,44 @@ def test_a_jammed_tile_is_refused_naming_the_packing_fraction(tmp_path, monkeypa
         run.prepare(cfg, tmp_path / "run")
     assert list(tmp_path.iterdir()) == []  # no run directory, no half-prepared one
     pk.check_not_jammed(pk.JAMMED_OVERLAP, 0.82)  # at the bound: fine
+
+
+# -- every seed converges (issue 20) ------------------------------------------------------
+
+#: Seeds at W = 12 whose packings converge (issue 20). Measured (one core, the other
+#: busy), W = 12, L = 24: 0.6-7.6 s each, 17 s for all ten (seeds 2 and 10 take one
+#: restart); at the small config's length L = 36, seeds 1-12: 1.0-6.5 s (seeds 2 and 6
+#: take one restart).
+CONVERGING_SEEDS = tuple(range(1, 11))
+
+
+@pytest.mark.lammps
+def test_ten_seeds_at_w12_converge_into_the_band(tmp_path):
+    _lammps_or_skip()
+    for seed in CONVERGING_SEEDS:
+        p = pk.make_packing(W, L, None, A, seed, cache_dir=tmp_path)
+        s = p.stats()
+        assert s["jammed"], seed
+        assert 0.2 * pk.PRESSURE_TARGET < s["protocol"]["pressure"] <= 2.5 * pk.PRESSURE_TARGET
+        assert s["max_overlap"] <= pk.OVERLAP_JAMMED
+        assert abs(p.packing_fraction - PHI_J_SMALL) < PHI_J_BAND, seed
+
+
+@pytest.mark.lammps
+@pytest.mark.slow
+def test_seed_12345_of_the_default_jet_converges(tmp_path):
+    # The default jet's width and tile length (W = 20, L = 160, 3386 disks) with seed
+    # 12345. Measured (one core, the other busy): 814 s and 789 s, 22 relaxations, 2.1e6 FIRE
+    # steps. The first approach closes its bracket above the band (every decompression
+    # of p/kn 2.2e-6 rearranges to ~3e-8, six relaxations of 1.4e5-2e5 FIRE steps, 460 s)
+    # and the one restart converges at p/kn 1.08e-6: slow, not a loop.
+    _lammps_or_skip()
+    p = pk.make_packing(20.0, 160.0, None, A, 12345, cache_dir=tmp_path)
+    s = p.stats()
+    assert s["jammed"]
+    assert 0.2 * pk.PRESSURE_TARGET < s["protocol"]["pressure"] <= 2.5 * pk.PRESSURE_TARGET
+    assert s["max_overlap"] <= pk.OVERLAP_JAMMED
+    assert s["protocol"]["restarts"] == 1
+    # phi_J at W = 20, L = 160 is 0.841 +- 0.001 (module docstring): 4 sd
+    assert abs(p.packing_fraction - 0.841) < 0.004
+    assert abs(s["contact_number"] - 4.0) < 0.03
