@@ -346,3 +346,47 @@ def test_axis_profile_and_pressure_excess_of_a_known_field():
     axis[0] = False  # a row without axis bins is NaN, not 0
     prof = axis_profile(field, axis)
     assert math.isnan(prof[0]) and np.all(prof[1:] == 2.0)
+
+
+# -- mu(I) ------------------------------------------------------------------------------------
+
+def test_mu_and_inertial_of_a_simple_shear_with_a_known_friction():
+    from granjet.fields.coarse import mu_and_inertial
+
+    # simple shear u_x = g y under a pressure P and a shear stress tau = 0.4 P, on top of
+    # any normal-stress difference: mu = sqrt(N^2 + tau^2)/P, I = g / sqrt(P / rho)
+    g, P, rho = 0.3, 0.05, 0.84
+    for N in (0.0, 0.01):
+        sxx, syy, sxy = np.full(4, P + N), np.full(4, P - N), np.full(4, 0.4 * P)
+        zero = np.zeros(4)
+        mu, inertial = mu_and_inertial(sxx, syy, sxy, zero, np.full(4, g), zero, zero,
+                                       p_scale=1 / rho)
+        np.testing.assert_allclose(mu, np.hypot(N, 0.4 * P) / P, rtol=1e-12)
+        np.testing.assert_allclose(inertial, g / np.sqrt(P / rho), rtol=1e-12)
+    # a rigid rotation has no strain rate (I = 0), and no pressure gives NaN, not inf
+    mu, inertial = mu_and_inertial(np.array([P, 0.0]), np.array([P, 0.0]), np.zeros(2),
+                                   np.zeros(2), np.full(2, -g), np.full(2, g), np.zeros(2),
+                                   p_scale=1.0)
+    assert inertial[0] == 0 and mu[0] == 0 and np.isnan(mu[1]) and np.isnan(inertial[1])
+
+
+def test_derived_inertial_number_of_a_linear_shear_flow():
+    # grains moving with u_x = g y (no noise): derive's gradients give gamma_dot = g in the
+    # interior bins, so I = g / sqrt(p / rho) there; p is the kinetic stress only (no
+    # contacts) and comes from the fit residual, so the check is on I * sqrt(p / rho) = g
+    rng = np.random.default_rng(4)
+    h, L, g = 2.0, 12.0, 0.1
+    grid = Grid.covering((0, L, 0, L), h)
+    sums = 0
+    for _ in range(20):
+        pos = rng.uniform(0, L, size=(36 * 60, 2))
+        vel = np.column_stack([g * pos[:, 1], np.zeros(len(pos))]) \
+            + rng.normal(0, 0.02, size=pos.shape)
+        sums = sums + _sums(grid, pos, vel, np.ones(len(pos)))
+    f = derive(sums, 20, grid, rho_jet=1.0)
+    inner = np.zeros(f["speed"].shape, bool)
+    inner[1:-1, 1:-1] = True  # centred differences need both neighbours
+    gamma = f["inertial_number"][inner] * np.sqrt(f["pressure"][inner])
+    # the mean field is fitted from noisy samples (sd 0.02 over ~2400 a bin): the
+    # gradient's error is ~0.02 / sqrt(n) / h ~ 2e-4, i.e. 0.2 % of g; 2 % per bin
+    np.testing.assert_allclose(gamma, g, rtol=0.02)

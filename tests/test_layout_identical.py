@@ -122,9 +122,11 @@ def test_small_run_is_unchanged(before, tmp_path):
                 compared += 1
         assert compared >= 20
     numbers = [json.loads((d / "summary.json").read_text())["analysis"] for d in (old, new)]
-    for key in ("psi0_deg", "psi0_err_deg", "exit_speed", "temperature_warm",
+    # (psi0_err_deg and exit_speed_err changed on purpose since: ejecta.ERROR_RULE)
+    for key in ("psi0_deg", "psi0_err_blocks_deg", "exit_speed", "temperature_warm",
                 "momentum_closure", "feed_load_fraction", "euler_speed_rms"):
-        assert numbers[0][key] == numbers[1][key], key
+        before = numbers[0].get(key, numbers[0].get("psi0_err_deg"))  # its old name
+        assert before == numbers[1][key], key
 
 
 def test_default_deck_directory_is_unchanged(before, tmp_path):

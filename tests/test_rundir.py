@@ -55,3 +55,21 @@ def test_ledger_rows_read_back_as_written(tmp_path):
 
 def test_target_header():
     assert rundir.target_header(3) == "step,strip0,strip1,strip2"
+
+
+def test_the_run_record_reads_runs_written_before_it_had_a_schema(tmp_path):
+    from conftest import write_record
+    from granjet.errors import InputFileError
+
+    write_record(tmp_path)
+    data = json.loads((tmp_path / "run.json").read_text())
+    assert data["schema"] == rundir.SCHEMA == 1
+    del data["schema"]  # as every run.json before the typed record (same keys otherwise)
+    record = rundir.RunRecord.from_dict(data)
+    assert record.schema == 1 and record.to_dict() == {**data, "schema": 1}
+    with pytest.raises(InputFileError, match="schema 2"):
+        rundir.RunRecord.from_dict({**data, "schema": 2})
+    with pytest.raises(InputFileError, match=r"dt = 'fast': must be a float"):
+        rundir.RunRecord.from_dict({**data, "dt": "fast"})
+    with pytest.raises(InputFileError, match="unknown key"):
+        rundir.RunRecord.from_dict({**data, "speed": 1.0})

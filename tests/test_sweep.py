@@ -275,3 +275,32 @@ def test_plan_predicts_the_small_jets_cost(small_run):
                     "--throughput", "1e7")
     numbers = json.loads(proc.stdout)
     assert numbers["predicted_seconds"] == pytest.approx(numbers["atom_steps"] / 2e7)
+
+
+def test_a_run_that_only_checkpoints_differently_is_the_same_point():
+    # a long run made apart (inputs/examples/d56.toml checkpoints every 0.5 D_tar/U0)
+    # is the grain-size point of `granjet paper --scale full` (the default's 2.0)
+    from granjet.studies.sweep import same_run
+
+    base = config.load()
+    point = Point((("jet.width", 56.0),), 1).config(base)
+    made = config.load("d56")
+    assert same_run(made, point) and made != point
+    assert not same_run(made.replace(**{"grains.friction": 0.3}), point)
+
+
+def test_predictions_use_what_this_machine_measured(tmp_path, monkeypatch):
+    from granjet.config import plan as plan_mod
+
+    monkeypatch.setenv("GRANJET_CACHE", str(tmp_path))
+    default, source = plan_mod.throughput()
+    assert default == plan_mod.THROUGHPUT and "no lammps run" in source
+    plan_mod.record_throughput(9.0e6, 300.0, 1, "lammps")
+    plan_mod.record_throughput(11.0e6, 300.0, 1, "lammps")
+    plan_mod.record_throughput(2.0e6, 5.0, 1, "lammps")     # too short to count
+    plan_mod.record_throughput(30.0e6, 300.0, 2, "lammps")  # two ranks: not per rank
+    rate, source = plan_mod.throughput()
+    assert rate == 10.0e6 and "last 2 serial lammps" in source
+    assert plan_mod.throughput("liggghts")[0] == plan_mod.THROUGHPUT
+    # the packing's own cost grows with its disks: the default's is about a minute
+    assert 30 < plan_mod.packing_seconds(config.load()) < 120

@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from granjet.fields.ejecta import ERROR_RULE
+
 #: the units of the analysis's numbers, by number or group (summary.json ``units``)
 UNITS = {"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
          "exit_speed": "U0", "target_force": "rho_jet U0^2 D_jet",
@@ -21,7 +23,7 @@ UNITS = {"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
          "euler_p": "p/p_max", "psi0": "deg from the downward jet axis",
          "free_surface_offset": "D_jet", "window_time": "D_tar/U0",
          "dead_zone_height": "D_tar", "axis_departure_height": "D_jet",
-         "axis_pressure_excess": "rho_jet U0^2"}
+         "axis_pressure_excess": "rho_jet U0^2", "mu_eff": "1", "inertial_number": "1"}
 
 #: what each number (or group of numbers) is (summary.json ``definitions``)
 DEFINITIONS = {
@@ -62,13 +64,22 @@ DEFINITIONS = {
     "dead_zone_height": "height above the target, in D_tar, at which the mean speed on "
                         "the axis (bins within D_tar/8 of it) first reaches 0.1 U0; _euler: "
                         "the same of the Euler field on the same bins",
-    "errors": "_err: std over blocks / sqrt(blocks - 1)",
+    "errors": "_err: std over blocks / sqrt(blocks - 1), except psi0_err_deg and "
+              "exit_speed_err (see psi0_error)",
+    "psi0_error": "psi0_err_deg, exit_speed_err: " + ERROR_RULE + "; each estimate "
+                  "under its own key (psi0_err_blocks_deg is the block error alone)",
     "axis_departure_height": "height on the axis (bins within D_tar/8 of it), in D_jet, "
                              "where the DEM speed, coming down from the flux line, first "
                              "differs from Euler's by more than 0.02 U0 (linear between "
                              "bin centres)",
     "axis_pressure_excess": "mean of DEM - Euler pressure on the axis between 1 and 1.6 "
                             "D_jet above the target, rho_jet U0^2",
+    "mu_eff": "median over the divergence's bins (within 1 D_jet of the target, inside "
+              "the DEM jet) of the effective friction |tau|/p, tau the deviatoric part of "
+              "the stress (contact + kinetic)",
+    "inertial_number": "median over the same bins of I = gamma_dot d / sqrt(p/rho_grain), "
+                       "gamma_dot = 2 |D'| the deviatoric strain rate of the mean "
+                       "velocity field (simple shear u_x = g y: gamma_dot = g)",
 }
 
 
@@ -136,6 +147,8 @@ NUMBERS = (
     Number("dead_zone_height", "dead zone height"),
     Number("axis_departure_height", "axis leaves Euler at"),
     Number("axis_pressure_excess", "axis pressure excess"),
+    Number("mu_eff_median", "mu_eff median", group="mu_eff"),
+    Number("inertial_number_median", "inertial number median", group="inertial_number"),
     Number("flux_balance", "mass flux out/in", section="simulation", err=None),
     Number("flux_in", "mass flux in", section="simulation", err=None),
     Number("engine_seconds", "engine seconds", section="simulation", err=None,

@@ -5,7 +5,10 @@
 (:class:`granjet.ejecta.EjectaAngle`), compares with the exact Euler solution
 (:mod:`granjet.compare`), writes ``fields.h5``, adds an ``"analysis"`` key to
 ``summary.json`` and makes the figures (:func:`report`). Each headline number comes with
-an error bar from block averages: std over blocks / sqrt(blocks - 1).
+an error bar from block averages: std over blocks / sqrt(blocks - 1); Psi0's and the
+exit speed's are the largest of that, half the difference of the two sheets and the
+per-frame series' correlation-time error (:data:`granjet.fields.ejecta.ERROR_RULE`):
+blocks of one run share one packing, and their scatter understated the seed-to-seed one.
 
 Regions behind the headline numbers (all on the bin grid, lengths in d):
 
@@ -183,6 +186,9 @@ def headline(fields: dict, regions: dict, euler: dict, compare_region) -> dict:
         a = np.abs(fields[name][regions["near"]])
         out[f"{name}_median"] = _stat(a, "median")
         out[f"{name}_p90"] = _stat(a, "p90")
+    # the mu(I) picture near the target: the effective friction and the inertial number
+    for name in ("mu_eff", "inertial_number"):
+        out[f"{name}_median"] = _stat(fields[name][regions["near"]], "median")
     # the early deceleration: where the axis speed leaves Euler's, and the pressure excess
     axis = regions["axis"] & fields["valid"] & euler["euler_inside"].astype(bool)
     D_jet = regions["D_jet"]
@@ -391,6 +397,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
                exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
+               **_independent_errors(e),
                euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["axis"] & euler["euler_inside"].astype(bool),
@@ -457,6 +464,16 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     out = _jsonable(out)
     update_summary(run_dir / SUMMARY_FILE, out)
     return out
+
+
+def _independent_errors(e) -> dict:
+    """The estimates behind psi0_err_deg and exit_speed_err (ejecta.ERROR_RULE), under
+    their own keys; NaN where the ejecta results lack one (in-situ sums have no
+    per-frame series)."""
+    keys = ("psi0_err_blocks_deg", "psi0_err_sheets_deg", "psi0_err_frames_deg",
+            "psi0_tau_frames", "exit_speed_err_blocks", "exit_speed_err_sheets",
+            "exit_speed_err_frames")
+    return {k: e.get(k, math.nan) for k in keys}
 
 
 def _unavailable(cfg) -> dict:

@@ -14,12 +14,13 @@ from pathlib import Path
 from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt, format_error, in_table
-from granjet.config.plan import THROUGHPUT, estimate
+from granjet.config.plan import estimate, packing_seconds, throughput
 from granjet.deck.standalone import DECK, RESUME, SCRIPT, write_deck
 from granjet.errors import ConfigError
+from granjet.packing import is_cached
 from granjet.runtime import mpi as launcher
 from granjet.studies.replicas import run_replicas
-from granjet.studies.sweep import (_show, default_jobs, grid, parse_set, plan, sweep)
+from granjet.studies.sweep import _show, default_jobs, grid, parse_set, plan, sweep
 from granjet.workflow.run import run
 from granjet.analysis.pipeline import analyze
 from granjet.analysis.report import report
@@ -191,11 +192,15 @@ def plan_cli(args) -> int:
     """``granjet plan [CONFIG] [--np N] [--throughput X] [--json]``."""
     cfg = config_mod.load(args.config)
     ranks = args.np or cfg.run.ranks
-    per_rank = args.throughput or THROUGHPUT
+    if args.throughput:
+        per_rank, source = args.throughput, "given (--throughput)"
+    else:
+        per_rank, source = throughput(cfg.run.engine)
     est = estimate(cfg, per_rank * ranks)
-    est.update(ranks=ranks, throughput_per_rank=per_rank,
-               throughput_source="given (--throughput)" if args.throughput else
-               "measured here: one serial default run beside another job (plan.THROUGHPUT)")
+    cached = is_cached(cfg)
+    est.update(ranks=ranks, throughput_per_rank=per_rank, throughput_source=source,
+               packing_cached=cached,
+               packing_seconds=0.0 if cached else packing_seconds(cfg))
     if args.json:
         print(json.dumps(est, indent=2))
         return 0
@@ -205,9 +210,12 @@ def plan_cli(args) -> int:
     print(f"dumps             : {est['dump_frames']} frames, about "
           f"{est['dump_bytes'] / 2**20:.0f} MiB ({cfg.output.dump_format})")
     hours = est["predicted_seconds"] / 3600
-    print(f"predicted         : {est['predicted_seconds'] / 60:.1f} min ({hours:.2f} h) on "
-          f"{ranks} rank(s) at {per_rank / 1e6:.1f} M atom-steps/s per rank, "
-          f"{est['throughput_source']}; assumes perfect scaling over ranks")
+    print(f"predicted         : {est['predicted_seconds'] / 60:.1f} min ({hours:.2f} h) in "
+          f"the engine on {ranks} rank(s) at {per_rank / 1e6:.1f} M atom-steps/s per rank, "
+          f"{source}; assumes perfect scaling over ranks")
+    print("packing           : " + ("in the cache" if cached else
+                                    f"not in the cache: about {est['packing_seconds'] / 60:.0f}"
+                                    " min more, once, to make it (one core)"))
     return 0
 
 
@@ -258,7 +266,7 @@ def sweep_cli(args) -> int:
     for p in points:  # every combination is a valid config, or nothing runs
         p.config(base)
     if args.plan:
-        print_plan(plan(base, points, out, throughput=args.throughput or THROUGHPUT,
+        print_plan(plan(base, points, out, throughput=args.throughput or throughput()[0],
                         jobs=jobs))
         return 0
     result = sweep(base, sets, seeds, out, jobs=jobs, progress=log.info)

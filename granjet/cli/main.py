@@ -20,7 +20,7 @@ from granjet import config, log
 from granjet.analysis.euler_report import GEOMETRIES, SOLVERS, euler_report
 from granjet.cli import commands
 from granjet.config import allowed, check, setting
-from granjet.config.plan import estimate
+from granjet.config.plan import estimate, throughput
 from granjet.config.shipped import EXAMPLES, examples
 from granjet.errors import ConfigError, GranjetError, Stopped
 from granjet.runtime import mpi as launcher
@@ -98,10 +98,10 @@ def _cmd_examples(args) -> int:
     width = max(map(len, shown), default=0)
     wrap = textwrap.TextWrapper(width=96, subsequent_indent=" " * (width + 2))
     for name, about in shown.items():
-        cost = estimate(config.load(name))["predicted_seconds"]
+        cost = estimate(config.load(name), throughput()[0])["predicted_seconds"]
         print(wrap.fill(f"{name:<{width}}  {about} (~{_duration(cost)} on one core)"))
-    print(f"(run one with `granjet run NAME`; `granjet plan NAME` says what it costs and how "
-          f"that is predicted; the files are in {EXAMPLES})")
+    print(f"(costs in the engine at {throughput()[1]}; run one with `granjet run NAME`; "
+          f"`granjet plan NAME` says more; the files are in {EXAMPLES})")
     return 0
 
 
@@ -255,8 +255,8 @@ def build_parser() -> argparse.ArgumentParser:
     pp = sub.add_parser("paper", help="every figure of the paper, with an index page "
                                       "(runs its studies; resumable)")
     pp.add_argument("--scale", choices=("quick", "full", "paper"), default="quick",
-                    help="quick: minutes (default); full: about 2 h on 2 cores, D_jet up to "
-                         "40 d; paper: write the D_jet = 200 d cluster job, run nothing")
+                    help="quick: minutes (default); full: D_jet up to 80 d, hours on 2 "
+                         "cores; paper: write the D_jet = 200 d cluster job, run nothing")
     pp.add_argument("--out", help="output directory (default ./paper-<scale>)")
     pp.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
                     help="runs at once, one core each (default: the machine's cores)")

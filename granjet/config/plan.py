@@ -13,7 +13,12 @@ about 5 % for the default.
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import statistics
+import time
+from pathlib import Path
 
 from granjet.config.contact import contact
 from granjet.config.derived import PHI_JAMMED
@@ -34,6 +39,77 @@ EJECTA_AREA = 1.25
 #: 15 D_tar/U0 beside the benchmark; at cf3f07c 16.3 and 18.5 M beside another run;
 #: the mean of those five, 17.8 M, rounded down)
 THROUGHPUT = 17e6
+
+#: the measured throughputs kept (the newest), and the shortest run that counts: a
+#: shorter one measures its start-up more than its steps
+KEEP_RUNS = 20
+MIN_ENGINE_SECONDS = 30.0
+#: a jammed packing's cost, when it is not cached: about PACKING_SECONDS (N /
+#: PACKING_GRAINS)^PACKING_POWER on one core (measured on the development machine:
+#: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500)
+PACKING_SECONDS, PACKING_GRAINS, PACKING_POWER = 50.0, 3400, 1.6
+
+
+def cache_dir() -> Path:
+    """granjet's cache on this machine: ``$GRANJET_CACHE`` or ``~/.cache/granjet``
+    (packings, and the throughput the runs measured)."""
+    base = os.environ.get("GRANJET_CACHE")
+    return Path(base) if base else Path.home() / ".cache" / "granjet"
+
+
+def _throughput_file() -> Path:
+    return cache_dir() / "throughput.json"
+
+
+def record_throughput(atom_steps_per_second: float, engine_seconds: float, ranks: int,
+                      engine: str) -> None:
+    """Keep what a finished run measured (the newest :data:`KEEP_RUNS`), for
+    :func:`throughput`; runs shorter than :data:`MIN_ENGINE_SECONDS` are not kept."""
+    if not (engine_seconds >= MIN_ENGINE_SECONDS and atom_steps_per_second > 0):
+        return
+    path = _throughput_file()
+    try:
+        runs = json.loads(path.read_text()) if path.exists() else []
+    except (OSError, ValueError):
+        runs = []  # a broken cache file is replaced, not a reason to fail a run
+    runs.append({"atom_steps_per_second": float(atom_steps_per_second), "ranks": int(ranks),
+                 "engine": engine, "engine_seconds": float(engine_seconds),
+                 "date": time.strftime("%Y-%m-%d")})
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(runs[-KEEP_RUNS:], indent=1))
+        os.replace(tmp, path)
+    except OSError:
+        pass  # a read-only home: predictions keep the default
+
+
+def throughput(engine: str = "lammps") -> tuple[float, str]:
+    """The atom-steps/s per rank to predict with, and where it comes from: the median of
+    this machine's last serial runs of ``engine`` (kept by :func:`record_throughput`), or
+    granjet's default :data:`THROUGHPUT` if none has run here yet."""
+    try:
+        runs = json.loads(_throughput_file().read_text())
+    except (OSError, ValueError):
+        runs = []
+    rates = [r["atom_steps_per_second"] for r in runs if isinstance(r, dict)
+             and r.get("ranks") == 1 and r.get("engine") == engine
+             and isinstance(r.get("atom_steps_per_second"), (int, float))]
+    if not rates:
+        return THROUGHPUT, ("granjet's default, measured on its development machine (no "
+                            f"{engine} run has finished on this one yet)")
+    return float(statistics.median(rates)), (
+        f"measured on this machine: the median of its last {len(rates)} serial {engine} "
+        f"run(s) ({_throughput_file()})")
+
+
+def packing_seconds(cfg: Config) -> float:
+    """The predicted time (one core) to make the packing of ``cfg``, if it is not cached:
+    its disks fill the jet's width times its repeat length at :data:`PHI_JAMMED`."""
+    a = cfg.jet.polydispersity
+    mean_area = math.pi / 4 * (1 + a * a / 3)
+    disks = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / mean_area
+    return PACKING_SECONDS * (disks / PACKING_GRAINS) ** PACKING_POWER
 
 
 def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:

@@ -31,6 +31,7 @@ from typing import Sequence
 
 import numpy as np
 
+from granjet.config.contact import GRAIN_DENSITY
 from granjet.errors import GranjetError
 
 SUMS = ("count", "mass", "area", "px", "py", "mvxx", "mvyy", "mvxy", "sxx", "syy", "sxy",
@@ -253,13 +254,41 @@ def _gradients(f, grid: Grid, odd: bool, wall=None, wall_odd: bool = False):
     return dfdx, dfdy
 
 
-def _div_curl(ux, uy, grid: Grid, target_width: float, wall):
-    """D_tar div u and D_tar (curl u)_z of a bin field, shape (ny, nx) each, with the
-    fold's and the wall's mirror conditions (``wall`` from :func:`_wall_rows`)."""
+def _velocity_gradients(ux, uy, grid: Grid, wall):
+    """d ux/dx, d ux/dy, d uy/dx, d uy/dy of a bin field (U0/d), with the fold's and the
+    wall's mirror conditions (``wall`` from :func:`_wall_rows`)."""
     ux_odd, uy_odd = (wall[2], wall[3]) if wall is not None else (False, False)
     dux_dx, dux_dy = _gradients(ux, grid, odd=True, wall=wall, wall_odd=ux_odd)
     duy_dx, duy_dy = _gradients(uy, grid, odd=False, wall=wall, wall_odd=uy_odd)
+    return dux_dx, dux_dy, duy_dx, duy_dy
+
+
+def _div_curl(ux, uy, grid: Grid, target_width: float, wall):
+    """D_tar div u and D_tar (curl u)_z of a bin field, shape (ny, nx) each."""
+    dux_dx, dux_dy, duy_dx, duy_dy = _velocity_gradients(ux, uy, grid, wall)
     return target_width * (dux_dx + duy_dy), target_width * (duy_dx - dux_dy)
+
+
+def mu_and_inertial(sxx, syy, sxy, dux_dx, dux_dy, duy_dx, duy_dy, p_scale: float):
+    """The effective friction and the inertial number of a 2D stress and velocity field.
+
+    ``mu_eff = |tau| / p`` with ``p = (sxx + syy)/2`` and ``|tau| = sqrt(((sxx - syy)/2)^2
+    + sxy^2)`` the deviatoric stress's magnitude (positive in compression or not: only
+    magnitudes enter); ``I = gamma_dot d / sqrt(p / rho_grain)`` with ``gamma_dot = 2
+    sqrt(D'_xx^2 + D'_xy^2)``, D' the deviatoric strain rate, so that simple shear
+    ``u_x = g y`` has ``gamma_dot = g``; ``d`` = 1 (the mean diameter). ``p_scale``
+    turns ``p`` into ``p / rho_grain`` (rho_jet / rho_grain for stresses in rho_jet U0^2).
+    Arrays of one shape; NaN where ``p <= 0`` or an input is NaN.
+    """
+    p = 0.5 * (np.asarray(sxx, float) + np.asarray(syy, float))
+    tau = np.hypot(0.5 * (np.asarray(sxx, float) - np.asarray(syy, float)), sxy)
+    gamma = 2.0 * np.hypot(0.5 * (np.asarray(dux_dx, float) - np.asarray(duy_dy, float)),
+                           0.5 * (np.asarray(dux_dy, float) + np.asarray(duy_dx, float)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = p > 0
+        mu = np.where(ok, tau / p, np.nan)
+        inertial = np.where(ok, gamma / np.sqrt(np.where(ok, p, 1.0) * p_scale), np.nan)
+    return mu, inertial
 
 
 def centre_pressure_bins(grid: Grid) -> np.ndarray:
@@ -414,6 +443,9 @@ def derive(sums: np.ndarray, frames: int, grid: Grid, *, rho_jet: float = 1.0,
     out["p_over_pmax"] = out["pressure"] / p_max if p_max else out["pressure"] * np.nan
     out["divergence"], out["curl"] = _div_curl(ux, uy, grid, target_width, walls)
     out["vorticity"] = np.abs(out["curl"])
+    out["mu_eff"], out["inertial_number"] = mu_and_inertial(
+        out["sigma_xx"], out["sigma_yy"], out["sigma_xy"],
+        *_velocity_gradients(ux, uy, grid, walls), p_scale=rho_jet / GRAIN_DENSITY)
     return out
 
 
@@ -544,6 +576,8 @@ FIELD_UNITS = {
     "divergence": ("D_tar div<u> / U0", "U0/D_tar"),
     "curl": ("D_tar (curl <u>)_z / U0", "U0/D_tar"),
     "vorticity": ("D_tar |curl <u>| / U0", "U0/D_tar"),
+    "mu_eff": ("effective friction |tau|/p, tau the deviatoric stress", "1"),
+    "inertial_number": ("inertial number I = gamma_dot d / sqrt(p / rho_grain)", "1"),
 }
 """(long name, unit) of every field :func:`derive` returns, for files and figures."""
 
@@ -558,6 +592,61 @@ def block_error(values) -> float:
     if v.size < 2:
         return math.nan
     return float(np.std(v) / math.sqrt(v.size - 1))
+
+
+def correlated_error(series, c: float = 5.0) -> dict:
+    """Error of the mean of a correlated series, from its integrated autocorrelation time.
+
+    ``tau = 1/2 + sum_{t=1}^{M} rho(t)`` with rho the normalised autocorrelation of the
+    series about its mean, summed up to the first window M >= c tau(M) (Sokal's
+    automatic window: long enough to hold the correlation, short enough that the noise
+    of rho at large t is not summed); ``err = sqrt(2 tau var / n)``. Unlike block errors
+    over a few long blocks, or many short ones, this needs no block length chosen in
+    advance: blocks shorter than the correlation time understate the error (their
+    means are correlated), and that is what block errors of one run do when the
+    correlation time is a good part of a block.
+
+    For an AR(1) series ``x_t = phi x_{t-1} + noise``, ``tau = (1 + phi) / (2 (1 - phi))``.
+    The estimate of tau has a relative standard deviation of about ``sqrt(2 (2M + 1) /
+    n)`` (Sokal), so it needs a series many correlation times long; with fewer than
+    ``c`` frames per correlation time it returns the window reached (``converged``
+    False) and an error that is a lower bound.
+
+    Parameters
+    ----------
+    series : array_like, shape (n,)
+        One value per frame, in time order (NaNs are dropped).
+    c : float
+        Window factor (5 is Sokal's; larger is less biased, noisier).
+
+    Returns
+    -------
+    dict
+        ``err`` (NaN with fewer than 4 finite values), ``tau`` (in frames, >= 1/2),
+        ``window``, ``n``, ``converged``.
+    """
+    x = np.asarray(series, float)
+    x = x[np.isfinite(x)]
+    n = int(x.size)
+    if n < 4:
+        return {"err": math.nan, "tau": math.nan, "window": 0, "n": n, "converged": False}
+    d = x - x.mean()
+    var = float(np.mean(d * d))
+    if var == 0.0:
+        return {"err": 0.0, "tau": 0.5, "window": 0, "n": n, "converged": True}
+    # autocorrelation by FFT, zero-padded so it is not circular
+    f = np.fft.rfft(d, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n] / (n * var)
+    tau, window, converged = 0.5, 0, False
+    for m in range(1, n):
+        tau += float(acf[m])
+        window = m
+        if m >= c * tau:
+            converged = True
+            break
+    tau = max(tau, 0.5)
+    return {"err": float(math.sqrt(2.0 * tau * var / n)), "tau": tau, "window": window,
+            "n": n, "converged": converged}
 
 
 # -- the analysis-class layer ---------------------------------------------------------

@@ -3,8 +3,8 @@ once by a LAMMPS FIRE protocol and cached, and cut into the pieces the jet is fe
 (:mod:`.jamming`).
 """
 
-from granjet.packing.jamming import (Packing, cache_root, check_not_jammed, make_packing,
-                                     packing_for, pieces, write_lammps_data)
+from granjet.packing.jamming import (Packing, cache_root, check_not_jammed, is_cached,
+                                     make_packing, packing_for, pieces, write_lammps_data)
 
-__all__ = ["Packing", "cache_root", "check_not_jammed", "make_packing", "packing_for",
-           "pieces", "write_lammps_data"]
+__all__ = ["Packing", "cache_root", "check_not_jammed", "is_cached", "make_packing",
+           "packing_for", "pieces", "write_lammps_data"]

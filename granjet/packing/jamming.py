@@ -27,6 +27,14 @@ balanced and at rest:
    :data:`PRESSURE_TARGET` kn, whose largest overlap is at most :data:`PROTOCOL_MAX_OVERLAP`
    d (measured: 2e-6 to 5e-6 d). A jammed state every decompression of which unjams (a
    marginal one, seen at W = 12) restarts stage 3 one compression step denser.
+   Near jamming the pressure does not fall continuously on decompression: a state that
+   rearranges lands far below the band (W = 20, L = 160, seed 12345: from p/kn 2.2e-6
+   every decompression by 1e-6 to 4e-6 in phi gave 2.3e-8 to 3.5e-8), so the bracket can
+   close with no state in it. Measured: 5 of 23 seeds at W = 12 (L = 24, 36) restart
+   once; seed 12345 at W = 20 restarts once and converges after 814 s on one core
+   (22 relaxations, 2.1e6 FIRE steps; 1.4e5-2e5 per relaxation near phi_J at 3386
+   disks), against 40-50 s for the default seed 12347. Compressing a rearranged state
+   back up does not shortcut it: it stayed at p/kn ~2e-8 over 1.7e-5 in phi (12 steps).
 
 Because only y is compressed, the jammed period L is data-dependent: the number of disks
 is chosen from :data:`granjet.config.derived.PHI_JAMMED` so that L is close to the length
@@ -41,7 +49,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import tempfile
 import time
 import warnings
@@ -58,6 +65,7 @@ from granjet.errors import ConfigError, EngineError
 import jinja2
 from granjet.runtime.lammps import open_lammps
 from granjet.config.derived import PHI_JAMMED
+from granjet.config.plan import cache_dir as granjet_cache
 
 #: Bump whenever the generation protocol or its parameters change: it is part of the
 #: cache key, so old cached packings are not reused.
@@ -461,10 +469,7 @@ def draw_diameters(width, length, packing_fraction, polydispersity, rng) -> np.n
 
 def cache_root() -> Path:
     """Where packings are cached: ``$GRANJET_CACHE/packings`` or ``~/.cache/granjet/packings``."""
-    base = os.environ.get("GRANJET_CACHE")
-    if base:
-        return Path(base) / "packings"
-    return Path.home() / ".cache" / "granjet" / "packings"
+    return granjet_cache() / "packings"
 
 
 def _cache_key(width, length, packing_fraction, polydispersity, seed) -> str:
@@ -1081,6 +1086,15 @@ def packing_for(cfg, progress: Callable[[str], None] | None = None) -> Packing:
     length = getattr(cfg, "jet_repeat_length", cfg.tile_length)
     return make_packing(cfg.jet.width, length, None if phi == 0.0 else phi,
                         cfg.jet.polydispersity, cfg.seed, progress=progress)
+
+
+def is_cached(cfg) -> bool:
+    """Whether the packing :func:`packing_for` gives ``cfg`` is in the cache already."""
+    phi = cfg.jet.packing_fraction
+    length = getattr(cfg, "jet_repeat_length", cfg.tile_length)
+    key = _cache_key(float(cfg.jet.width), float(length), None if phi == 0.0 else float(phi),
+                     float(cfg.jet.polydispersity), int(cfg.seed))
+    return (cache_root() / (key + ".npz")).exists()
 
 
 def write_lammps_data(packing: Packing, path, density=1.0) -> None:

@@ -11,8 +11,10 @@ A scale is a set of studies, each a sweep around the built-in default config:
 All points of a scale share one pool of run directories, ``DIR/runs/<changes>/seed-<s>/``
 (a point named by what it changes from the default, so the default-like point of one
 study is the same run as another's), and each study writes its table into
-``DIR/<study>/``. ``quick`` is the reviewer's scale (minutes), ``full`` the largest
-grain-size ratio this 2-core machine affords in about two hours, and ``paper`` the
+``DIR/<study>/``. ``quick`` is the reviewer's scale (minutes), ``full`` the grain-size study to
+D_jet = 80 d (hours on this 2-core machine: the 56 and 80 d points are the runs of
+``inputs/examples/d56.toml`` and ``d80.toml``, which can be made apart and moved into the
+pool as ``runs/jet.width=56/seed-1``), and ``paper`` the
 paper's own D_jet = 200 d, written as a cluster job instead of run.
 """
 
@@ -68,11 +70,12 @@ SCALES: dict[str, dict] = {
         "snapshot_width": 13.0,
     },
     "full": {
-        "about": "D_jet = 10-40 d, 15 D_tar/U0 per run (the default's transient 7, window 8)",
+        "about": "D_jet = 10-80 d, 15 D_tar/U0 per run (the default's transient 7, window 8)",
         "base": {},
         "studies": (
             Study("grain_size", (({"jet.width": [10.0, 14.0, 20.0]}, (1, 2, 3)),
-                                 ({"jet.width": [28.0, 40.0]}, (1,))), "jet.width"),
+                                 ({"jet.width": [28.0, 40.0, 56.0, 80.0]}, (1,))),
+                  "jet.width"),
             Study("target_width", (({"jet.width": [14.0],
                                      "target.width_ratio": [0.5, 1.0, 2.0]}, (1, 2)),),
                   "target.width_ratio"),

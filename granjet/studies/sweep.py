@@ -78,6 +78,23 @@ class Point:
         return Point(kept, self.seed)
 
 
+#: settings that change when a run checkpoints, not what it computes (a serial run resumed
+#: from any checkpoint is the run never stopped, bit for bit): a run made with another
+#: value is the same point of a sweep (e.g. a long run adopted into ``granjet paper``'s pool)
+HOW_NOT_WHAT = ("output.checkpoint_interval",)
+
+
+def same_run(a: config_mod.Config, b: config_mod.Config) -> bool:
+    """Whether configs ``a`` and ``b`` make the same run (:data:`HOW_NOT_WHAT` aside)."""
+    def key(cfg):
+        data = cfg.to_dict()
+        for dotted in HOW_NOT_WHAT:
+            section, name = dotted.split(".")
+            data[section].pop(name)
+        return data
+    return key(a) == key(b)
+
+
 def _show(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
@@ -177,7 +194,7 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
         path = run_dir.parent / f"seed-{p.seed}.toml"
         cfg = p.config(base)
         if (run_dir / rundir.CONFIG_FILE).exists() and \
-                config_mod.load(run_dir / rundir.CONFIG_FILE) != cfg:
+                not same_run(config_mod.load(run_dir / rundir.CONFIG_FILE), cfg):
             raise ConfigError(f"{arg('out')} {out}: {run_dir} holds a run of another config; "
                               f"pick another {arg('out')} for this sweep")
         write_text_atomic(path, cfg.to_toml())

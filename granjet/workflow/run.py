@@ -18,7 +18,7 @@ import numpy as np
 
 from granjet import config as config_mod
 from granjet import engines, log, rundir
-from granjet.config.plan import DUMP_BYTES_PER_GRAIN, THROUGHPUT, estimate
+from granjet.config.plan import DUMP_BYTES_PER_GRAIN, estimate, record_throughput, throughput
 from granjet.deck.prepare import prepare
 from granjet.engines.checkpoint import has_checkpoint
 from granjet.errors import ConfigError, EngineError, InputFileError, arg
@@ -131,12 +131,13 @@ def _engine_task(run_dir: Path, cfg: config_mod.Config, ranks: int, resume) -> b
     if cfg.output.fields != "insitu":  # in-situ sums take a few MiB, whatever the run
         warn_if_disk_short(run_dir, meta, cfg.output.dump_format)
     if fresh:
-        est = estimate(cfg, THROUGHPUT * ranks)
+        per_rank, source = throughput(cfg.run.engine)
+        est = estimate(cfg, per_rank * ranks)
         log.info(
             f"plan: about {est['grains']} grains, {est['steps']} steps, "
             f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} MiB of "
             f"dumps; predicted {est['predicted_seconds'] / 60:.1f} min on {ranks} rank(s) "
-            "(`granjet plan` says how)")
+            f"at {per_rank / 1e6:.1f} M atom-steps/s per rank, {source}")
     meta.status, meta.ranks = "running", ranks
     rundir.write_run(run_dir, meta)
     return not fresh
@@ -154,6 +155,9 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
         sim = simulation_summary(run_dir)
         sim["wall_seconds_this_invocation"] = time.perf_counter() - started
         sim["ranks"] = meta.ranks or ranks
+        if simulated_now:  # what this machine does, for the next predictions
+            record_throughput(sim["atom_steps_per_second"], sim["engine_seconds"],
+                              sim["ranks"], cfg.run.engine)
         summary = rundir.merge_summary(
             run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
     if analyze and (simulated_now or ANALYSIS not in summary):
