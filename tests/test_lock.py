@@ -85,7 +85,8 @@ def test_resume_during_a_live_run_is_refused_and_after_sigkill_it_goes_on(
         tmp_path, lammps_available):
     cfg = tmp_path / "short.toml"
     cfg.write_text(config.load(SMALL).replace(**{
-        "time.transient": 2.0, "time.average": 1.0, "output.checkpoint_interval": 0.5,
+        # long enough that two commands' start-ups fit in it on a fast, idle machine
+        "time.transient": 4.0, "time.average": 1.0, "output.checkpoint_interval": 0.5,
     }).to_toml())
     run_dir = tmp_path / "short"
     with open(tmp_path / "first.log", "w") as log:

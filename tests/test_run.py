@@ -168,3 +168,14 @@ def test_liggghts_agrees_with_lammps_on_the_same_jet(small_run, tmp_path, ligggh
     # block errors from 4 blocks are rough, so 4 sigma of the combined spread plus 0.03 U0 for the
     # bins next to the stagnation point where the two contact laws differ most
     assert np.all(np.abs(a - b) <= 4 * np.hypot(ea, eb) + 0.03)
+
+
+def test_a_serial_run_keeps_its_core_throughput_for_the_next_predictions(small_run):
+    # the session's small run (its cache is the session's, conftest) recorded atom-steps
+    # per CPU second; predictions now say they come from this machine
+    from granjet.config import plan
+
+    rate, source = plan.throughput()
+    assert "measured on this machine" in source
+    # within a factor 30 of the development machine's 17 M/s: a real rate, not a unit slip
+    assert plan.THROUGHPUT / 30 < rate < plan.THROUGHPUT * 30

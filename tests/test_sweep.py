@@ -304,3 +304,15 @@ def test_predictions_use_what_this_machine_measured(tmp_path, monkeypatch):
     assert plan_mod.throughput("liggghts")[0] == plan_mod.THROUGHPUT
     # the packing's own cost grows with its disks: the default's is about a minute
     assert 30 < plan_mod.packing_seconds(config.load()) < 120
+
+
+def test_a_point_whose_balance_does_not_close_is_flagged():
+    from granjet.studies.sweep import balance_closes
+
+    assert balance_closes(0.018, 0.025) and balance_closes(-0.004, 0.012)
+    assert not balance_closes(0.126, 0.004) and balance_closes(float("nan"), float("nan"))
+    rows = [{"k": 1, "seed": s, "status": "done", "psi0_deg": 50.0, "psi0_err_deg": 0.1,
+             "balance_closes": s != 2, "target_width": 10.0, "grain_to_target": 0.1,
+             "psi0_euler_deg": 54.24} for s in (1, 2)]
+    (g,) = average(rows, ["k"])
+    assert g["balance_closes"] is False and g["psi0_deg"] == 50.0

@@ -80,6 +80,12 @@ DEFINITIONS = {
     "inertial_number": "median over the same bins of I = gamma_dot d / sqrt(p/rho_grain), "
                        "gamma_dot = 2 |D'| the deviatoric strain rate of the mean "
                        "velocity field (simple shear u_x = g y: gamma_dot = g)",
+    "budget": "budgets of a control box around the target (granjet.fields.budget; sides "
+              "half a jet width inside the simulation box, top 2 D_jet up, strips 2 d "
+              "wide): mass out through the sides and bottom over in through the top; "
+              "target force / net y-momentum outflow (contact stress counted) - 1; "
+              "energy out (translation, rotation, stress work) over in; dissipated = "
+              "(in - out) / in",
 }
 
 
@@ -142,13 +148,17 @@ NUMBERS = (
     Number("target_force", "force on the target"),
     Number("target_centre_pressure", "pressure at the target centre",
            about="target_profile"),
-    Number("feed_load_fraction", "feed load / target force", group="feed_force"),
+    Number("feed_load_fraction", "feed load fraction", group="feed_force"),
     Number("momentum_closure", "momentum closure"),
     Number("dead_zone_height", "dead zone height"),
     Number("axis_departure_height", "axis leaves Euler at"),
     Number("axis_pressure_excess", "axis pressure excess"),
+    Number("budget_mass_out_over_in", "box: mass out/in", about="budget"),
+    Number("budget_momentum_closure", "box: momentum closure", about="budget"),
+    Number("budget_energy_out_over_in", "box: energy out/in", about="budget"),
+    Number("budget_dissipation", "box: dissipated / in", about="budget"),
     Number("mu_eff_median", "mu_eff median", group="mu_eff"),
-    Number("inertial_number_median", "inertial number median", group="inertial_number"),
+    Number("inertial_number_median", "inertial no. median", group="inertial_number"),
     Number("flux_balance", "mass flux out/in", section="simulation", err=None),
     Number("flux_in", "mass flux in", section="simulation", err=None),
     Number("engine_seconds", "engine seconds", section="simulation", err=None,

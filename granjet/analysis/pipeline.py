@@ -46,6 +46,7 @@ from granjet.errors import GranjetError, InputFileError, arg
 from granjet.euler import JetImpact, compare
 from granjet.fields import coarse as fields_mod
 from granjet.fields import insitu
+from granjet.fields.budget import ControlBudget
 from granjet.fields.coarse import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from granjet.fields.dumps import DumpSeries, list_dumps, parse_name, resolve_reader
 from granjet.fields.ejecta import EjectaAngle, ejecta_margin, ejecta_results
@@ -317,8 +318,9 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
                      min_samples=an.min_samples, rho_jet=info.jet_density,
                      target_width=D_tar, wall=cfg.target.kind)
     ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
+    budget = ControlBudget(series, D_tar, D_jet, info.box, blocks=blocks)
     try:
-        run_together([cg, ej])
+        run_together([cg, ej, budget])
     except GranjetError:
         if series.dropped and len(series.dropped) == len(series):
             step, why = next(iter(series.dropped.items()))
@@ -327,7 +329,8 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
                 f"are broken; the first, at step {step}: {why}") from None
         raise
     first = series.files[0][1]
-    read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1])
+    read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1],
+                budget=budget.results)
     return cg.results, ej.results, blocks, len(series), dict(series.dropped), read
 
 
@@ -353,7 +356,8 @@ def _from_insitu(run_dir: Path, info: dict, cfg):
         min_samples=cfg.analysis.min_samples, rho_jet=info.jet_density,
         target_width=info.target_width, wall=cfg.target.kind)
     e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
-    return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None)
+    return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None,
+                                                        budget=None)
 
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
@@ -409,6 +413,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
     out.update(_target_numbers(run_dir, info, load, e, jet, blocks))
+    out.update(_budget_numbers(read["budget"], out.get("target_force"), info))
     dem_lines = compare.dem_free_surface(fields["packing_fraction"], grid,
                                          info.packing_fraction, D_jet, D_tar,
                                          info.target_thickness)
@@ -463,6 +468,30 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                           for p in report(run_dir, complete_frames=complete_frames)]
     out = _jsonable(out)
     update_summary(run_dir / SUMMARY_FILE, out)
+    return out
+
+
+#: the control box's numbers in summary.json (granjet.fields.budget), with their errors
+BUDGET_KEYS = ("mass_out_over_in", "energy_out_over_in", "dissipation")
+
+
+def _budget_numbers(b, target_force, info: RunRecord) -> dict:
+    """The control box's budgets (NaN for in-situ fields: they need per-grain frames);
+    the momentum one against the target's force from the ledger (rho_jet U0^2 D_jet)."""
+    out = {f"budget_{k}": math.nan for k in BUDGET_KEYS + ("momentum_closure",)}
+    if b is None:
+        return out
+    for k in BUDGET_KEYS:
+        out[f"budget_{k}"], out[f"budget_{k}_err"] = b[k], b[f"{k}_err"]
+    out["budget_energy_out_rotation"] = b.energy_out_rotation
+    out["budget_energy_out_stress"] = b.energy_out_stress
+    out["budget_box"] = dict(half_width=b.half_width, depth=b.depth, top=b.top,
+                             strip=b.strip, units="d")
+    unit = info.jet_density * info.jet_width  # rho_jet U0^2 D_jet, in engine units
+    if target_force is not None and math.isfinite(target_force) and b.momentum_out:
+        out["budget_momentum_closure"] = target_force * unit / b.momentum_out - 1.0
+        out["budget_momentum_closure_err"] = abs(
+            target_force * unit / b.momentum_out) * b.momentum_out_err / abs(b.momentum_out)
     return out
 
 

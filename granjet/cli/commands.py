@@ -25,13 +25,6 @@ from granjet.workflow.run import run
 from granjet.analysis.pipeline import analyze
 from granjet.analysis.report import report
 
-#: the library's argument names -> the flags that set them (errors name the flags)
-FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "ranks": "--np",
-         "engine": "--engine", "config": "CONFIG", "source": "--from", "scale": "--scale",
-         "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
-         "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
-         "plot": "--plot", "target_ratio": "--target-ratio"}
-
 #: width of the label column
 _W = 21
 
@@ -244,6 +237,8 @@ def print_table(result: dict) -> None:
         tried = len(g["seeds"]) + len(g["failed"]) + len(g["missing"])
         cells.append(f"{len(g['seeds']):>3}/{tried:<3}")
         cells += [f"{fmt(g.get(k, math.nan), g.get(k + '_err')):>20}" for k in TABLE_SHOWN]
+        if not g.get("balance_closes", True):
+            cells.append("  ! momentum balance does not close")
         print("  ".join(cells))
 
 

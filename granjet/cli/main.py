@@ -17,15 +17,22 @@ import textwrap
 from pathlib import Path
 
 from granjet import config, log
-from granjet.analysis.euler_report import GEOMETRIES, SOLVERS, euler_report
-from granjet.cli import commands
 from granjet.config import allowed, check, setting
 from granjet.config.plan import estimate, throughput
 from granjet.config.shipped import EXAMPLES, examples
 from granjet.errors import ConfigError, GranjetError, Stopped
 from granjet.runtime import mpi as launcher
-from granjet.studies.paper import make_paper
-from granjet.studies.sweep import default_jobs
+
+# The commands that simulate, analyse or draw import their stages when they run
+# (granjet.cli.commands, euler_report, paper): scipy, h5py, MDAnalysis and matplotlib take
+# a second and a half to import, which `granjet --help`, `config`, `examples` do without.
+
+#: the library's argument names -> the flags that set them (errors name the flags)
+FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "ranks": "--np",
+         "engine": "--engine", "config": "CONFIG", "source": "--from", "scale": "--scale",
+         "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
+         "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
+         "plot": "--plot", "target_ratio": "--target-ratio"}
 
 
 def _ratio(text: str) -> float:
@@ -69,6 +76,8 @@ class _Parser(argparse.ArgumentParser):
 def _cmd_euler(args) -> int:
     if args.solver is None:
         args.solver = "exact" if args.geometry == "planar" else "boundary-integral"
+    from granjet.analysis.euler_report import euler_report
+
     numbers = euler_report(args.target_ratio, plot=args.plot, geometry=args.geometry,
                            solver=args.solver)
     if args.json:
@@ -113,31 +122,19 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 86400:.0f} days"
 
 
-def _cmd_run(args) -> int:
-    return commands.run_cli(args)
+def _command(name: str):
+    """The subcommand ``name`` of :mod:`granjet.cli.commands`, imported when it runs."""
+    def run(args) -> int:
+        from granjet.cli import commands
 
-
-def _cmd_deck(args) -> int:
-    return commands.deck_cli(args)
-
-
-def _cmd_analyze(args) -> int:
-    return commands.analyze_cli(args)
-
-
-def _cmd_report(args) -> int:
-    return commands.report_cli(args)
-
-
-def _cmd_sweep(args) -> int:
-    return commands.sweep_cli(args)
-
-
-def _cmd_plan(args) -> int:
-    return commands.plan_cli(args)
+        return getattr(commands, name)(args)
+    return run
 
 
 def _cmd_paper(args) -> int:
+    from granjet.studies.paper import make_paper
+    from granjet.studies.sweep import default_jobs
+
     result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
                         progress=log.info,
                         run=not args.no_run)
@@ -160,9 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--target-ratio", type=_ratio, default=1.0, metavar="R",
                    help=f"D_tar/D_jet, {allowed('target.width_ratio').removeprefix('must be ')} "
                         "(default 1; the boundary-integral solver takes [0.3, 5])")
-    e.add_argument("--geometry", choices=GEOMETRIES, default="planar",
+    e.add_argument("--geometry", default="planar", metavar="planar|axisymmetric",
                    help="a 2D jet on a plate (default), or a round jet on a coaxial disk")
-    e.add_argument("--solver", choices=SOLVERS, default=None,
+    e.add_argument("--solver", default=None, metavar="exact|boundary-integral",
                    help="exact: the conformal map (planar only; the default there); "
                         "boundary-integral: the panel method (the default for axisymmetric)")
     e.add_argument("--plot", metavar="PATH",
@@ -201,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
                    help="with --replicas: replicas run at once, one core each (default: "
                         "the machine's cores)")
-    r.set_defaults(func=_cmd_run)
+    r.set_defaults(func=_command("run_cli"))
 
     d = sub.add_parser("deck", help="write a run directory that needs only the engine "
                                     "(deck, tiles, run.json, batch script); run nothing")
@@ -209,7 +206,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", help="run directory (default runs/<config name>)")
     d.add_argument("--engine", choices=engines, help="overrides run.engine")
     d.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
-    d.set_defaults(func=_cmd_deck)
+    d.set_defaults(func=_command("deck_cli"))
 
     a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")
     a.add_argument("run_dir")
@@ -223,7 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="dump reader: numpy reads every format several times faster to the "
                         "same numbers; auto (default): numpy for binary dumps, which "
                         "MDAnalysis cannot read, MDAnalysis for text and gzip")
-    a.set_defaults(func=_cmd_analyze)
+    a.set_defaults(func=_command("analyze_cli"))
 
     sw = sub.add_parser("sweep", help="run a grid of configs (the product of --set lists, "
                                       "times --seeds), resumable, into one table")
@@ -240,7 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="print the grid and its predicted cost; run nothing")
     sw.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
                     help="with --plan: one job's engine throughput (default: measured here)")
-    sw.set_defaults(func=_cmd_sweep)
+    sw.set_defaults(func=_command("sweep_cli"))
 
     pl = sub.add_parser("plan", help="what a run will cost: grains, steps, atom-steps, dump "
                                      "volume and predicted time, before anything starts")
@@ -250,7 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
                     help="one rank's engine throughput (default: measured here)")
     pl.add_argument("--json", action="store_true", help="print the numbers as JSON")
-    pl.set_defaults(func=_cmd_plan)
+    pl.set_defaults(func=_command("plan_cli"))
 
     pp = sub.add_parser("paper", help="every figure of the paper, with an index page "
                                       "(runs its studies; resumable)")
@@ -266,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("report", help="all figures of an analysed run")
     rp.add_argument("run_dir")
-    rp.set_defaults(func=_cmd_report)
+    rp.set_defaults(func=_command("report_cli"))
     return p
 
 
@@ -309,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.debug:
             raise
         if world.rank == 0:
-            print(f"granjet: error: {exc.render(commands.FLAGS)}", file=sys.stderr)
+            print(f"granjet: error: {exc.render(FLAGS)}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt as exc:
         if args.debug:

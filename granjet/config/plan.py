@@ -43,7 +43,7 @@ THROUGHPUT = 17e6
 #: the measured throughputs kept (the newest), and the shortest run that counts: a
 #: shorter one measures its start-up more than its steps
 KEEP_RUNS = 20
-MIN_ENGINE_SECONDS = 30.0
+MIN_ENGINE_SECONDS = 10.0
 #: a jammed packing's cost, when it is not cached: about PACKING_SECONDS (N /
 #: PACKING_GRAINS)^PACKING_POWER on one core (measured on the development machine:
 #: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500)
@@ -64,7 +64,9 @@ def _throughput_file() -> Path:
 def record_throughput(atom_steps_per_second: float, engine_seconds: float, ranks: int,
                       engine: str) -> None:
     """Keep what a finished run measured (the newest :data:`KEEP_RUNS`), for
-    :func:`throughput`; runs shorter than :data:`MIN_ENGINE_SECONDS` are not kept."""
+    :func:`throughput`: atom-steps per CPU second of a core (so that other work sharing
+    the machine does not lower it); runs shorter than :data:`MIN_ENGINE_SECONDS` are not
+    kept."""
     if not (engine_seconds >= MIN_ENGINE_SECONDS and atom_steps_per_second > 0):
         return
     path = _throughput_file()
@@ -100,7 +102,7 @@ def throughput(engine: str = "lammps") -> tuple[float, str]:
                             f"{engine} run has finished on this one yet)")
     return float(statistics.median(rates)), (
         f"measured on this machine: the median of its last {len(rates)} serial {engine} "
-        f"run(s) ({_throughput_file()})")
+        f"run(s) per CPU second, i.e. on a free core ({_throughput_file()})")
 
 
 def packing_seconds(cfg: Config) -> float:

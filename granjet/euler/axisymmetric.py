@@ -56,6 +56,7 @@ from scipy import special
 from scipy.optimize import brentq
 
 from granjet.errors import ConfigError
+from granjet.euler.exact import check_ratio
 
 GEOMETRIES = ("planar", "axisymmetric")
 RATIO_MIN = 0.3
@@ -823,14 +824,7 @@ def _iterate(mesh, tol, max_iter, relax, verbose, label, memory=8, max_turn=0.1,
 def _check_inputs(target_ratio, geometry, resolution, options):
     if geometry not in GEOMETRIES:
         raise ConfigError(f"geometry = {geometry!r}: must be one of {GEOMETRIES}")
-    if isinstance(target_ratio, bool) or not isinstance(
-            target_ratio, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"target_ratio = {target_ratio!r}: must be a finite number in "
-                         f"[{RATIO_MIN:g}, {RATIO_MAX:g}]")
-    ratio = float(target_ratio)
-    if not math.isfinite(ratio) or not RATIO_MIN <= ratio <= RATIO_MAX:
-        raise ConfigError(f"target_ratio = {target_ratio!r}: must be a finite number in "
-                         f"[{RATIO_MIN:g}, {RATIO_MAX:g}]")
+    ratio = check_ratio(target_ratio, RATIO_MIN, RATIO_MAX)
     if (isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer))
             or not 1 <= resolution <= RESOLUTION_MAX):
         raise ConfigError(f"resolution = {resolution!r}: must be an integer in "

@@ -102,14 +102,13 @@ def width_ratio(alpha):
     return 1.0 - math.sin(alpha) - (2.0 / math.pi) * math.cos(alpha) * math.log(math.tan(alpha / 2))
 
 
-def _check_ratio(value) -> float:
+def check_ratio(value, lo: float = RATIO_MIN, hi: float = RATIO_MAX) -> float:
+    """``target_ratio`` as a float, or a ConfigError naming it and the range [lo, hi]."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ConfigError(f"target_ratio = {value!r}: must be a number in "
-                          f"[{RATIO_MIN:g}, {RATIO_MAX:g}]")
+        raise ConfigError(f"target_ratio = {value!r}: must be a number in [{lo:g}, {hi:g}]")
     value = float(value)
-    if not math.isfinite(value) or not RATIO_MIN <= value <= RATIO_MAX:
-        raise ConfigError(f"target_ratio = {value:g}: must be a number in "
-                          f"[{RATIO_MIN:g}, {RATIO_MAX:g}]")
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ConfigError(f"target_ratio = {value:g}: must be a number in [{lo:g}, {hi:g}]")
     return value
 
 
@@ -163,7 +162,7 @@ class JetImpact:
     """
 
     def __init__(self, target_ratio):
-        self.target_ratio = _check_ratio(target_ratio)
+        self.target_ratio = check_ratio(target_ratio)
         self.alpha = brentq(lambda al: width_ratio(al) - self.target_ratio,
                             1e-300, math.pi / 2, xtol=1e-300, rtol=4 * np.finfo(float).eps,
                             maxiter=500)

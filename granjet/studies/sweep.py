@@ -248,6 +248,19 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
     return failed
 
 
+#: a run's momentum balance closes when the control box's closure (target force over the
+#: net momentum outflow, minus 1) is within 3 of its errors of 0, or within this
+BALANCE_TOLERANCE = 0.03
+
+
+def balance_closes(closure: float, err: float) -> bool:
+    """Whether a momentum closure is consistent with 0 (see :data:`BALANCE_TOLERANCE`);
+    True when it was not measured (in-situ fields)."""
+    if not math.isfinite(closure):
+        return True
+    return abs(closure) <= max(BALANCE_TOLERANCE, 3 * err if math.isfinite(err) else 0.0)
+
+
 def row(point: Point, out: Path, base: config_mod.Config) -> dict:
     """The table row of one point: swept keys, seed, status, numbers, cost."""
     r = dict(point.values)
@@ -265,6 +278,8 @@ def row(point: Point, out: Path, base: config_mod.Config) -> dict:
         if num.err_key:
             r[num.err_key] = as_float(section.get(num.err_key))
     r["psi0_euler_deg"] = as_float(a.get("psi0_euler_deg"))
+    r["balance_closes"] = balance_closes(r.get("budget_momentum_closure", math.nan),
+                                         r.get("budget_momentum_closure_err", math.nan))
     r["target_width"] = point.config(base).target_width
     r["grain_to_target"] = 1.0 / r["target_width"]
     return r
@@ -289,6 +304,9 @@ def average(rows: list[dict], keys: list[str]) -> list[dict]:
                  missing=[m["seed"] for m in members if m["status"] not in ("done",
                                                                                "failed")])
         if done:
+            # a point whose momentum balance does not close is flagged, not averaged in
+            # silently: its numbers stand, with the flag beside them
+            g["balance_closes"] = all(m.get("balance_closes", True) for m in done)
             g["target_width"] = done[0]["target_width"]
             g["grain_to_target"] = done[0]["grain_to_target"]
             g["psi0_euler_deg"] = done[0]["psi0_euler_deg"]

@@ -10,6 +10,7 @@ the result (:func:`granjet.analysis.pipeline.analyze`).
 
 from __future__ import annotations
 
+import resource
 import shutil
 import time
 from pathlib import Path
@@ -59,12 +60,30 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         engine_ = engines.engine(cfg.run.engine)
         ranks = ranks or cfg.run.ranks
         task = _engine_task(run_dir, cfg, ranks, resume)
+        cpu = _cpu_seconds()
         if task is not None:
             engine_.run(run_dir, ranks=ranks, resume=task)
+            if task is False and ranks == 1:  # a whole serial run: what a core does
+                _record_core_throughput(run_dir, cfg, _cpu_seconds() - cpu)
         _finish(run_dir, cfg, ranks, engine_, task is not None, analyze, started)
         return run_dir
     finally:
         lock.release()
+
+
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of the children it has waited for (the engine runs
+    in one or the other)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return time.process_time() + children.ru_utime + children.ru_stime
+
+
+def _record_core_throughput(run_dir: Path, cfg: config_mod.Config, cpu: float) -> None:
+    """Keep the atom-steps per CPU second of a whole serial run for later predictions: per
+    CPU second, not per wall second, so that what shared the machine does not count."""
+    atom_steps = float(rundir.read_ledger(run_dir)["atom_steps"][-1])
+    if cpu > 0:
+        record_throughput(atom_steps / cpu, cpu, 1, cfg.run.engine)
 
 
 def _open(config, out, ranks, engine, resume, overwrite) -> tuple[Path, config_mod.Config,
@@ -155,9 +174,6 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
         sim = simulation_summary(run_dir)
         sim["wall_seconds_this_invocation"] = time.perf_counter() - started
         sim["ranks"] = meta.ranks or ranks
-        if simulated_now:  # what this machine does, for the next predictions
-            record_throughput(sim["atom_steps_per_second"], sim["engine_seconds"],
-                              sim["ranks"], cfg.run.engine)
         summary = rundir.merge_summary(
             run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
     if analyze and (simulated_now or ANALYSIS not in summary):

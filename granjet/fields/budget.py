@@ -1,0 +1,182 @@
+"""Budgets through the sides of a control box around the target: the mass, y-momentum and
+energy the grains carry in and out, with the work of the contact stress across the sides.
+
+The box is ``|x| <= half_width``, ``-depth <= y <= top``: the jet enters through its top
+(below the flux line, where the feed no longer holds it) and leaves through its sides and
+bottom, in the two sheets and whatever scatters off them. In a frame, a grain within
+``w/2`` of a side (and within the side's extent) carries across it, per unit time,
+
+* mass ``m v_n / w``;
+* y-momentum ``(m v_y v_n - S_yn) / w``;
+* energy ``(m v_n (|v|^2/2 + r^2 omega^2/4) - (S . v)_n) / w`` (a disk's rotational energy
+  is ``m r^2 omega^2 / 4``),
+
+with ``n`` the side's outward normal and ``S`` the grain's contact virial from the dump
+(pressure x area, negative in compression: ``docs/method.md``). Summed over the sides:
+the net outflow. In a steady state the net mass outflow is zero, the net y-momentum
+outflow is the force the target exerts on the grains (it is inside the box; nothing else
+acts), and the net energy inflow is what the contacts dissipate inside the box: a fixed
+frictionless target does no work.
+
+Known answers (``tests/test_budget.py``): a rigid column of grains crossing the box at U0
+carries as much mass, momentum and energy out as in, under any uniform stress.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from granjet.fields.coarse import FrameAnalysis, Results, block_error
+
+#: the quantities summed per frame and side: mass, y-momentum and energy outflow
+#: (translation, rotation, and the contact stress's work), and the grains counted
+BUDGET_SUMS = ("mass", "momentum_y", "energy_translation", "energy_rotation",
+               "energy_stress", "grains")
+#: the box's sides, in the order of their sums; their outward normals
+SIDES = ("top", "right", "bottom", "left")
+_NORMALS = {"top": (0.0, 1.0), "right": (1.0, 0.0), "bottom": (0.0, -1.0),
+            "left": (-1.0, 0.0)}
+
+
+def control_box(target_width: float, jet_width: float, box) -> tuple[float, float, float]:
+    """The default control box of a run: (half width, depth, top), in d.
+
+    Its sides lie half a jet width inside the simulation box's sides and bottom (the
+    sheets cross them there before the box edge removes them), and its top 2 D_jet above
+    the target: half way to the feed's flux line at 4 D_jet, where the jet is free and
+    the Euler pressure is 1e-3 of p_max.
+    """
+    xlo, xhi, ylo, _ = (float(v) for v in box)
+    half = min(-xlo, xhi) - 0.5 * jet_width
+    depth = -ylo - 0.5 * jet_width
+    return half, depth, 2.0 * jet_width
+
+
+def side_sums(pos, vel, omega, radius, mass, virial, half_width: float, depth: float,
+              top: float, strip: float) -> np.ndarray:
+    """The outflow through each side of the box in one frame, shape (4, len(BUDGET_SUMS)).
+
+    Parameters
+    ----------
+    pos, vel : ndarray, shape (N, 2)
+        Positions (d) and velocities (U0).
+    omega, radius, mass : ndarray, shape (N,)
+    virial : ndarray, shape (N, 3)
+        ``(sxx, syy, sxy)``, pressure x area, negative in compression.
+    half_width, depth, top : float
+        The box ``|x| <= half_width``, ``-depth <= y <= top`` (d).
+    strip : float
+        Width ``w`` (d) of the strip about each side whose grains cross it.
+    """
+    x, y = pos[:, 0], pos[:, 1]
+    vx, vy = vel[:, 0], vel[:, 1]
+    sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
+    h = 0.5 * strip
+    out = np.zeros((len(SIDES), len(BUDGET_SUMS)))
+    inside_x = np.abs(x) <= half_width
+    inside_y = (y >= -depth) & (y <= top)
+    at = {"top": (np.abs(y - top) < h) & inside_x,
+          "bottom": (np.abs(y + depth) < h) & inside_x,
+          "right": (np.abs(x - half_width) < h) & inside_y,
+          "left": (np.abs(x + half_width) < h) & inside_y}
+    ke = 0.5 * (vx * vx + vy * vy)
+    rot = 0.25 * radius * radius * omega * omega
+    for k, side in enumerate(SIDES):
+        sel = at[side]
+        nx, ny = _NORMALS[side]
+        vn = vx[sel] * nx + vy[sel] * ny
+        m = mass[sel]
+        s_yn = sxy[sel] * nx + syy[sel] * ny             # (S n)_y
+        sv_n = (sxx[sel] * vx[sel] + sxy[sel] * vy[sel]) * nx \
+            + (sxy[sel] * vx[sel] + syy[sel] * vy[sel]) * ny   # (S v) . n
+        out[k] = (np.sum(m * vn), np.sum(m * vy[sel] * vn - s_yn),
+                  np.sum(m * vn * ke[sel]), np.sum(m * vn * rot[sel]), -np.sum(sv_n),
+                  sel.sum() * strip)
+    return out / strip
+
+
+class ControlBudget(FrameAnalysis):
+    """Mass, momentum and energy budgets of the control box (see the module).
+
+    Parameters
+    ----------
+    frames : sequence of frames
+        Dump frames (positions, velocities, angular velocities, radii, masses, virials).
+    target_width, jet_width : float
+        D_tar and D_jet, in d.
+    box : sequence of 4 float
+        The simulation box (xlo, xhi, ylo, yhi), d: the control box lies inside it
+        (:func:`control_box`).
+    strip : float
+        Width of the strip about each side, d (default: 2 d, two grain diameters).
+    blocks : int
+
+    Attributes
+    ----------
+    results.sums : ndarray, shape (blocks, 4, len(BUDGET_SUMS))
+        Per block and side, the outflow summed over the block's frames.
+    results.frames_per_block : ndarray
+    results.inflow_mass, results.inflow_energy : float
+        Through the top, per unit time (grain mass x U0 / d and x U0^3 / d).
+    results.mass_out_over_in, results.energy_out_over_in : float
+        Through the sides and bottom over through the top, with block errors ``_err``.
+    results.momentum_out : float
+        The net y-momentum outflow of the box (the target's force on the grains in a
+        steady state), grain mass x U0^2 / d, with its block error.
+    results.dissipation : float
+        Net energy inflow over the energy inflow through the top (0: nothing dissipated),
+        with its block error.
+    results.half_width, results.depth, results.top, results.strip : float
+    """
+
+    def __init__(self, frames, target_width, jet_width, box, strip: float = 2.0,
+                 blocks: int = 4):
+        super().__init__(frames, blocks)
+        self.half_width, self.depth, self.top = control_box(target_width, jet_width, box)
+        self.strip = float(strip)
+
+    def _prepare(self):
+        self._sums = np.zeros((self.n_blocks, len(SIDES), len(BUDGET_SUMS)))
+
+    def _single_frame(self):
+        f = self._frame
+        self._sums[self._block] += side_sums(f.pos, f.vel, f.omega, f.radius, f.mass,
+                                             f.virial, self.half_width, self.depth,
+                                             self.top, self.strip)
+
+    def _conclude(self):
+        self._results = budget_results(self._sums, self.frames_per_block)
+        self._results.update(half_width=self.half_width, depth=self.depth, top=self.top,
+                             strip=self.strip)
+
+
+def _numbers(s: np.ndarray, frames: int) -> dict:
+    """The budget's numbers from sums over ``frames`` frames, shape (4, len(BUDGET_SUMS))."""
+    per = s / max(frames, 1)
+    mass, mom = BUDGET_SUMS.index("mass"), BUDGET_SUMS.index("momentum_y")
+    energy = [BUDGET_SUMS.index(k) for k in ("energy_translation", "energy_rotation",
+                                             "energy_stress")]
+    top, rest = per[0], per[1:]
+    m_in = -top[mass]
+    e_in = -top[energy].sum()
+    e_out = rest[:, energy].sum()
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return {"inflow_mass": m_in, "inflow_energy": e_in,
+                "mass_out_over_in": rest[:, mass].sum() / m_in,
+                "energy_out_over_in": e_out / e_in,
+                "momentum_out": per[:, mom].sum(),
+                "dissipation": (e_in - e_out) / e_in,
+                "energy_out_rotation": rest[:, energy[1]].sum() / e_in,
+                "energy_out_stress": rest[:, energy[2]].sum() / e_in}
+
+
+def budget_results(sums, frames_per_block) -> Results:
+    """:class:`ControlBudget`'s results from its per-block sums."""
+    sums = np.asarray(sums, float)
+    frames = np.asarray(frames_per_block)
+    total = _numbers(sums.sum(axis=0), int(frames.sum()))
+    blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
+    out = dict(total)
+    for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "dissipation"):
+        out[f"{key}_err"] = block_error([b[key] for b in blocks])
+    return Results(sums=sums, frames_per_block=frames, **out)

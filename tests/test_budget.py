@@ -1,0 +1,71 @@
+"""The control-box budgets (granjet.fields.budget) on inputs with known answers."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from granjet.fields.budget import (BUDGET_SUMS, SIDES, ControlBudget, control_box,
+                                   side_sums)
+
+BOX = (-45.0, 45.0, -25.0, 110.0)   # a 20 d jet's simulation box (domain 1.25 D_jet)
+D_JET = D_TAR = 20.0
+
+
+def _column(rng, n=4000, speed=1.0, stress=0.0, spin=0.0, vx=0.0):
+    """A rigid column of grains, |x| < D_jet/2, spanning the control box, moving down
+    at ``speed`` (plus ``vx``) under a uniform virial ``stress`` (negative: compression)."""
+    pos = np.column_stack([rng.uniform(-D_JET / 2, D_JET / 2, n), rng.uniform(-22, 60, n)])
+    vel = np.column_stack([np.full(n, vx), np.full(n, -speed)])
+    radius = rng.uniform(0.4, 0.6, n)
+    mass = np.pi * radius ** 2
+    virial = np.column_stack([np.full(n, stress), np.full(n, stress), np.zeros(n)])
+    return SimpleNamespace(pos=pos, vel=vel, omega=np.full(n, spin), radius=radius,
+                           mass=mass, virial=virial)
+
+
+def test_the_box_lies_inside_the_simulation_box_below_the_feed():
+    half, depth, top = control_box(D_TAR, D_JET, BOX)
+    assert half == 35.0 and depth == 15.0 and top == 40.0
+
+
+def test_a_rigid_column_carries_out_what_it_brings_in():
+    rng = np.random.default_rng(1)
+    # many frames of a column crossing top and bottom: mass, momentum and energy in equal
+    # out; under a uniform stress the stress terms cancel between top and bottom too
+    frames = [_column(rng, stress=-0.3, spin=0.5) for _ in range(40)]
+    b = ControlBudget(frames, D_TAR, D_JET, BOX, blocks=4).run()
+    r = b.results
+    # the strip holds ~ n w / 82 grains a frame (~100): the sums' sampling error over 40
+    # frames is ~1/sqrt(4000) = 1.6 %; 5 sigma
+    assert r.mass_out_over_in == pytest.approx(1.0, abs=0.08)
+    assert r.energy_out_over_in == pytest.approx(1.0, abs=0.08)
+    assert abs(r.dissipation) < 0.08
+    # momentum: the column's flux in and out cancel, and so does a uniform stress:
+    # a net outflow within the sampling error of the inflowing momentum flux
+    assert abs(r.momentum_out) < 0.08 * r.inflow_mass
+    # the inflow is the column's own: rho U0 D_jet with rho = sum m / area
+    f = frames[0]
+    rho = f.mass.sum() / (D_JET * 82.0)
+    assert r.inflow_mass == pytest.approx(rho * D_JET, rel=0.08)
+
+
+def test_stress_work_and_rotation_are_counted_with_their_signs():
+    rng = np.random.default_rng(2)
+    f = _column(rng, n=20000, stress=-0.2, spin=1.0)
+    s = side_sums(f.pos, f.vel, f.omega, f.radius, f.mass, f.virial, 35.0, 15.0, 40.0, 2.0)
+    top = s[SIDES.index("top")]
+    # entering downward at U0 through the top: outward flux negative, rotation's share
+    # of the kinetic energy r^2 omega^2 / 2 / |v|^2 ~ 0.13 (r^2 ~ 0.25)
+    k = {name: top[i] for i, name in enumerate(BUDGET_SUMS)}
+    assert k["mass"] < 0 and k["energy_translation"] < 0 and k["energy_rotation"] < 0
+    assert 0.08 < k["energy_rotation"] / k["energy_translation"] < 0.2
+    # compression (S < 0) pushing a column that moves in: the grains outside work on
+    # those inside, an energy inflow: outward -(S v).n = -S_yy v_y = -0.2 per grain (/w)
+    assert k["energy_stress"] == pytest.approx(-0.2 * f.pos[
+        (np.abs(f.pos[:, 1] - 40.0) < 1.0)].shape[0] / 2.0, rel=1e-12)
+    # nothing crosses the sides of a column narrower than the box
+    for side in ("right", "left"):
+        assert np.all(s[SIDES.index(side)][:-1] == 0)
