@@ -141,7 +141,7 @@ class Run:
         skip_broken : bool
             Leave out unreadable frames instead of raising.
         reader : {"auto", "mdanalysis", "numpy"}
-            As :func:`granjet.dumps.read_frame`: "auto" reads binary dumps with numpy,
+            As :func:`granjet.fields.dumps.read_frame`: "auto" reads binary dumps with numpy,
             text and gzip ones with MDAnalysis.
 
         Yields

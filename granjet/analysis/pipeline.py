@@ -1,9 +1,9 @@
 """The analysis of a run directory: dumps -> fields -> Euler comparison -> outputs.
 
 :func:`analyze` reads a run's dumps in its averaging window, coarse-grains them
-(:class:`granjet.fields.CoarseGrain`), measures the ejecta angle
-(:class:`granjet.ejecta.EjectaAngle`), compares with the exact Euler solution
-(:mod:`granjet.compare`), writes ``fields.h5``, adds an ``"analysis"`` key to
+(:class:`granjet.fields.coarse.CoarseGrain`), measures the ejecta angle
+(:class:`granjet.fields.ejecta.EjectaAngle`), compares with the exact Euler solution
+(:mod:`granjet.euler.compare`), writes ``fields.h5``, adds an ``"analysis"`` key to
 ``summary.json`` and makes the figures (:func:`report`). Each headline number comes with
 an error bar from block averages: std over blocks / sqrt(blocks - 1); Psi0's and the
 exit speed's are the largest of that, half the difference of the two sheets and the
@@ -21,14 +21,14 @@ Regions behind the headline numbers (all on the bin grid, lengths in d):
   and D_tar |curl<u>|/U0 over valid bins within 1 D_jet of the target and at least one
   bin inside the DEM jet (packing >= half the jet's);
 * ``euler_*``: RMS and max of DEM - Euler in the comparison region of
-  :mod:`granjet.compare`;
+  :mod:`granjet.euler.compare`;
 * ``p_max``: the pressure on the target at its centre, from the target's contact forces
-  (:mod:`granjet.target`; the first strip of the profile), or, for dumps without them,
+  (:mod:`granjet.fields.target`; the first strip of the profile), or, for dumps without them,
   the mean pressure of the bins beside x = 0 in the first row above the target;
 * ``target_*``, ``momentum_*``, ``feed_load_fraction``: the target's load and the
-  momentum balance (:mod:`granjet.target`);
+  momentum balance (:mod:`granjet.fields.target`);
 * ``*_floor``: the same statistic on a field of the same noise and zero true value,
-  built from the blocks (:func:`granjet.fields.noise_floor`).
+  built from the blocks (:func:`granjet.fields.coarse.noise_floor`).
 """
 
 from __future__ import annotations
@@ -221,14 +221,14 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "auto",
     complete_frames : bool
         Skip broken dump frames (and count them) instead of failing.
     reader : {"auto", "mdanalysis", "numpy"}
-        Dump reader (see :mod:`granjet.dumps`): "auto" reads binary dumps with numpy
+        Dump reader (see :mod:`granjet.fields.dumps`): "auto" reads binary dumps with numpy
         (MDAnalysis cannot read them) and text or gzip dumps with MDAnalysis; "numpy"
         reads every format, several times faster, to the same numbers.
     figures : bool
         Make the figures (run_dir/figures/).
     source : {None, "dumps", "insitu"}
         Where the fields' raw sums come from: the dump frames, or the sums the engine
-        accumulated (insitu.h5, :mod:`granjet.insitu`); None: the in-situ sums if the
+        accumulated (insitu.h5, :mod:`granjet.fields.insitu`); None: the in-situ sums if the
         run kept them (``output.fields`` = insitu or both), else the dumps.
 
     Returns

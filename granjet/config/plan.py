@@ -108,16 +108,19 @@ def throughput(engine: str = "lammps") -> tuple[float, str]:
 def packing_seconds(cfg: Config) -> float:
     """The predicted time (one core) to make the packing of ``cfg``, if it is not cached:
     its disks fill the jet's width times its repeat length at :data:`PHI_JAMMED`."""
-    a = cfg.jet.polydispersity
-    mean_area = math.pi / 4 * (1 + a * a / 3)
-    disks = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / mean_area
+    disks = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / _mean_disk_area(cfg)
     return PACKING_SECONDS * (disks / PACKING_GRAINS) ** PACKING_POWER
+
+
+def _mean_disk_area(cfg: Config) -> float:
+    """pi <d^2> / 4 of diameters uniform in [1-a, 1+a] d, a = jet.polydispersity."""
+    a = cfg.jet.polydispersity
+    return math.pi / 4 * (1 + a * a / 3)
 
 
 def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:
     """Grains, steps, atom-steps and the predicted engine seconds of ``cfg``."""
-    a = cfg.jet.polydispersity
-    mean_area = math.pi / 4 * (1 + a * a / 3)  # <d^2> of diameters uniform in [1-a, 1+a]
+    mean_area = _mean_disk_area(cfg)
     phi = cfg.jet.packing_fraction or PHI_JAMMED
     d_jet = cfg.jet.width
     column = d_jet * (cfg.domain.upstream * d_jet + cfg.tile_length + cfg.domain.gap)

@@ -1,6 +1,6 @@
 """The interface every DEM engine implements (ASE's calculator split, in small).
 
-An engine takes a run directory prepared by :func:`granjet.run.prepare` (``config.toml``,
+An engine takes a run directory prepared by :func:`granjet.deck.prepare.prepare` (``config.toml``,
 ``run.json``, the packing pieces, ``in.jet.lmp``) and simulates it from step 0 or from its
 last checkpoint, writing the run directory's contract (:mod:`granjet.rundir`): the
 ledger, the dump frames and the checkpoints. Nothing else in granjet needs to know which
@@ -30,7 +30,7 @@ class Engine(ABC):
         """Simulate the prepared ``run_dir`` on ``ranks`` MPI ranks.
 
         When a site's launcher started ``ranks`` granjet processes
-        (:func:`granjet.launcher.world`), every one of them calls it, as one rank.
+        (:func:`granjet.runtime.mpi.world`), every one of them calls it, as one rank.
 
         ``resume``: continue from the last checkpoint (``checkpoints/state.json``) instead
         of step 0. Raises :class:`granjet.errors.EngineError` if the engine fails and

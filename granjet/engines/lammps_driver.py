@@ -3,12 +3,12 @@
 The same code runs serially in the ``granjet`` process and under MPI, one copy per rank:
 either ``mpiexec -n N python -m granjet.engines.lammps_driver RUN_DIR``, which
 ``granjet run --np N`` starts, or in each of the N ``granjet run`` processes a site's
-launcher started (``srun granjet run``, see :mod:`granjet.launcher`). Every rank issues the
+launcher started (``srun granjet run``, see :mod:`granjet.runtime.mpi`). Every rank issues the
 same LAMMPS commands; every decision (when to add a tile of jet, when to checkpoint)
 follows from the step count alone, so the ranks never disagree. Only rank 0 writes
 granjet's own files (ledger, state, progress).
 
-The run directory is prepared by :func:`granjet.run.prepare`: ``config.toml``,
+The run directory is prepared by :func:`granjet.deck.prepare.prepare`: ``config.toml``,
 ``run.json`` (steps, cadences, tile mass), ``tile.data`` (the packing) and ``in.jet.lmp``
 (the set-up deck). The driver adds ``log.lammps``, ``ledger.csv`` (one row per chunk),
 ``dumps/``, ``checkpoints/`` with ``state.json``.

@@ -4,7 +4,7 @@ The Euler solution (:class:`granjet.euler.JetImpact`) is in units D_jet = U0 = r
 DEM bins are in d, so bin coordinates are divided by D_jet before the solution is
 evaluated at the same bin centres. Pressures are compared as p/p_max, with the Euler
 p_max = rho U0^2/2 at the stagnation point and the DEM p_max read at the target centre
-(:func:`granjet.fields.centre_pressure_bins`).
+(:func:`granjet.fields.coarse.centre_pressure_bins`).
 
 The comparison region (where error norms are taken) is the set of bins that are
 

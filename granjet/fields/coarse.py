@@ -666,7 +666,7 @@ class FrameAnalysis:
 
     MDAnalysis's AnalysisBase needs one trajectory of fixed atom count; a jet's dumps
     change N from frame to frame, so this base iterates any sequence of frames (e.g.
-    :class:`granjet.dumps.DumpSeries`, or a list of objects with ``pos``, ``vel``,
+    :class:`granjet.fields.dumps.DumpSeries`, or a list of objects with ``pos``, ``vel``,
     ``mass``, ``radius``, ``virial``, ``types``).
 
     Frames are split into ``blocks`` consecutive blocks by their position in the
@@ -756,7 +756,7 @@ class CoarseGrain(FrameAnalysis):
     Parameters
     ----------
     frames : sequence of Frame
-        E.g. a :class:`granjet.dumps.DumpSeries`.
+        E.g. a :class:`granjet.fields.dumps.DumpSeries`.
     box : sequence of 4 float
         ``(xlo, xhi, ylo, yhi)`` in d, the region to cover with bins.
     bin_size : float
@@ -823,7 +823,7 @@ def coarse_grain_results(grid: Grid, sums, frames_per_block, *, steps, outside: 
                          min_samples: int = 20, rho_jet: float = 1.0,
                          target_width: float = 1.0, wall=None) -> Results:
     """:class:`CoarseGrain`'s results from raw per-block sums, however they were summed
-    (over dump frames here, or in the engine: :mod:`granjet.insitu`).
+    (over dump frames here, or in the engine: :mod:`granjet.fields.insitu`).
 
     Parameters
     ----------

@@ -196,7 +196,7 @@ def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
 def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None) -> Results:
     """:class:`EjectaAngle`'s results from per-block stream sums, shape (blocks, 2,
     len(STREAM_SUMS)), however they were summed (over dump frames, or in the engine:
-    :mod:`granjet.insitu`); ``margin`` in d. ``frame_sums``, shape (frames, 2,
+    :mod:`granjet.fields.insitu`); ``margin`` in d. ``frame_sums``, shape (frames, 2,
     len(STREAM_SUMS)), the same per frame where they were kept (dump frames), adds the
     correlation-time estimate to the errors (:data:`ERROR_RULE`)."""
     sums = np.asarray(sums, float)

@@ -7,7 +7,7 @@ Layout (all in the root group, so netCDF-4 readers such as
   ``block`` (blocks,): block index, a dimension scale too.
 * one float64 dataset of shape (ny, nx) per field, dims (y, x), NaN where masked, with
   ``long_name`` and ``units`` attributes; integer (0/1) masks such as ``valid``.
-* ``sums_<name>`` (blocks, ny, nx): the raw per-block sums (:data:`granjet.fields.SUMS`),
+* ``sums_<name>`` (blocks, ny, nx): the raw per-block sums (:data:`granjet.fields.coarse.SUMS`),
   from which any field or error bar can be recomputed; ``frames_per_block`` (blocks,).
 * root attributes: ``config_toml``, ``config`` (JSON), ``seed``, ``versions`` (JSON),
   plus whatever the caller adds (scalars, or JSON strings for dicts).
@@ -186,7 +186,7 @@ def read_block_sums(path):
     Returns
     -------
     sums : ndarray, shape (blocks, len(granjet.fields.SUMS), ny, nx), or None
-        In the order of :data:`granjet.fields.SUMS` (the first eleven only, for a file
+        In the order of :data:`granjet.fields.coarse.SUMS` (the first eleven only, for a file
         written before the local-fit moments); None if the file holds no block sums.
     frames_per_block : ndarray, shape (blocks,), or None
     """

@@ -3,14 +3,15 @@
 With ``output.fields = "insitu"`` (or ``"both"``) the LAMMPS driver does at every frame
 step of the averaging window what the post-hoc analysis does to that frame's dump: it
 takes the grains' positions, velocities, masses, radii, contact virials (``c_sa``, plus
-the target contact's term, as :func:`granjet.dumps.read_frame` adds it) and types from
-the engine's own per-atom arrays, and adds :func:`granjet.fields.bin_sums` (folded as
-:func:`granjet.fields.fold_half` folds) and :func:`granjet.ejecta.stream_sums` of them to
-the frame's block, the same block the post-hoc analysis would put the frame in. Each MPI
-rank bins its own grains; rank 0 adds the ranks' sums. Nothing per grain is written:
-only these sums, ``insitu.h5`` (a few bytes per bin and block, whatever the number of
-grains or frames), from which :mod:`granjet.analysis` derives the same fields with the
-same :func:`granjet.fields.derive` and noise code.
+the target contact's term, as :func:`granjet.fields.dumps.read_frame` adds it) and types
+from the engine's own per-atom arrays, and adds :func:`granjet.fields.coarse.bin_sums`
+(folded as :func:`granjet.fields.coarse.fold_half` folds) and
+:func:`granjet.fields.ejecta.stream_sums` of them to the frame's block, the same block the
+post-hoc analysis would put the frame in. Each MPI rank bins its own grains; rank 0 adds
+the ranks' sums. Nothing per grain is written: only these sums, ``insitu.h5`` (a few bytes
+per bin and block, whatever the number of grains or frames), from which
+:mod:`granjet.analysis.pipeline` derives the same fields with the same
+:func:`granjet.fields.coarse.derive` and noise code.
 
 The kernels are the post-hoc ones, so the two paths differ only by what a dump loses:
 its text precision (``format float %.9g``).
@@ -20,7 +21,7 @@ Layout of ``insitu.h5`` (and of the partial sums checkpointed beside each restar
 the frames before its checkpoint):
 
 * ``sums`` (blocks, len(SUMS), ny, nx), ``x_edges`` (nx + 1,), ``y_edges`` (ny + 1,):
-  the raw sums (:data:`granjet.fields.SUMS`) on the analysis's grid;
+  the raw sums (:data:`granjet.fields.coarse.SUMS`) on the analysis's grid;
 * ``streams`` (blocks, 2, len(STREAM_SUMS)): the ejecta's stream sums (right, left);
 * ``frames_per_block`` (blocks,), ``steps`` (frames,): the frames summed;
 * ``outside`` (): grain samples outside the grid;
@@ -57,7 +58,7 @@ class Window:
     """The frames of the averaging window and the blocks they fall in.
 
     Frames are at ``first_step, first_step + every, ..., last_step``; frame k of n goes in
-    block ``k * blocks // n``, as :class:`granjet.fields.FrameAnalysis` splits a complete
+    block ``k * blocks // n``, as :class:`granjet.fields.coarse.FrameAnalysis` splits a complete
     set of dump frames."""
 
     first_step: int
@@ -87,7 +88,7 @@ def window(meta: dict, cfg) -> Window:
 
 
 def grid(meta: dict, cfg) -> Grid:
-    """The analysis's grid of a run (as :func:`granjet.analysis.analyze` builds it)."""
+    """The analysis's grid of a run (as :func:`granjet.analysis.pipeline.analyze` builds it)."""
     return Grid.covering(meta.box, cfg.analysis.bin_size, cfg.analysis.fold)
 
 
@@ -97,7 +98,7 @@ def frame_sums(grid: Grid, *, pos, vel, mass, radius, pair_virial, types, wall_f
 
     The same sums the post-hoc analysis takes from the frame's dump: the grains' virial
     is the pair part plus the target contact's term of the moving grains
-    (:func:`granjet.dumps.wall_virial`, as :func:`granjet.dumps.read_frame` adds it).
+    (:func:`granjet.fields.dumps.wall_virial`, as :func:`granjet.fields.dumps.read_frame` adds it).
 
     Parameters
     ----------
@@ -110,12 +111,12 @@ def frame_sums(grid: Grid, *, pos, vel, mass, radius, pair_virial, types, wall_f
     wall_force, wall_point : ndarray, shape (N, 2)
         The target's force on each grain and the contact point (zero without a contact).
     target_width, margin : float
-        D_tar and the ejecta's margin, in d (:class:`granjet.ejecta.EjectaAngle`).
+        D_tar and the ejecta's margin, in d (:class:`granjet.fields.ejecta.EjectaAngle`).
 
     Returns
     -------
     ndarray, shape (len(SUMS) * ny * nx + 2 * len(STREAM_SUMS) + 1,)
-        :func:`granjet.fields.bin_sums`, :func:`granjet.ejecta.stream_sums` and the
+        :func:`granjet.fields.coarse.bin_sums`, :func:`granjet.fields.ejecta.stream_sums` and the
         number of grains outside the grid, flattened so that the ranks of an MPI run add
         theirs in one reduction (:meth:`InSituSums.add`).
     """

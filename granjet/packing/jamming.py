@@ -383,6 +383,14 @@ def hexatic_order(x, y, period=None, diameter=None, cutoff=1.4, width=None) -> f
 
 # -- validation and diameters -----------------------------------------------------------
 
+def _checked(width, length, packing_fraction, polydispersity, seed) -> tuple:
+    """:func:`make_packing`'s arguments checked (ConfigError naming a bad one), as floats
+    and the seed as an int: what the cache key is made of."""
+    return (_check("width", width), _check("length", length),
+            None if packing_fraction is None else _check("packing_fraction", packing_fraction),
+            _check("polydispersity", polydispersity), _check("seed", seed, integer=True))
+
+
 def _check(name, value, integer=False):
     lo, hi = _LIMITS[name]
     allowed = f"[{lo:g}, {hi:g}]" if hi is not None else f">= {lo:g}"
@@ -938,13 +946,8 @@ def make_packing(width, length, packing_fraction=None, polydispersity=0.2, seed=
         LAMMPS failed, or the approach to jamming did not converge; its run directory
         is kept.
     """
-    width = _check("width", width)
-    length = _check("length", length)
-    if packing_fraction is not None:
-        packing_fraction = _check("packing_fraction", packing_fraction)
-    polydispersity = _check("polydispersity", polydispersity)
-    seed = _check("seed", seed, integer=True)
-
+    width, length, packing_fraction, polydispersity, seed = _checked(
+        width, length, packing_fraction, polydispersity, seed)
     root = Path(cache_dir) if cache_dir is not None else cache_root()
     path = root / (_cache_key(width, length, packing_fraction, polydispersity, seed) + ".npz")
     if path.exists():
@@ -1082,18 +1085,21 @@ def packing_for(cfg, progress: Callable[[str], None] | None = None) -> Packing:
     it, else ``cfg.tile_length``), jet.packing_fraction (0: just jammed),
     jet.polydispersity and seed.
     """
+    return make_packing(*_request(cfg), progress=progress)
+
+
+def _request(cfg) -> tuple:
+    """(width, length, packing_fraction or None, polydispersity, seed): the packing of
+    ``cfg``, as :func:`make_packing` takes it."""
     phi = cfg.jet.packing_fraction
     length = getattr(cfg, "jet_repeat_length", cfg.tile_length)
-    return make_packing(cfg.jet.width, length, None if phi == 0.0 else phi,
-                        cfg.jet.polydispersity, cfg.seed, progress=progress)
+    return (cfg.jet.width, length, None if phi == 0.0 else phi, cfg.jet.polydispersity,
+            cfg.seed)
 
 
 def is_cached(cfg) -> bool:
     """Whether the packing :func:`packing_for` gives ``cfg`` is in the cache already."""
-    phi = cfg.jet.packing_fraction
-    length = getattr(cfg, "jet_repeat_length", cfg.tile_length)
-    key = _cache_key(float(cfg.jet.width), float(length), None if phi == 0.0 else float(phi),
-                     float(cfg.jet.polydispersity), int(cfg.seed))
+    key = _cache_key(*_checked(*_request(cfg)))
     return (cache_root() / (key + ".npz")).exists()
 
 

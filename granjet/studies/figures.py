@@ -1,6 +1,6 @@
 """The paper's studies as figures made from a sweep table (``sweep.json``).
 
-Each function takes a table (:func:`granjet.sweep.table`'s dict, or a directory holding
+Each function takes a table (:func:`granjet.studies.sweep.table`'s dict, or a directory holding
 ``sweep.json``), draws one PNG and returns ``(path, numbers)``: the fitted numbers it
 shows, for the index page and the README. They work on any sweep that varies their key.
 

@@ -34,7 +34,7 @@ def run_replicas(config=None, n: int = 3, out=None, jobs: int = 1,
                  progress=log.info) -> dict:
     """Run ``config`` with ``n`` seeds into ``out`` and combine them (see the module).
 
-    A sweep that varies nothing (:mod:`granjet.sweep`), then :func:`combine`.
+    A sweep that varies nothing (:mod:`granjet.studies.sweep`), then :func:`combine`.
 
     Parameters
     ----------

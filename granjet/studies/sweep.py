@@ -13,7 +13,7 @@ A point that fails does not stop the sweep: the others go on, the table lists it
 The table, ``OUT/sweep.csv`` and ``OUT/sweep.json``, has one row per point (the swept
 keys under their dotted names, ``seed``, ``status``, and the headline numbers of the
 point's summary with their block errors, wall time and atom-steps), and ``sweep.json``
-also one row per grid point averaged over its seeds (:func:`granjet.replicas.combine`'s
+also one row per grid point averaged over its seeds (:func:`granjet.studies.replicas.combine`'s
 rule: mean, seed-to-seed standard deviation, error of the mean).
 """
 
@@ -290,7 +290,7 @@ def average(rows: list[dict], keys: list[str]) -> list[dict]:
 
     ``<num>_seed_sd`` is the seed-to-seed sample standard deviation (NaN for one seed),
     ``<num>_block_err`` the mean block error, ``<num>_err`` the error of the mean:
-    max(seed sd, block error) / sqrt(seeds) (as :func:`granjet.replicas.combine`).
+    max(seed sd, block error) / sqrt(seeds) (as :func:`granjet.studies.replicas.combine`).
     """
     groups: dict[tuple, list[dict]] = {}
     for r in rows:

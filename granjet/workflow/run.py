@@ -192,7 +192,7 @@ def _run_launched(world: launcher.World, config, out, ranks, engine, resume, ove
     the others the outcome; every rank drives LAMMPS in the launcher's world; rank 0 alone
     writes the summary and analyses while the others wait, and they all leave with rank
     0's exit code. A failure on rank 0 (a bad config) is raised there, once; the others
-    raise :class:`granjet.launcher.OnRankZero` with its exit code.
+    raise :class:`granjet.runtime.mpi.OnRankZero` with its exit code.
     """
     started = time.perf_counter()
     lock = None

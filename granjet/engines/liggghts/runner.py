@@ -218,7 +218,7 @@ def run_liggghts(run_dir: str | Path, ranks: int = 1, resume: bool = False,
     Parameters
     ----------
     run_dir : path
-        Prepared by :func:`granjet.run.prepare` (config.toml, run.json, tile.data).
+        Prepared by :func:`granjet.deck.prepare.prepare` (config.toml, run.json, tile.data).
     ranks : int
         MPI ranks (OpenMPI's ``mpirun``) or 1 for a serial run.
     resume : bool
