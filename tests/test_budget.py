@@ -69,3 +69,21 @@ def test_stress_work_and_rotation_are_counted_with_their_signs():
     # nothing crosses the sides of a column narrower than the box
     for side in ("right", "left"):
         assert np.all(s[SIDES.index(side)][:-1] == 0)
+
+
+@pytest.mark.parametrize("folded", [False, True])
+def test_mean_flow_outflux_of_a_uniform_spreading_flow(folded):
+    """density 0.8, u = (sign(x) 0.6, -0.5): out through each side 0.8 (0.61/2) 0.6 H,
+    through the bottom 0.8 (0.61/2) 0.5 2W (H the sides' height, W the half width)."""
+    from granjet.fields.budget import mean_flow_outflux
+    from granjet.fields.coarse import Grid
+
+    grid = Grid.covering((-40, 40, -30, 30), 2.5, fold=folded)
+    X, _ = np.meshgrid(grid.x, grid.y)
+    density = np.full(X.shape, 0.8)
+    ux, uy = 0.6 * np.sign(X), np.full(X.shape, -0.5)
+    W, depth, top = 30.0, 20.0, 24.0
+    e = 0.8 * 0.5 * (0.36 + 0.25)
+    expected = 2 * e * 0.6 * (depth + top) + e * 0.5 * 2 * W
+    assert mean_flow_outflux(density, ux, uy, grid, W, depth, top) == pytest.approx(
+        expected, rel=1e-9)

@@ -114,3 +114,35 @@ def test_a_slow_wander_of_the_angle_is_seen_by_the_frame_series():
     assert 0.5 * sem < r.psi0_err_frames_deg < 2.0 * sem
     assert r.psi0_tau_frames > 5
     assert r.psi0_err_deg >= r.psi0_err_frames_deg
+
+
+@pytest.mark.parametrize("folded", [True, False])
+def test_sheet_thickness_of_a_synthetic_sheet(folded):
+    """Straight sheets at 50 deg of thickness 0.4 D_jet, density 0.9 rho_jet, moving at
+    0.8 U0 along themselves: the equivalent thickness is 0.36 D_jet and the flux
+    0.288 rho_jet U0 D_jet per side. Its edges are ramps a bin wide (a bin's area inside
+    it), which bilinear reading integrates exactly but at their kinks: 1 % is that bound."""
+    from granjet.fields.coarse import Grid
+    from granjet.fields.ejecta import sheet_thickness
+
+    D = 20.0
+    grid = Grid.covering((-80, 80, -60, 20), 1.0, fold=folded)
+    X, Y = np.meshgrid(grid.x, grid.y)
+    psi = math.radians(50.0)
+    t = np.array([math.sin(psi), -math.cos(psi)])
+    n = np.array([math.cos(psi), math.sin(psi)])
+    side = np.sign(X)
+    # distance across the sheet of each side from its centre line through the edge
+    across = (np.abs(X) - 10.0) * n[0] + Y * n[1]
+    # the fraction of each 1 d bin inside the sheet, a ramp one bin wide at its edges
+    cover = np.clip(0.2 * D - np.abs(across) + 0.5, 0.0, 1.0)
+    inside = cover > 0
+    density = np.where(inside, 0.9 * cover, np.nan)
+    ux = np.where(inside, 0.8 * t[0] * side, np.nan)
+    uy = np.where(inside, 0.8 * t[1], np.nan)
+    got = sheet_thickness(density, ux, uy, grid, 50.0, 2 * 10.0, D)
+    assert got["thickness"] == pytest.approx(0.36, rel=0.01)
+    assert got["flux"] == pytest.approx(0.288, rel=0.01)
+    # a cut that leaves the grid gives no number
+    assert math.isnan(sheet_thickness(density, ux, uy, grid, 50.0, 20.0, D,
+                                      distance=5.0)["thickness"])

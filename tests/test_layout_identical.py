@@ -1,17 +1,20 @@
-"""The layout by stage changed no output: the code before it and after it, run on the
-same configs, write the same decks, dumps and fields.
+"""Changes since ``BEFORE`` changed no trajectory: the code then and now, run on the same
+configs, write the same dumps and fields, and decks that differ only by what was added
+on purpose.
 
-``BEFORE`` is the last commit of the flat package. Its code is taken from git into a
-temporary directory and run there (with its own ``inputs/``) beside today's code, both on
-the same packing cache:
+``BEFORE`` is the last commit before the decks dumped each frame's grain contacts
+(``dumps/contacts.<step>.txt``, for :mod:`granjet.fields.dissipation`); until then it was
+the flat package's last commit (fe010fe), which checked the layout by stage. Its code is
+taken from git into a temporary directory and run there (with its own ``inputs/``) beside
+today's code, both on the same packing cache:
 
-* the small example, simulated and analysed by both: config.toml, the set-up deck, the
-  packing's pieces, every dump frame and target.csv the same bytes; run.json the same
-  keys and values (but the commit in the provenance, the packing's wall time, and the
-  record's new ``schema``);
-  the ledger the same but for its wall-clock column; fields.h5 the same datasets;
+* the small example, simulated and analysed by both: config.toml, the packing's pieces,
+  every dump frame and target.csv the same bytes; the set-up deck the same but for the
+  added lines (:data:`ADDED`); run.json the same keys and values (but the commit in the
+  provenance and the packing's wall time); the ledger the same but for its wall-clock
+  column; fields.h5 the same datasets;
 * the built-in default, prepared by both and written as a ``granjet deck`` directory:
-  the same set-up deck, standalone decks, batch script, pieces and run.json.
+  the same decks but for the added lines, batch script, pieces and run.json.
 
 A change that means to alter the decks or the physics moves ``BEFORE`` to the commit
 before it, in the same commit, and says so.
@@ -19,8 +22,10 @@ before it, in the same commit, and says so.
 
 from __future__ import annotations
 
+import difflib
 import json
 import os
+import re
 import subprocess
 import sys
 import tarfile
@@ -32,8 +37,10 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-#: the flat package's last commit
-BEFORE = "fe010fe"
+#: the last commit before the decks dumped the frames' contacts
+BEFORE = "8343cf0"
+#: the deck lines added since BEFORE: the contacts' computes and dump, and their comment
+ADDED = re.compile(r"^(#.*|compute +c(force|pair) .*|(un)?dump(_modify)? +contacts\b.*)$")
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
 
@@ -74,10 +81,10 @@ def _granjet(code_dir: Path, cli: str, *args, cwd: Path, cache: Path) -> None:
 
 
 def _runs(before: Path, tmp: Path, *args) -> tuple[Path, Path]:
-    """``granjet ARGS --out DIR`` with the code before (``.cli``) and after
-    (``.cli.main``): the two run directories."""
+    """``granjet ARGS --out DIR`` with the code before and after: the two run
+    directories."""
     old, new = tmp / "before", tmp / "after"
-    _granjet(before, "", *args, "--out", old, cwd=tmp, cache=tmp / "cache-before")
+    _granjet(before, ".main", *args, "--out", old, cwd=tmp, cache=tmp / "cache-before")
     _granjet(REPO, ".main", *args, "--out", new, cwd=tmp, cache=tmp / "cache-after")
     return old, new
 
@@ -90,10 +97,25 @@ def _same_bytes(old: Path, new: Path, pattern: str) -> int:
     return len(names)
 
 
+def _same_deck(old: Path, new: Path, pattern: str) -> int:
+    """The decks the same but for added lines that :data:`ADDED` allows."""
+    names = sorted(p.relative_to(old) for p in old.glob(pattern))
+    assert names == sorted(p.relative_to(new) for p in new.glob(pattern)), pattern
+    for name in names:
+        a = (old / name).read_text().splitlines()
+        b = (new / name).read_text().splitlines()
+        diff = difflib.SequenceMatcher(None, a, b, autojunk=False)
+        for tag, i1, i2, j1, j2 in diff.get_opcodes():
+            if tag == "equal":
+                continue
+            assert tag == "insert", (name, a[i1:i2], b[j1:j2])
+            assert all(ADDED.match(line) for line in b[j1:j2]), (name, b[j1:j2])
+    return len(names)
+
+
 def _same_record(old: Path, new: Path) -> None:
     a = json.loads((old / "run.json").read_text())
     b = json.loads((new / "run.json").read_text())
-    assert b.pop("schema") == 1
     for rec in (a, b):  # what differs between two runs of the same code too
         rec["provenance"]["versions"].pop("granjet_commit")
         rec["packing"]["protocol"].pop("wall_time")
@@ -103,9 +125,11 @@ def _same_record(old: Path, new: Path) -> None:
 def test_small_run_is_unchanged(before, tmp_path):
     old, new = _runs(before, tmp_path, "run", "small")
     assert _same_bytes(old, new, "config.toml") == 1
-    assert _same_bytes(old, new, "in.jet.lmp") == 1
+    assert _same_deck(old, new, "in.jet.lmp") == 1
     assert _same_bytes(old, new, "tile.*.data") >= 2
-    assert _same_bytes(old, new, "dumps/*") >= 20
+    frames = _same_bytes(old, new, "dumps/dump.*")
+    assert frames >= 20
+    assert len(list((new / "dumps").glob("contacts.*.txt"))) == frames
     assert _same_bytes(old, new, "target.csv") == 1
     _same_record(old, new)
     ledgers = [np.genfromtxt(d / "ledger.csv", delimiter=",", names=True) for d in (old, new)]
@@ -122,15 +146,16 @@ def test_small_run_is_unchanged(before, tmp_path):
                 compared += 1
         assert compared >= 20
     numbers = [json.loads((d / "summary.json").read_text())["analysis"] for d in (old, new)]
-    # (psi0_err_deg and exit_speed_err changed on purpose since: ejecta.ERROR_RULE)
-    for key in ("psi0_deg", "psi0_err_blocks_deg", "exit_speed", "temperature_warm",
-                "momentum_closure", "feed_load_fraction", "euler_speed_rms"):
-        before = numbers[0].get(key, numbers[0].get("psi0_err_deg"))  # its old name
-        assert before == numbers[1][key], key
+    for key in ("psi0_deg", "psi0_err_deg", "exit_speed", "temperature_warm",
+                "momentum_closure", "feed_load_fraction", "euler_speed_rms",
+                "budget_dissipation"):
+        assert numbers[0][key] == numbers[1][key], key
 
 
 def test_default_deck_directory_is_unchanged(before, tmp_path):
     old, new = _runs(before, tmp_path, "deck")
-    for pattern in ("config.toml", "in.jet.lmp", "in.resume.lmp", "run.sh", "tile.*.data"):
+    for pattern in ("config.toml", "run.sh", "tile.*.data"):
         assert _same_bytes(old, new, pattern) >= 1, pattern
+    for pattern in ("in.jet.lmp", "in.resume.lmp"):
+        assert _same_deck(old, new, pattern) == 1, pattern
     _same_record(old, new)

@@ -129,3 +129,34 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
     # Psi0's extrapolation recovers the truth it was made from, within its error
     p = numbers["psi0_deg"]
     assert abs(p["continuum_fit"] - X_INF) < 3 * p["continuum_fit_err"]
+
+
+def _knob_table(psi0_shift: float) -> dict:
+    from granjet.studies.figures import CONVERGENCE_NUMBERS
+
+    pts = []
+    for v in (12.5, 25.0, 50.0):
+        p = {"grains.steps_per_collision": v, "jet.width": 10.0, "seeds": [1, 2, 3]}
+        for name, _ in CONVERGENCE_NUMBERS:
+            p[name], p[name + "_err"] = 1.0, 0.1
+        p["psi0_deg"] = 50.0 + (psi0_shift if v == 12.5 else 0.0)
+        pts.append(p)
+    return {"versions": {}, "points": pts}
+
+
+@pytest.mark.parametrize("shift, converged", [(0.2, True), (0.5, False)])
+def test_convergence_verdict_follows_the_seed_errors(tmp_path, shift, converged):
+    """A change of 0.2 against a change error of 0.14 (two errors of 0.1 in quadrature)
+    is within 2 errors: converged; 0.5 is 3.5 errors: not, and the sentence names it."""
+    path, numbers = studies.convergence(_knob_table(shift), "grains.steps_per_collision",
+                                        tmp_path / "k.png", "steps per collision", 25.0)
+    assert path.stat().st_size > 10_000
+    assert numbers["converged"] is converged
+    change = numbers["changes"]["psi0_deg"][0]
+    assert change["change"] == pytest.approx(shift) and change["change_err"] == pytest.approx(
+        0.1 * 2 ** 0.5)
+    text = studies.convergence_sentence("time_step", "grains.steps_per_collision",
+                                        "steps per collision", numbers)
+    assert ("not converged" in text) is (not converged)
+    if not converged:
+        assert "psi0_deg at grains.steps_per_collision = 12.5" in text

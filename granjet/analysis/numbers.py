@@ -23,7 +23,9 @@ UNITS = {"temperature": "rho_jet U0^2", "p_max": "rho_jet U0^2",
          "euler_p": "p/p_max", "psi0": "deg from the downward jet axis",
          "free_surface_offset": "D_jet", "window_time": "D_tar/U0",
          "dead_zone_height": "D_tar", "axis_departure_height": "D_jet",
-         "axis_pressure_excess": "rho_jet U0^2", "mu_eff": "1", "inertial_number": "1"}
+         "axis_pressure_excess": "rho_jet U0^2", "mu_eff": "1", "inertial_number": "1",
+         "energy_in_kinetic": "rho_jet U0^3 D_jet", "sheet_thickness": "D_jet",
+         "sheet_flux": "rho_jet U0 D_jet"}
 
 #: what each number (or group of numbers) is (summary.json ``definitions``)
 DEFINITIONS = {
@@ -85,7 +87,30 @@ DEFINITIONS = {
               "wide): mass out through the sides and bottom over in through the top; "
               "target force / net y-momentum outflow (contact stress counted) - 1; "
               "energy out (translation, rotation, stress work) over in; dissipated = "
-              "(in - out) / in",
+              "(in - out) / in; budget_energy_out_mean: the mean flow's kinetic energy "
+              "out (from the fields along the sides), _fluctuation: the rest of the "
+              "translational outflow (the grains' fluctuations), _rotation: their spins, "
+              "_stress: the contact stress's work, each over the inflow",
+    "energy": "where the energy goes (granjet.fields.dissipation): the power dissipated by "
+              "the contacts inside the control box, from the engine's contact forces "
+              "(contacts.<step>.txt) and the frames' velocities, over the box's energy "
+              "inflow: dissipation_normal (normal damping of grain contacts), _tangential "
+              "(tangential damping of sticking contacts), _sliding (the rest of the "
+              "tangential work: Coulomb sliding, and the spring energy slips lose), "
+              "_target (normal damping of the target's contacts), _contacts (their sum), "
+              "_work_tangential (-F_t . v_t of every grain contact: tangential + "
+              "sliding); all sampled at the dump frames; energy_closure = box "
+              "dissipated/in - dissipation_contacts (0: the contacts account for every loss)",
+    "sheet": "the outgoing sheet across the normal to Psi0 through the point 0.5 D_jet "
+             "from the target edge along Psi0, 1 D_jet to either side (mean fields, "
+             "both sides): sheet_thickness, its equivalent thickness at the jet's "
+             "density (integral of rho/rho_jet), in "
+             "D_jet; sheet_thickness_mass, what mass conservation at the exit speed "
+             "makes it, 1/(2 exit_speed); sheet_flux, its mass flux over rho_jet U0 "
+             "D_jet (1/2 per side)",
+    "energy_in_kinetic": "kinetic-energy flux of the jet into the box, 1/2 Mdot U0^2, "
+                         "Mdot the box's mass inflow, in rho_jet U0^3 D_jet (1/2 for a "
+                         "jet at its packing and U0)",
 }
 
 
@@ -157,6 +182,16 @@ NUMBERS = (
     Number("budget_momentum_closure", "box: momentum closure", about="budget"),
     Number("budget_energy_out_over_in", "box: energy out/in", about="budget"),
     Number("budget_dissipation", "box: dissipated / in", about="budget"),
+    Number("dissipation_normal", "lost: normal damping", about="energy"),
+    Number("dissipation_tangential", "lost: tangential damping", about="energy"),
+    Number("dissipation_sliding", "lost: sliding", about="energy"),
+    Number("dissipation_target", "lost: target", about="energy"),
+    Number("energy_closure", "energy closure", about="energy"),
+    Number("sheet_thickness", "sheet thickness", group="sheet_thickness", about="sheet",
+           err=None),
+    Number("sheet_thickness_mass", "sheet thickness (mass)", group="sheet_thickness",
+           about="sheet", err=None),
+    Number("sheet_flux", "sheet mass flux", group="sheet_flux", about="sheet", err=None),
     Number("mu_eff_median", "mu_eff median", group="mu_eff"),
     Number("inertial_number_median", "inertial no. median", group="inertial_number"),
     Number("flux_balance", "mass flux out/in", section="simulation", err=None),

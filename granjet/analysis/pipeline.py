@@ -41,15 +41,17 @@ import numpy as np
 
 from granjet.analysis.numbers import DEFINITIONS, UNITS
 from granjet.config import load as load_config
+from granjet.config.contact import contact
 from granjet.engines.deck_run import import_deck_run
 from granjet.errors import GranjetError, InputFileError, arg
 from granjet.euler import JetImpact, compare
 from granjet.fields import coarse as fields_mod
 from granjet.fields import insitu
-from granjet.fields.budget import ControlBudget
+from granjet.fields.budget import ControlBudget, mean_flow_outflux
+from granjet.fields.dissipation import CHANNELS, ContactDissipation, energy_numbers
 from granjet.fields.coarse import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from granjet.fields.dumps import DumpSeries, list_dumps, parse_name, resolve_reader
-from granjet.fields.ejecta import EjectaAngle, ejecta_margin, ejecta_results
+from granjet.fields.ejecta import EjectaAngle, ejecta_margin, ejecta_results, sheet_thickness
 from granjet.fields.h5io import write_fields
 from granjet.fields.insitu import WITH_DUMPS, WITH_INSITU
 from granjet.fields.target import momentum_balance, read_table, target_profile, window_means
@@ -319,8 +321,10 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
                      target_width=D_tar, wall=cfg.target.kind)
     ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
     budget = ControlBudget(series, D_tar, D_jet, info.box, blocks=blocks)
+    losses = ContactDissipation(series, run_dir / DUMPS_DIR, contact(cfg), D_tar, D_jet,
+                                info.box, blocks=blocks)
     try:
-        run_together([cg, ej, budget])
+        run_together([cg, ej, budget, losses])
     except GranjetError:
         if series.dropped and len(series.dropped) == len(series):
             step, why = next(iter(series.dropped.items()))
@@ -330,7 +334,7 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
         raise
     first = series.files[0][1]
     read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1],
-                budget=budget.results)
+                budget=budget.results, losses=losses.results)
     return cg.results, ej.results, blocks, len(series), dict(series.dropped), read
 
 
@@ -357,7 +361,7 @@ def _from_insitu(run_dir: Path, info: dict, cfg):
         target_width=info.target_width, wall=cfg.target.kind)
     e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
     return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None,
-                                                        budget=None)
+                                                        budget=None, losses=None)
 
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
@@ -410,10 +414,16 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                                     frames=r.block_frames, wall=cfg.target.kind)
     out.update({f"{key}_floor": floors[key] for key in
                 ("divergence_median", "divergence_p90", "vorticity_median", "vorticity_p90")})
+    sheet = sheet_thickness(fields["density"], fields["ux"], fields["uy"], grid,
+                            e.psi0_deg, D_tar, D_jet)
+    out.update(sheet_thickness=sheet["thickness"], sheet_flux=sheet["flux"],
+               sheet_thickness_mass=0.5 / e.exit_speed if e.exit_speed else math.nan)
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
     out.update(_target_numbers(run_dir, info, load, e, jet, blocks))
     out.update(_budget_numbers(read["budget"], out.get("target_force"), info))
+    out.update(_energy_numbers(read["losses"], read["budget"], info))
+    out.update(_mean_flow_numbers(read["budget"], fields, grid, info))
     dem_lines = compare.dem_free_surface(fields["packing_fraction"], grid,
                                          info.packing_fraction, D_jet, D_tar,
                                          info.target_thickness)
@@ -493,6 +503,38 @@ def _budget_numbers(b, target_force, info: RunRecord) -> dict:
         out["budget_momentum_closure_err"] = abs(
             target_force * unit / b.momentum_out) * b.momentum_out_err / abs(b.momentum_out)
     return out
+
+
+#: where the energy goes (granjet.fields.dissipation), over the box's energy inflow
+ENERGY_KEYS = tuple(f"dissipation_{c}" for c in CHANNELS) + (
+    "dissipation_contacts", "dissipation_work_tangential", "energy_closure")
+
+
+def _energy_numbers(losses, budget, info: RunRecord) -> dict:
+    """The contacts' dissipation by channel and the energy closure (NaN without the
+    contacts files: in-situ fields, LIGGGHTS runs, runs made before them), and the
+    kinetic-energy flux of the jet, 1/2 Mdot U0^2, in rho_jet U0^3 D_jet."""
+    out = {k: math.nan for k in ENERGY_KEYS}
+    out["energy_in_kinetic"] = math.nan
+    if budget is None:
+        return out
+    out["energy_in_kinetic"] = 0.5 * budget.inflow_mass / (info.jet_density * info.jet_width)
+    if losses is not None:
+        out.update(energy_numbers(losses, budget))
+    return out
+
+
+def _mean_flow_numbers(b, fields, grid, info: RunRecord) -> dict:
+    """The energy the sheets carry out, split: the mean flow's kinetic energy (from the
+    fields along the box's sides) and the grains' fluctuations about it (the rest of the
+    budget's translational outflow), over the box's energy inflow."""
+    if b is None:
+        return {"budget_energy_out_mean": math.nan, "budget_energy_out_fluctuation": math.nan}
+    mean = mean_flow_outflux(fields["density"], fields["ux"], fields["uy"], grid,
+                             b.half_width, b.depth, b.top) * info.jet_density
+    translation = b.energy_out_over_in - b.energy_out_rotation - b.energy_out_stress
+    return {"budget_energy_out_mean": mean / b.inflow_energy,
+            "budget_energy_out_fluctuation": translation - mean / b.inflow_energy}
 
 
 def _independent_errors(e) -> dict:

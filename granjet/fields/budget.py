@@ -24,6 +24,8 @@ carries as much mass, momentum and energy out as in, under any uniform stress.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from granjet.fields.coarse import FrameAnalysis, Results, block_error
@@ -150,7 +152,7 @@ class ControlBudget(FrameAnalysis):
                              strip=self.strip)
 
 
-def _numbers(s: np.ndarray, frames: int) -> dict:
+def numbers_of(s: np.ndarray, frames: int) -> dict:
     """The budget's numbers from sums over ``frames`` frames, shape (4, len(BUDGET_SUMS))."""
     per = s / max(frames, 1)
     mass, mom = BUDGET_SUMS.index("mass"), BUDGET_SUMS.index("momentum_y")
@@ -174,9 +176,51 @@ def budget_results(sums, frames_per_block) -> Results:
     """:class:`ControlBudget`'s results from its per-block sums."""
     sums = np.asarray(sums, float)
     frames = np.asarray(frames_per_block)
-    total = _numbers(sums.sum(axis=0), int(frames.sum()))
-    blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
+    total = numbers_of(sums.sum(axis=0), int(frames.sum()))
+    blocks = [numbers_of(s, int(n)) for s, n in zip(sums, frames) if n > 0]
     out = dict(total)
     for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "dissipation"):
         out[f"{key}_err"] = block_error([b[key] for b in blocks])
     return Results(sums=sums, frames_per_block=frames, **out)
+
+
+def mean_flow_outflux(density, ux, uy, grid, half_width: float, depth: float,
+                      top: float) -> float:
+    """The kinetic-energy flux of the mean flow out through the box's sides and bottom,
+    ``integral of rho u_n |u|^2 / 2``, from the coarse-grained fields, in rho_jet U0^3 d
+    (times the jet's density: grain mass x U0^3 / d, the budget's unit).
+
+    The budget's translational outflow less this is what the grains carry out in their
+    fluctuations about the mean flow. The fields are read bilinearly along the sides,
+    where they cover them (bins without grains carry nothing); a folded grid (x >= 0)
+    gives the right half and is doubled.
+    """
+    from scipy.interpolate import RegularGridInterpolator
+
+    rho = np.nan_to_num(np.asarray(density, float))
+    u = np.nan_to_num(np.asarray(ux, float))
+    v = np.nan_to_num(np.asarray(uy, float))
+    # between the outer bin centres and the grid's edges: the nearest bins' slope
+    read = {name: RegularGridInterpolator((grid.y, grid.x), f, bounds_error=False,
+                                          fill_value=None)
+            for name, f in (("u", u), ("v", v), ("e", rho * 0.5 * (u * u + v * v)))}
+
+    def line(lo, hi):
+        return np.linspace(lo, hi, int(math.ceil((hi - lo) / (0.25 * grid.bin_size))) + 1)
+
+    lines = [(line(-depth, top), half_width, "x", 1.0),
+             (line(0.0 if grid.folded else -half_width, half_width), -depth, "y", -1.0)]
+    if not grid.folded:
+        lines.append((lines[0][0], -half_width, "x", -1.0))
+    total = 0.0
+    for s, at, axis, sign in lines:
+        xy = (np.column_stack([np.full(s.size, at), s]) if axis == "x"
+              else np.column_stack([s, np.full(s.size, at)]))
+        ok = ((xy[:, 0] >= grid.x_edges[0]) & (xy[:, 0] <= grid.x_edges[-1])
+              & (xy[:, 1] >= grid.y_edges[0]) & (xy[:, 1] <= grid.y_edges[-1]))
+        if ok.sum() < 2:
+            continue
+        pts = xy[ok][:, ::-1]
+        un = sign * read["u" if axis == "x" else "v"](pts)
+        total += np.trapezoid(read["e"](pts) * un, s[ok])
+    return float(2.0 * total if grid.folded else total)

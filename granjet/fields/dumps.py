@@ -96,6 +96,9 @@ class Frame:
         columns: see ``has_wall``).
     has_wall : bool
         Whether the dump held the wall columns.
+    wall_point : ndarray, shape (N, 2), or None
+        The target contact's point on each grain in contact (without the wall columns:
+        None).
     """
 
     step: int
@@ -111,6 +114,7 @@ class Frame:
     virial: np.ndarray
     wall_force: np.ndarray | None = None
     has_wall: bool = False
+    wall_point: np.ndarray | None = None
 
     @property
     def n_atoms(self) -> int:
@@ -514,19 +518,20 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "auto",
     virial = np.array(_block(data, ("sxx", "syy", "sxy")), float)  # a copy: += below
     if has_wall:
         wall = _block(data, ("wfx", "wfy"))
+        point = np.asarray(_block(data, ("wcx", "wcy")), float)
         # a grain stuck to a stick target (type 2) is frozen in its overlap: its wall
         # force is a constant spring, not a load, so it gets no wall term
         moving = (data["type"] != 2)[:, None]
-        virial += wall_virial(pos, np.where(moving, wall, 0.0), _block(data, ("wcx", "wcy")))
+        virial += wall_virial(pos, np.where(moving, wall, 0.0), point)
     else:
-        wall = np.zeros((len(data["id"]), 2))
+        wall, point = np.zeros((len(data["id"]), 2)), None
     return Frame(
         step=data["step"], time=data["step"] * dt, box=tuple(data["box"]),
         ids=data["id"].astype(np.int64), types=data["type"].astype(np.int64),
         radius=np.asarray(data["radius"], float), mass=np.asarray(data["mass"], float),
         pos=np.asarray(pos, float), vel=np.asarray(_block(data, ("vx", "vy")), float),
         omega=np.asarray(data["omegaz"], float), virial=virial,
-        wall_force=np.asarray(wall, float), has_wall=has_wall)
+        wall_force=np.asarray(wall, float), has_wall=has_wall, wall_point=point)
 
 
 def wall_virial(pos, wall_force, wall_point) -> np.ndarray:

@@ -212,3 +212,63 @@ def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None) -> Resul
         psi0_left_deg=math.degrees(angle_from_sums(total[1])),
         block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=float(margin),
         sums=sums.copy(), n_frames=int(n_frames))
+
+
+def sheet_thickness(density, ux, uy, grid, psi0_deg: float, target_width: float,
+                    jet_width: float, distance: float = 0.5, reach: float = 1.0) -> dict:
+    """The outgoing sheet's thickness and mass flux across a cut, from the mean fields.
+
+    The cut is the normal to the sheet's direction Psi0 through the point ``distance``
+    D_jet from the target's edge (x, y) = (D_tar/2, 0) along that direction, ``reach``
+    D_jet to either side (the default box, 1.25 D_jet beside and below the target, holds
+    it); along it the fields are read bilinearly, the sheet of each side (the left one
+    mirrored) in turn.
+
+    Parameters
+    ----------
+    density, ux, uy : ndarray, shape grid.shape
+        Mass density over rho_jet, and the mean velocity (U0); NaN bins hold no grains.
+    grid : :class:`granjet.fields.coarse.Grid`
+    psi0_deg : float
+    target_width, jet_width : float
+        D_tar and D_jet, in d.
+    distance, reach : float
+        Where the cut is, in D_jet from the edge along the sheet, and its half length.
+
+    Returns
+    -------
+    dict
+        ``thickness``: the sheet's equivalent thickness at the jet's density,
+        ``integral of rho/rho_jet dn``, in D_jet (per side: mass conservation at a uniform
+        speed u_exit makes it ``1 / (2 u_exit)``); ``flux``: its mass flux across the
+        cut, ``integral of rho u.t dn / (rho_jet U0 D_jet)`` (1/2 per side in a steady jet
+        that loses no grains); both the mean of the sides, NaN if the cut leaves the grid.
+    """
+    from scipy.interpolate import RegularGridInterpolator
+
+    psi = math.radians(psi0_deg)
+    if not math.isfinite(psi):
+        return {"thickness": math.nan, "flux": math.nan}
+    t = np.array([math.sin(psi), -math.cos(psi)])      # along the right sheet
+    n = np.array([math.cos(psi), math.sin(psi)])       # across it
+    centre = np.array([0.5 * target_width, 0.0]) + distance * jet_width * t
+    h = 0.25 * grid.bin_size
+    s = np.arange(-reach * jet_width, reach * jet_width + h, h)
+    points = centre + s[:, None] * n
+    sides = [points] if grid.folded else [points, points * np.array([-1.0, 1.0])]
+    out = {"thickness": [], "flux": []}
+    x, y = grid.x, grid.y
+    for k, pts in enumerate(sides):
+        if not (np.all((pts[:, 0] >= x[0]) & (pts[:, 0] <= x[-1]))
+                and np.all((pts[:, 1] >= y[0]) & (pts[:, 1] <= y[-1]))):
+            return {"thickness": math.nan, "flux": math.nan}
+        rho = np.nan_to_num(np.asarray(density, float))
+        mx = np.nan_to_num(rho * np.asarray(ux, float))
+        my = np.nan_to_num(rho * np.asarray(uy, float))
+        read = {name: RegularGridInterpolator((y, x), field)(pts[:, ::-1])
+                for name, field in (("rho", rho), ("mx", mx), ("my", my))}
+        sign = 1.0 if k == 0 else -1.0  # the left sheet's along-direction is mirrored
+        along = sign * read["mx"] * t[0] + read["my"] * t[1]
+        out["thickness"].append(np.trapezoid(read["rho"], s) / jet_width)
+        out["flux"].append(np.trapezoid(along, s) / jet_width)
+    return {k: float(np.mean(v)) for k, v in out.items()}

@@ -541,3 +541,70 @@ def grain_size_fits(table, path) -> dict:
                     "at_200_fit": fit["at_eval"], "at_200_fit_err": fit["at_eval_err"],
                     "figure": str(fig)}
     return out
+
+
+#: the headline numbers a convergence study follows, with their labels
+CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U0)"),
+                       ("temperature_warm", "T_G warm"), ("temperature_hot", "T_G hot"),
+                       ("euler_speed_rms", "speed rms vs Euler"),
+                       ("budget_dissipation", "dissipated / in"),
+                       ("divergence_median", "divergence median"),
+                       ("vorticity_median", "vorticity median"))
+#: a change is resolved when it exceeds this many of its errors (the seed errors of the
+#: two points, in quadrature)
+RESOLVED = 2.0
+
+
+def convergence(table, key, path, label, default) -> tuple[Path, dict]:
+    """A numerical knob (rigidity, time step, window, bins, box, feed): each headline
+    number against the knob, its change from the knob's default value beside the error
+    of that change (the two points' seed errors in quadrature), and the verdict:
+    converged when no change exceeds :data:`RESOLVED` errors."""
+    pts = _points(table, key)
+    x = _col(pts, key)
+    at = np.flatnonzero(np.isclose(x, default))
+    numbers: dict = {key: x.tolist(), "default": default, "changes": {}}
+    fig, axes = plots.figure(2, 4, figsize=(14, 6))
+    resolved = []
+    for ax, (name, lab) in zip(np.ravel(axes), CONVERGENCE_NUMBERS):
+        y, e = _col(pts, name), _col(pts, name + "_err")
+        ax.errorbar(x, y, yerr=e, fmt="o", capsize=3, ms=6)
+        if at.size:
+            ax.axvline(default, color="0.7", lw=1, zorder=0)
+        ax.set_title(lab, fontsize=9)
+        ax.set_xlabel(label, fontsize=8)
+        if not at.size:
+            continue
+        k = int(at[0])
+        rows = []
+        for i in range(len(x)):
+            if i == k:
+                continue
+            change, err = float(y[i] - y[k]), float(math.hypot(e[i], e[k]))
+            big = math.isfinite(err) and err > 0 and abs(change) > RESOLVED * err
+            rows.append({key: float(x[i]), "change": change, "change_err": err,
+                         "resolved": bool(big)})
+            if big:
+                resolved.append(f"{name} at {key} = {x[i]:g}")
+        numbers["changes"][name] = rows
+    numbers["converged"] = bool(at.size) and not resolved
+    numbers["resolved_changes"] = resolved
+    widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
+    fig.suptitle(f"numerical convergence in {label} (default {default:g}); D_jet = "
+                 f"{', '.join(f'{w:g}' for w in widths)} d; {_seeds_note(pts)}", fontsize=10)
+    return plots.save(fig, path, _prov(table, f"{key} convergence")), numbers
+
+
+def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
+    """One sentence: is the study converged in its knob, and what moved if not."""
+    if not numbers.get("changes"):
+        return f"{name} ({label}): not measured (no point at the default)"
+    values = ", ".join(f"{v:g}" for v in numbers[key])
+    if numbers["converged"]:
+        return (f"{name} ({label} = {values}): converged: no headline number moves by "
+                f"more than {RESOLVED:g} of its errors from the default "
+                f"{numbers['default']:g}")
+    return (f"{name} ({label} = {values}): not converged: "
+            + "; ".join(numbers["resolved_changes"])
+            + f" move by more than {RESOLVED:g} errors from the default "
+              f"{numbers['default']:g}")

@@ -49,6 +49,37 @@ class Study:
     key: str
 
 
+#: the numerical knobs (issue 20 item 3): study name -> (key, label, default, values
+#: at the quick scale, values at the full scale). Each varies one knob about the
+#: default's value; a bin-size or window point repeats the default's trajectory (same
+#: seed, same steps) and differs only in its analysis.
+KNOBS = {
+    "rigidity": ("grains.max_overlap", "max overlap (d)", 0.005,
+                 [0.0025, 0.005, 0.01, 0.02], [0.0025, 0.005, 0.01, 0.02]),
+    "time_step": ("grains.steps_per_collision", "steps per collision", 25.0,
+                  [12.5, 25.0, 50.0], [12.5, 25.0, 50.0]),
+    "window": ("time.average", "averaging window (D_tar/U0)", None,
+               [4.0, 8.0, 16.0], [8.0, 16.0, 30.0]),
+    "bins": ("analysis.bin_size", "bin size (d)", 2.5, [1.25, 2.5, 5.0], [1.25, 2.5, 5.0]),
+    "box_side": ("domain.side", "box side (D_jet)", 1.25, [1.25, 2.5], [1.25, 2.5]),
+    "box_below": ("domain.below", "box below (D_jet)", 1.25, [1.25, 2.5], [1.25, 2.5]),
+    "feed": ("domain.upstream", "feed height (D_jet)", 4.0, [4.0, 6.0], [4.0, 6.0]),
+}
+
+
+def _knob_studies(width: float, seeds: tuple[int, ...], full: bool) -> tuple:
+    return tuple(Study(name, (({"jet.width": [width], key: values[1 if full else 0]},
+                               seeds),), key)
+                 for name, (key, _label, _default, *values) in KNOBS.items())
+
+
+def knob_default(name: str, base: config_mod.Config) -> float:
+    """The value of study ``name``'s knob in the scale's base config."""
+    key = KNOBS[name][0]
+    section, setting = key.split(".")
+    return float(getattr(getattr(base, section), setting))
+
+
 SCALES: dict[str, dict] = {
     "quick": {
         "about": "D_jet = 10-16 d, 10 D_tar/U0 per run (transient 6, window 4)",
@@ -66,7 +97,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [13.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ),
+        ) + _knob_studies(10.0, (1,), full=False),
         "snapshot_width": 13.0,
     },
     "full": {
@@ -89,7 +120,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [20.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ),
+        ) + _knob_studies(20.0, (1, 2, 3), full=True),
         "snapshot_width": 20.0,
     },
 }
@@ -218,6 +249,12 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
             _, numbers[study.name] = studies.target_width(table, path)
         elif study.name == "stick":
             _, numbers[study.name] = studies.stick_slip(table, path)
+        elif study.name in KNOBS:
+            label = KNOBS[study.name][1]
+            _, numbers[study.name] = studies.convergence(
+                table, study.key, path, label, knob_default(study.name, base))
+            numbers[study.name]["sentence"] = studies.convergence_sentence(
+                study.name, study.key, label, numbers[study.name])
         else:
             _, numbers[study.name] = studies.parameter(
                 table, study.key, path, {"friction": "grain friction mu",

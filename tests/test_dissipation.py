@@ -1,0 +1,215 @@
+"""Where the energy goes (granjet.fields.dissipation), on inputs with a known answer: two-disk
+collisions and a disk on the target in the decks' own contact law, whose channels integrated
+over the collision are the kinetic energy lost; and a real jet, whose contacts files name
+touching grains and whose contacts account for the box's energy budget."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from granjet import config
+from granjet.config.contact import contact
+from granjet.fields.dissipation import (CHANNELS, contact_powers, contacts_path, damping_factor,
+                                        read_contacts)
+from granjet.fields.dumps import Frame, list_dumps, read_frame
+
+
+def _setup(c, wall: bool) -> str:
+    """Two disks (or one and the target) about to collide, in the deck's contact law."""
+    target = (f"region target block -5 5 -1 0 INF INF side out units box\n"
+              f"fix target all wall/gran/region granular hooke {c.kn} {c.restitution} "
+              "tangential linear_nohistory 0.0 0.0 damping coeff_restitution region target "
+              "contacts\n") if wall else ""
+    return f"""units lj
+dimension 2
+atom_style sphere
+atom_modify map array
+boundary f f p
+newton off
+comm_modify vel yes
+region box block -10 10 -10 10 -0.5 0.5 units box
+create_box 1 box
+pair_style granular
+pair_coeff * * hooke {c.kn} {c.restitution} tangential linear_history {c.kt} {c.xgammat} {c.friction} damping coeff_restitution
+{target}fix integrate all nve/sphere disc
+fix plane all enforce2d
+neighbor {c.skin} bin
+neigh_modify delay 0 every 1 check yes
+timestep {c.dt}
+compute cforce all pair/local force p1 p2 cutoff radius
+compute cpair all property/local patom1 patom2 cutoff radius
+"""
+
+
+def _frame(lmp, step: int, wall: bool) -> Frame:
+    n = lmp.get_natoms()
+    a = {k: np.array(lmp.numpy.extract_atom(k))[:n] for k in
+         ("id", "type", "radius", "rmass", "x", "v", "omega")}
+    order = np.argsort(a["id"])
+    a = {k: v[order] for k, v in a.items()}
+    wf = wp = None
+    if wall:
+        f = np.array(lmp.numpy.extract_fix("target", 1, 2))[:n][order]  # per-atom array
+        wf, wp = f[:, 1:3], f[:, 4:6]
+    return Frame(step=step, time=0.0, box=(-10, 10, -10, 10), ids=a["id"].astype(np.int64),
+                 types=a["type"].astype(np.int64), radius=a["radius"], mass=a["rmass"],
+                 pos=a["x"][:, :2], vel=a["v"][:, :2], omega=a["omega"][:, 2],
+                 virial=np.zeros((n, 3)), wall_force=wf, has_wall=wall, wall_point=wp)
+
+
+def _contacts(lmp, step: int) -> dict:
+    from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
+
+    f = lmp.numpy.extract_compute("cforce", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+    ij = lmp.numpy.extract_compute("cpair", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+    if f is None or len(np.atleast_2d(f)) == 0:
+        return {"step": step, "i": np.zeros(0, np.int64), "j": np.zeros(0, np.int64),
+                "fn": np.zeros(0), "ft": np.zeros((0, 2))}
+    f, ij = np.atleast_2d(f), np.atleast_2d(ij).astype(np.int64)
+    return {"step": step, "i": ij[:, 0], "j": ij[:, 1], "fn": f[:, 0], "ft": f[:, 1:3]}
+
+
+def _kinetic(frame: Frame) -> float:
+    return float(np.sum(0.5 * frame.mass * np.sum(frame.vel**2, axis=1))
+                 + np.sum(0.25 * frame.mass * frame.radius**2 * frame.omega**2))
+
+
+def _collide(c, atoms: str, wall: bool = False):
+    """Integrate the channels step by step through a collision: (kinetic energy lost,
+    {channel: energy})."""
+    from granjet.runtime.lammps import open_lammps
+
+    lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
+    try:
+        lmp.commands_string(_setup(c, wall) + atoms)
+        lmp.command("run 0")
+        before = _kinetic(_frame(lmp, 0, wall))
+        lost = dict.fromkeys(CHANNELS, 0.0)
+        for step in range(1, int(0.6 / c.dt)):  # 0.6 d at 1 U0: the gap, the collision
+            lmp.command("run 1 pre no post no")
+            p = contact_powers(_frame(lmp, step, wall), _contacts(lmp, step), c)
+            for k in CHANNELS:
+                lost[k] += c.dt * p[k].sum()
+        after = _kinetic(_frame(lmp, step, wall))
+    finally:
+        lmp.close()
+    return before - after, lost
+
+
+def _pair(spin: float, offset: float) -> str:
+    return f"""create_atoms 1 single -1.2 0 0
+create_atoms 1 single 0 {offset} 0
+set atom 1 diameter 0.9
+set atom 2 diameter 1.15
+set group all density/disc 1.0
+velocity all set 0 0 0 units box
+set atom 1 vx 1.0
+set atom 1 omega 0 0 {spin}
+"""
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("spin, offset, slides", [(0.0, 0.0, False), (0.5, 0.3, False),
+                                                  (-1.5, 0.5, True), (-8.0, 0.5, True)])
+def test_two_disk_channels_sum_to_the_energy_lost(lammps_available, spin, offset, slides):
+    """Head-on, oblique with a small spin (sticks), and spinning hard (slides): the channels
+    integrated over the collision are the kinetic energy lost. The decks' contact law and
+    time step (25 steps a collision of the lightest pair); summing the powers at whole
+    steps, with the velocities of the step rather than of the half step LAMMPS's damping
+    used, was measured to leave 0.03-0.3 % here (0.02 % at 1/7 of the step), so 1 % is
+    the discretisation's bound. A wrong m_eff or damping factor, or the tangential force
+    taken on the other grain, misses by far more (taking the spin about the radius
+    rather than the contact distance r - delta/2 misses by 0.3 %: below this bound)."""
+    c = contact(config.load(None))
+    lost, channels = _collide(c, _pair(spin, offset))
+    assert lost > 0
+    assert sum(channels.values()) == pytest.approx(lost, rel=0.01), channels
+    # the state decides the split: mostly sliding, or mostly sticking (a sticking contact
+    # slides as it ends, where the normal force and with it the bound falls to zero)
+    assert (channels["sliding"] > channels["tangential"]) == slides, channels
+    assert channels["target"] == 0.0
+    if offset == 0.0 and spin == 0.0:  # head-on, no spin: only normal damping
+        assert channels["tangential"] + channels["sliding"] == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.lammps
+def test_disk_on_the_target_loses_its_energy_to_the_target_channel(lammps_available):
+    """A disk falling obliquely onto the target (no tangential force there): all it loses
+    is the target's normal damping; its normal restitution is 0.9, so it loses
+    1 - 0.9^2 = 19 % of its normal kinetic energy (the 1 % bound as above)."""
+    c = contact(config.load(None))
+    atoms = """create_atoms 1 single 0 0.52 0
+set atom 1 diameter 1.0
+set group all density/disc 1.0
+velocity all set 0.3 -1.0 0 units box
+"""
+    lost, channels = _collide(c, atoms, wall=True)
+    mass = math.pi * 0.25
+    assert lost == pytest.approx(0.5 * mass * (1 - c.restitution**2), rel=0.02)
+    assert channels["target"] == pytest.approx(lost, rel=0.01)
+    assert channels["normal"] == channels["sliding"] == channels["tangential"] == 0.0
+
+
+def test_damping_factor_is_lammps_coeff_restitution():
+    """eta / sqrt(m_eff kn) = 2 |ln e| / sqrt(pi^2 + ln^2 e); 0 for an elastic contact."""
+    assert damping_factor(1.0) == 0.0
+    e = 0.9
+    assert damping_factor(e) == pytest.approx(-2 * math.log(e) / math.hypot(math.pi, math.log(e)))
+
+
+# -- a real jet ---------------------------------------------------------------------------
+
+@pytest.mark.lammps
+def test_a_jets_contacts_name_touching_grains_of_its_frames(small_run):
+    """Every frame of the window has its contacts file; each contact's grains are in the
+    frame and overlap (a mismatch between pair/local's and property/local's orders would
+    pair grains at random, far apart)."""
+    run_dir, _ = small_run
+    frames = list_dumps(run_dir / "dumps")
+    assert frames
+    for step, path in frames[:: max(1, len(frames) // 4)]:
+        f = read_frame(path, reader="numpy")
+        cts = read_contacts(contacts_path(run_dir / "dumps", step))
+        # few at any instant: the grains below the feed touch briefly (31-72 contacts
+        # among ~1150 grains, measured), the feed's lasting contacts are not computed
+        assert cts["step"] == step and len(cts["i"]) >= 10
+        ii, jj = np.searchsorted(f.ids, cts["i"]), np.searchsorted(f.ids, cts["j"])
+        dist = np.hypot(*(f.pos[ii] - f.pos[jj]).T)
+        assert np.all(dist < f.radius[ii] + f.radius[jj])
+
+
+@pytest.mark.lammps
+def test_a_jets_contacts_account_for_most_of_its_energy_budget(small_run):
+    """The small jet: the contacts inside the box, sampled at the dump frames, dissipate
+    most of what the box's energy budget (in - out through its sides) says it loses, and
+    not more. They do not close it: measured 0.32 of the inflow against the budget's
+    0.48 +- 0.01 (closure 0.16 +- 0.03), an open question (README, "Where the energy
+    goes"); so the test asserts the bounds, not the closure. Wrong damping (eta off by
+    2) or a sign error would break them."""
+    _, s = small_run
+    a = s["analysis"]
+    for ch in CHANNELS:
+        assert a[f"dissipation_{ch}"] >= 0.0, ch
+    lost, budget = a["dissipation_contacts"], a["budget_dissipation"]
+    assert 0.5 * budget < lost < budget + 3 * a["energy_closure_err"], (lost, budget)
+    assert a["energy_closure"] == pytest.approx(budget - lost)
+    # 1/2 Mdot U0^2 over rho_jet U0^3 D_jet: 1/2 for the jet at its packing and U0
+    assert a["energy_in_kinetic"] == pytest.approx(0.5, rel=0.05)
+
+
+@pytest.mark.lammps
+def test_an_elastic_frictionless_jet_dissipates_nothing(tmp_path, lammps_available):
+    """Restitution 1 and friction 0: no contact dissipates, and the box's energy out
+    over in is 1 within its noise (measured 0.98 +- 0.02 on a 12 d jet)."""
+    from granjet.workflow import run
+
+    cfg = config.load(config.EXAMPLES / "small.toml").replace(
+        **{"grains.restitution": 1.0, "grains.friction": 0.0})
+    run_dir = run.run(cfg, out=tmp_path / "elastic")
+    a = json.loads((run_dir / "summary.json").read_text())["analysis"]
+    assert a["dissipation_contacts"] == 0.0
+    assert abs(a["energy_closure"]) < 3 * a["energy_closure_err"] + 0.03
