@@ -179,7 +179,9 @@ def test_a_jets_contacts_name_touching_grains_of_its_frames(small_run):
         assert cts["step"] == step and len(cts["i"]) >= 10
         ii, jj = np.searchsorted(f.ids, cts["i"]), np.searchsorted(f.ids, cts["j"])
         dist = np.hypot(*(f.pos[ii] - f.pos[jj]).T)
-        assert np.all(dist < f.radius[ii] + f.radius[jj])
+        # overlaps are ~1e-6 d: the dumps' 9 digits on positions of tens of d leave 1e-7
+        assert np.all(dist < f.radius[ii] + f.radius[jj] + 1e-6)
+        assert np.median(f.radius[ii] + f.radius[jj] - dist) > 0
 
 
 @pytest.mark.lammps
@@ -213,3 +215,32 @@ def test_an_elastic_frictionless_jet_dissipates_nothing(tmp_path, lammps_availab
     a = json.loads((run_dir / "summary.json").read_text())["analysis"]
     assert a["dissipation_contacts"] == 0.0
     assert abs(a["energy_closure"]) < 3 * a["energy_closure_err"] + 0.03
+
+
+@pytest.mark.lammps
+def test_the_energy_probe_closes_the_budget(small_run, tmp_path):
+    """Sampled at every step for two chunks after the run's last checkpoint, the contacts
+    dissipate what the box's budget says is lost (the dump frames are too few for it:
+    above). Measured on this run: 0.482 +- 0.025 against 0.483 +- 0.009 over four chunks;
+    over two the error is ~0.035, so 3 errors + 0.03 (the feed not topped up, the probe
+    after the window the budget averages) bounds the closure. Also the cheap checks: a
+    stick target and a bad --every are refused by name, and the run's files are left as
+    they were."""
+    import shutil
+
+    from granjet.engines.contact_probe import PROBE_FILE, probe
+    from granjet.errors import ConfigError
+
+    run_dir = tmp_path / "small"
+    shutil.copytree(small_run[0], run_dir)
+    before = sorted(p.name for p in (run_dir / "dumps").iterdir())
+    result = probe(run_dir, chunks=2, progress=lambda m: None)
+    n = result["numbers"]
+    log_every = json.loads((run_dir / "run.json").read_text())["steps"]["log_every"]
+    assert result["samples"] == result["steps"] == 2 * log_every
+    assert abs(n["energy_closure"]) < 3 * n["energy_closure_err"] + 0.03, n
+    assert n["dissipation_sliding"] > n["dissipation_tangential"]  # Coulomb, not viscous
+    assert json.loads((run_dir / PROBE_FILE).read_text())["seed"] == 7
+    assert sorted(p.name for p in (run_dir / "dumps").iterdir()) == before
+    with pytest.raises(ConfigError, match="every = 0"):
+        probe(run_dir, every=0)

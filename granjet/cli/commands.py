@@ -181,6 +181,25 @@ def report_cli(args) -> int:
     return 0
 
 
+def energy_cli(args) -> int:
+    """``granjet energy RUN_DIR [--chunks N] [--every K]``: the contact probe."""
+    from granjet.engines.contact_probe import PROBE_FILE, probe
+
+    result = probe(args.run_dir, chunks=args.chunks, every=args.every)
+    n = result["numbers"]
+    print(f"energy probe of {Path(args.run_dir).resolve()}: {result['samples']} samples "
+          f"over {result['steps']} steps from step {result['from_step']}, "
+          f"{result['wall_seconds']:.0f} s; fractions of the box's energy inflow:")
+    for key, label in (("normal", "normal damping"), ("tangential", "tangential damping"),
+                       ("sliding", "sliding"), ("target", "target"),
+                       ("contacts", "all contacts"), ("budget", "box budget (in - out)")):
+        name = "budget_dissipation" if key == "budget" else f"dissipation_{key}"
+        _line(label, format_error(n[name], n[f"{name}_err"]))
+    _line("unaccounted", format_error(n["energy_closure"], n["energy_closure_err"]))
+    print(f"written: {(Path(args.run_dir) / PROBE_FILE).resolve()}")
+    return 0
+
+
 def plan_cli(args) -> int:
     """``granjet plan [CONFIG] [--np N] [--throughput X] [--json]``."""
     cfg = config_mod.load(args.config)

@@ -32,7 +32,8 @@ FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "rank
          "engine": "--engine", "config": "CONFIG", "source": "--from", "scale": "--scale",
          "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
          "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
-         "plot": "--plot", "target_ratio": "--target-ratio"}
+         "plot": "--plot", "target_ratio": "--target-ratio", "chunks": "--chunks",
+         "every": "--every"}
 
 
 def _ratio(text: str) -> float:
@@ -264,6 +265,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="all figures of an analysed run")
     rp.add_argument("run_dir")
     rp.set_defaults(func=_command("report_cli"))
+
+    en = sub.add_parser("energy", help="where the energy goes, sampled densely: continue an "
+                        "analysed run from its last checkpoint for a few chunks and sum its "
+                        "contacts' dissipation by channel every few steps (energy_probe.json)")
+    en.add_argument("run_dir")
+    en.add_argument("--chunks", type=_positive_int("--chunks"), default=4,
+                    help="chunks to continue for (default 4)")
+    en.add_argument("--every", type=_positive_int("--every"), default=1,
+                    help="steps between samples (default 1)")
+    en.set_defaults(func=_command("energy_cli"))
     return p
 
 

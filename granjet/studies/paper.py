@@ -379,11 +379,12 @@ def write_index(out: Path, result: dict) -> Path:
             f"{esc(source)}</small></td><td>{esc(claim)}</td><td>{esc(number)}</td>"
             f"<td>{esc(text.get(fig, '-'))}</td></tr>")
     extra = []
-    for name in ("target_width", "friction", "restitution", "stick"):
+    for name in ("target_width", "friction", "restitution", "stick", *KNOBS):
         img = result["figures"].get(name)
         if img:
-            extra.append(f'<h3>{esc(name.replace("_", " "))}</h3><a href="{esc(img)}">'
-                         f'<img src="{esc(img)}" width="640"></a>')
+            sentence = result["numbers"].get(name, {}).get("sentence", "")
+            extra.append(f'<h3>{esc(name.replace("_", " "))}</h3><p>{esc(sentence)}</p>'
+                         f'<a href="{esc(img)}"><img src="{esc(img)}" width="640"></a>')
     cost = (f"{result['points_done']} of {result['points']} runs done; engine "
             f"{result['engine_seconds'] / 60:.0f} core-min, {result['atom_steps']:.3g} "
             f"atom-steps; wall time of `granjet paper` {result['wall_seconds'] / 60:.0f} min over "

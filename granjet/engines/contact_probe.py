@@ -1,0 +1,168 @@
+"""Where the energy goes, sampled densely: a run continued from its last checkpoint for a
+few chunks, its contacts' dissipation summed at every step (or every few).
+
+The dump frames of a run are 0.1 D_tar/U0 apart and hold few contacts each (the grains
+below the feed touch briefly: 30-70 pairs at an instant in the small jet), so the
+channels of :mod:`granjet.fields.dissipation` averaged over them are noisy. This probe
+reads the run's last restart into LAMMPS with the run's own deck, renews the driver's
+groups before every chunk as the driver does, and after every ``every`` steps takes the
+contacts (``compute pair/local``, ``property/local``) and the grains (velocities, spins,
+the target's contacts) straight from the engine, summing each channel inside the control
+box. Nothing is written to the run but ``energy_probe.json``; the feed is not topped up
+(a probe of ``chunks`` chunks moves the jet's top down by ``chunks x log_every x dt``
+grain diameters, a few at most).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from granjet import log
+from granjet.config import load as load_config
+from granjet.config.contact import contact
+from granjet.deck.render import RENEW_GROUPS, lammps_deck
+from granjet.engines.checkpoint import load_state
+from granjet.errors import ConfigError, arg
+from granjet.fields.budget import control_box
+from granjet.fields.coarse import correlated_error
+from granjet.fields.dissipation import CHANNELS, contact_powers
+from granjet.fields.dumps import Frame
+from granjet.files import write_json_atomic
+from granjet.rundir import CHECKPOINTS_DIR, CONFIG_FILE, read_run, read_summary
+from granjet.rundir.provenance import record
+from granjet.runtime.lammps import open_lammps
+
+#: the probe's file in the run directory
+PROBE_FILE = "energy_probe.json"
+#: what it sums per sample: the channels and the tangential work
+SUMS = CHANNELS + ("work_tangential",)
+
+
+def _frame(lmp, step: int) -> Frame:
+    n = lmp.get_natoms()
+    a = {k: np.array(lmp.numpy.extract_atom(k))[:n] for k in
+         ("id", "type", "radius", "rmass", "x", "v", "omega")}
+    order = np.argsort(a["id"])
+    a = {k: v[order] for k, v in a.items()}
+    wall = np.array(lmp.numpy.extract_fix("target", 1, 2))[:n][order]
+    return Frame(step=step, time=0.0, box=(0.0, 0.0, 0.0, 0.0),
+                 ids=a["id"].astype(np.int64), types=a["type"].astype(np.int64),
+                 radius=a["radius"], mass=a["rmass"], pos=a["x"][:, :2], vel=a["v"][:, :2],
+                 omega=a["omega"][:, 2], virial=np.zeros((n, 3)), wall_force=wall[:, 1:3],
+                 has_wall=True, wall_point=wall[:, 4:6])
+
+
+def _contacts(lmp, step: int) -> dict:
+    from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
+
+    f = lmp.numpy.extract_compute("cforce", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+    ij = lmp.numpy.extract_compute("cpair", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
+    if f is None or np.size(f) == 0:
+        return {"step": step, "i": np.zeros(0, np.int64), "j": np.zeros(0, np.int64),
+                "fn": np.zeros(0), "ft": np.zeros((0, 2))}
+    f, ij = np.atleast_2d(f), np.atleast_2d(ij).astype(np.int64)
+    return {"step": step, "i": ij[:, 0], "j": ij[:, 1], "fn": f[:, 0].copy(),
+            "ft": f[:, 1:3].copy()}
+
+
+def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
+    """Continue the run in ``run_dir`` from its last checkpoint for ``chunks`` chunks,
+    summing its contacts' dissipation in the control box every ``every`` steps; the
+    channels over the box's energy inflow (from its ``summary.json``) are written to
+    ``energy_probe.json`` and returned.
+
+    Raises
+    ------
+    ConfigError
+        For ``chunks`` or ``every`` out of range, a stick target (its stuck grains are
+        updated by the driver between segments, which the probe does not do), or a run
+        whose analysis has no box budget (analyse it first).
+    """
+    run_dir = Path(run_dir)
+    if int(chunks) < 1:
+        raise ConfigError(f"{arg('chunks')} = {chunks}: must be >= 1")
+    info = read_run(run_dir)
+    log_every = int(info.steps["log_every"])
+    if not 1 <= int(every) <= log_every:
+        raise ConfigError(f"{arg('every')} = {every}: must be in [1, {log_every}] (a chunk "
+                          f"is {log_every} steps)")
+    cfg = load_config(run_dir / CONFIG_FILE)
+    if cfg.target.kind != "slip":
+        raise ConfigError(f"target.kind = {cfg.target.kind!r}: the energy probe runs slip "
+                          "targets only (a stick target's grains are frozen by the driver "
+                          "between segments)")
+    a = read_summary(run_dir).get("analysis", {})
+    if not math.isfinite(float(a.get("budget_dissipation", math.nan))):
+        raise ConfigError(f"run directory {run_dir}: no control-box budget in its "
+                          f"summary.json; analyse it first (`granjet analyze {run_dir}`)")
+    state = load_state(run_dir, "lammps")
+    restart = (run_dir / CHECKPOINTS_DIR / str(state["restart"])).resolve()
+    law = contact(cfg)
+    half, depth, top = control_box(info.target_width, info.jet_width, info.box)
+    deck = lammps_deck(cfg, restart=str(restart), restart_step=int(state["step"]))
+    samples = {k: [] for k in SUMS}
+    t0 = time.perf_counter()
+    cwd = os.getcwd()
+    lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
+    try:
+        with tempfile.TemporaryDirectory() as tmp:  # the deck's relative paths land here
+            os.chdir(tmp)
+            os.mkdir("dumps")
+            lmp.commands_string(deck)
+            lmp.command("undump frames")
+            lmp.command("undump contacts")
+            for chunk in range(int(chunks)):
+                for cmd in RENEW_GROUPS:
+                    lmp.command(cmd)
+                lmp.command("run 0 post no")
+                for _ in range(log_every // int(every)):
+                    lmp.command(f"run {int(every)} pre no post no")
+                    step = int(lmp.get_thermo("step"))
+                    p = contact_powers(_frame(lmp, step), _contacts(lmp, step), law)
+                    x, y = p["point"][:, 0], p["point"][:, 1]
+                    inside = (np.abs(x) <= half) & (y >= -depth) & (y <= top)
+                    for k in SUMS:
+                        samples[k].append(float(p[k][inside].sum()))
+                progress(f"energy probe: chunk {chunk + 1} of {chunks} "
+                         f"({len(samples['normal'])} samples)")
+    finally:
+        os.chdir(cwd)
+        lmp.close()
+    # the box's kinetic-energy inflow 1/2 Mdot U0^2, grain mass x U0^3 / d (the budget's
+    # energy inflow but for the little stress work and spin the free jet carries)
+    e_in = float(a.get("energy_in_kinetic", math.nan)) * info.jet_density * info.jet_width
+    out: dict = {}
+    for k in SUMS:
+        series = np.asarray(samples[k]) / e_in
+        err = correlated_error(series)
+        out[f"dissipation_{k}"] = float(series.mean())
+        out[f"dissipation_{k}_err"] = float(err["err"])
+    total = sum(np.asarray(samples[k]) for k in CHANNELS) / e_in
+    out["dissipation_contacts"] = float(total.mean())
+    out["dissipation_contacts_err"] = float(correlated_error(total)["err"])
+    out["budget_dissipation"] = float(a["budget_dissipation"])
+    out["budget_dissipation_err"] = float(a.get("budget_dissipation_err", math.nan))
+    out["energy_closure"] = out["budget_dissipation"] - out["dissipation_contacts"]
+    out["energy_closure_err"] = math.hypot(out["dissipation_contacts_err"],
+                                           out["budget_dissipation_err"])
+    prov = record(cfg)
+    result = {"from_step": int(state["step"]), "chunks": int(chunks), "every": int(every),
+              "samples": len(samples["normal"]),
+              "steps": int(chunks) * log_every, "box": dict(half_width=half, depth=depth,
+                                                             top=top, units="d"),
+              "energy_in": e_in, "wall_seconds": time.perf_counter() - t0,
+              "numbers": out,
+              "about": "fractions of the control box's energy inflow (summary.json's "
+                       "budget); the budget from the dump window, the contacts from the "
+                       "probe's steps after the last checkpoint; errors: integrated "
+                       "autocorrelation of the per-sample series",
+              "config_toml": prov["config_toml"], "seed": prov["seed"],
+              "versions": prov["versions"]}
+    write_json_atomic(run_dir / PROBE_FILE, result)
+    return result
