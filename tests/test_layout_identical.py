@@ -10,9 +10,9 @@ today's code, both on the same packing cache:
 
 * the small example, simulated and analysed by both: config.toml, the packing's pieces,
   every dump frame and target.csv the same bytes; the set-up deck the same but for the
-  added lines (:data:`ADDED`); run.json the same keys and values (but the commit in the
-  provenance and the packing's wall time); the ledger the same but for its wall-clock
-  column; fields.h5 the same datasets;
+  added lines (:data:`ADDED`) and reworded comments (:data:`CHANGED`); run.json the same
+  keys and values (but the commit in the provenance and the packing's wall time); the
+  ledger the same but for its wall-clock column; fields.h5 the same datasets;
 * the built-in default, prepared by both and written as a ``granjet deck`` directory:
   the same decks but for the added lines, batch script, pieces and run.json.
 
@@ -41,6 +41,9 @@ REPO = Path(__file__).resolve().parent.parent
 BEFORE = "8343cf0"
 #: the deck lines added since BEFORE: the contacts' computes and dump, and their comment
 ADDED = re.compile(r"^(#.*|compute +c(force|pair) .*|(un)?dump(_modify)? +contacts\b.*)$")
+#: the deck lines changed since BEFORE: comments and the text of a printed message (they
+#: named the flat package's modules)
+CHANGED = re.compile(r'^\s*(#|"print ).*$')
 
 pytestmark = [pytest.mark.lammps, pytest.mark.slow]
 
@@ -98,7 +101,8 @@ def _same_bytes(old: Path, new: Path, pattern: str) -> int:
 
 
 def _same_deck(old: Path, new: Path, pattern: str) -> int:
-    """The decks the same but for added lines that :data:`ADDED` allows."""
+    """The decks the same but for added lines that :data:`ADDED` allows and changed
+    comments and messages (:data:`CHANGED`)."""
     names = sorted(p.relative_to(old) for p in old.glob(pattern))
     assert names == sorted(p.relative_to(new) for p in new.glob(pattern)), pattern
     for name in names:
@@ -107,6 +111,8 @@ def _same_deck(old: Path, new: Path, pattern: str) -> int:
         diff = difflib.SequenceMatcher(None, a, b, autojunk=False)
         for tag, i1, i2, j1, j2 in diff.get_opcodes():
             if tag == "equal":
+                continue
+            if tag == "replace" and all(CHANGED.match(line) for line in a[i1:i2] + b[j1:j2]):
                 continue
             assert tag == "insert", (name, a[i1:i2], b[j1:j2])
             assert all(ADDED.match(line) for line in b[j1:j2]), (name, b[j1:j2])
