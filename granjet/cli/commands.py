@@ -79,6 +79,9 @@ def print_numbers(a: dict) -> None:
                   for word, key in _BESIDE.get(num.name, ()) if key in a]
         unit = "" if num.unit == "1" else f" {num.unit}"
         _line(num.label, text + unit + (f" ({', '.join(beside)})" if beside else ""))
+    if math.isfinite(a.get("energy_closure") or math.nan):
+        _line("energy by channel", "the frames hold few contacts (a rough split); "
+              "`granjet energy RUN_DIR` samples them at every step")
     cp = a.get("centreline_packing") or {}
     if cp:
         _line("packing on the axis", ", ".join(
