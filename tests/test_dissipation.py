@@ -1,7 +1,8 @@
-"""Where the energy goes (granjet.fields.dissipation), on inputs with a known answer: two-disk
-collisions and a disk on the target in the decks' own contact law, whose channels integrated
-over the collision are the kinetic energy lost; and a real jet, whose contacts files name
-touching grains and whose contacts account for the box's energy budget."""
+"""Where the energy goes (granjet.fields.dissipation, granjet.engines.contact_probe), on
+inputs with a known answer: two-disk collisions and a disk on the target in the decks' own
+contact law, whose channels integrated over the collision are the kinetic energy lost; a
+real jet, whose contacts account for the box's energy budget; an elastic frictionless jet,
+which loses nothing."""
 
 from __future__ import annotations
 
@@ -13,9 +14,9 @@ import pytest
 
 from granjet import config
 from granjet.config.contact import contact
-from granjet.fields.dissipation import (CHANNELS, contact_powers, contacts_path, damping_factor,
-                                        read_contacts)
-from granjet.fields.dumps import Frame, list_dumps, read_frame
+from granjet.engines.contact_probe import COMPUTES
+from granjet.fields.dissipation import CHANNELS, contact_powers, damping_factor
+from granjet.fields.dumps import Frame
 
 
 def _setup(c, wall: bool) -> str:
@@ -40,9 +41,7 @@ fix plane all enforce2d
 neighbor {c.skin} bin
 neigh_modify delay 0 every 1 check yes
 timestep {c.dt}
-compute cforce all pair/local force p1 p2 cutoff radius
-compute cpair all property/local patom1 patom2 cutoff radius
-"""
+""" + "\n".join(COMPUTES) + "\n"
 
 
 def _frame(lmp, step: int, wall: bool) -> Frame:
@@ -164,49 +163,50 @@ def test_damping_factor_is_lammps_coeff_restitution():
 # -- a real jet ---------------------------------------------------------------------------
 
 @pytest.mark.lammps
-def test_a_jets_contacts_name_touching_grains_of_its_frames(small_run):
-    """Every frame of the window has its contacts file; each contact's grains are in the
-    frame and overlap (a mismatch between pair/local's and property/local's orders would
-    pair grains at random, far apart)."""
-    run_dir, _ = small_run
-    frames = list_dumps(run_dir / "dumps")
-    assert frames
-    for step, path in frames[:: max(1, len(frames) // 4)]:
-        f = read_frame(path, reader="numpy")
-        cts = read_contacts(contacts_path(run_dir / "dumps", step))
-        # few at any instant: the grains below the feed touch briefly (31-72 contacts
-        # among ~1150 grains, measured), the feed's lasting contacts are not computed
-        assert cts["step"] == step and len(cts["i"]) >= 10
-        ii, jj = np.searchsorted(f.ids, cts["i"]), np.searchsorted(f.ids, cts["j"])
-        dist = np.hypot(*(f.pos[ii] - f.pos[jj]).T)
-        # overlaps are ~1e-6 d: the dumps' 9 digits on positions of tens of d leave 1e-7
-        assert np.all(dist < f.radius[ii] + f.radius[jj] + 1e-6)
-        assert np.median(f.radius[ii] + f.radius[jj] - dist) > 0
-
-
-@pytest.mark.lammps
-def test_a_jets_contacts_account_for_most_of_its_energy_budget(small_run):
-    """The small jet: the contacts inside the box, sampled at the dump frames, dissipate
-    most of what the box's energy budget (in - out through its sides) says it loses, and
-    not more. They do not close it: measured 0.32 of the inflow against the budget's
-    0.48 +- 0.01 (closure 0.16 +- 0.03), an open question (README, "Where the energy
-    goes"); so the test asserts the bounds, not the closure. Wrong damping (eta off by
-    2) or a sign error would break them."""
+def test_a_jets_contacts_account_for_its_energy_budget(small_run):
+    """The small jet, probed as ``granjet run`` does (2 chunks after its end, a sample
+    every 5 steps): its contacts dissipate what the box's energy budget (in - out through
+    its sides) says is lost. Measured: 0.482 +- 0.025 of the inflow against 0.483 +- 0.009
+    over 4 chunks at every step; the closure's own error bounds it, with 0.03 for the
+    probe running after the window the budget averages and its jet not topped up. Most
+    of the loss is Coulomb sliding, not viscous tangential damping."""
     _, s = small_run
     a = s["analysis"]
-    for ch in CHANNELS:
-        assert a[f"dissipation_{ch}"] >= 0.0, ch
-    lost, budget = a["dissipation_contacts"], a["budget_dissipation"]
-    assert 0.5 * budget < lost < budget + 3 * a["energy_closure_err"], (lost, budget)
-    assert a["energy_closure"] == pytest.approx(budget - lost)
+    assert a["energy_probe"]["chunks"] == 2 and a["energy_probe"]["samples"] > 500
+    assert a["dissipation_contacts"] > 0.3  # the jet loses ~45 % of its energy
+    assert abs(a["energy_closure"]) < 3 * a["energy_closure_err"] + 0.03, a["energy_closure"]
+    assert a["dissipation_sliding"] > 5 * a["dissipation_tangential"] > 0
+    assert a["dissipation_normal"] > 0 and a["dissipation_target"] >= 0
     # 1/2 Mdot U0^2 over rho_jet U0^3 D_jet: 1/2 for the jet at its packing and U0
     assert a["energy_in_kinetic"] == pytest.approx(0.5, rel=0.05)
 
 
 @pytest.mark.lammps
+def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path):
+    """``granjet energy DIR --chunks 1 --every 3``: a new probe, in energy_probe.json (with
+    the config's seed) and the summary; the run's own files are left as they were; an
+    --every longer than a chunk is refused by name."""
+    import shutil
+
+    from granjet.cli import main
+
+    run_dir = tmp_path / "small"
+    shutil.copytree(small_run[0], run_dir)
+    before = {p.name: p.stat().st_mtime for p in (run_dir / "dumps").iterdir()}
+    assert main(["energy", str(run_dir), "--chunks", "1", "--every", "3"]) == 0
+    probe = json.loads((run_dir / "energy_probe.json").read_text())
+    assert probe["chunks"] == 1 and probe["every"] == 3 and probe["seed"] == 7
+    a = json.loads((run_dir / "summary.json").read_text())["analysis"]
+    assert a["energy_probe"]["every"] == 3 and math.isfinite(a["energy_closure"])
+    assert {p.name: p.stat().st_mtime for p in (run_dir / "dumps").iterdir()} == before
+    assert main(["energy", str(run_dir), "--every", "100000"]) == 2
+
+
+@pytest.mark.lammps
 def test_an_elastic_frictionless_jet_dissipates_nothing(tmp_path, lammps_available):
-    """Restitution 1 and friction 0: no contact dissipates, and the box's energy out
-    over in is 1 within its noise (measured 0.98 +- 0.02 on a 12 d jet)."""
+    """Restitution 1 and friction 0: no contact dissipates (the probe reads exactly 0),
+    and the box's energy out over in is 1 within its noise (measured 0.98 +- 0.02 on a
+    12 d jet: the integrator's own loss)."""
     from granjet.workflow import run
 
     cfg = config.load(config.EXAMPLES / "small.toml").replace(
@@ -215,32 +215,3 @@ def test_an_elastic_frictionless_jet_dissipates_nothing(tmp_path, lammps_availab
     a = json.loads((run_dir / "summary.json").read_text())["analysis"]
     assert a["dissipation_contacts"] == 0.0
     assert abs(a["energy_closure"]) < 3 * a["energy_closure_err"] + 0.03
-
-
-@pytest.mark.lammps
-def test_the_energy_probe_closes_the_budget(small_run, tmp_path):
-    """Sampled at every step for two chunks after the run's last checkpoint, the contacts
-    dissipate what the box's budget says is lost (the dump frames are too few for it:
-    above). Measured on this run: 0.482 +- 0.025 against 0.483 +- 0.009 over four chunks;
-    over two the error is ~0.035, so 3 errors + 0.03 (the feed not topped up, the probe
-    after the window the budget averages) bounds the closure. Also the cheap checks: a
-    stick target and a bad --every are refused by name, and the run's files are left as
-    they were."""
-    import shutil
-
-    from granjet.engines.contact_probe import PROBE_FILE, probe
-    from granjet.errors import ConfigError
-
-    run_dir = tmp_path / "small"
-    shutil.copytree(small_run[0], run_dir)
-    before = sorted(p.name for p in (run_dir / "dumps").iterdir())
-    result = probe(run_dir, chunks=2, progress=lambda m: None)
-    n = result["numbers"]
-    log_every = json.loads((run_dir / "run.json").read_text())["steps"]["log_every"]
-    assert result["samples"] == result["steps"] == 2 * log_every
-    assert abs(n["energy_closure"]) < 3 * n["energy_closure_err"] + 0.03, n
-    assert n["dissipation_sliding"] > n["dissipation_tangential"]  # Coulomb, not viscous
-    assert json.loads((run_dir / PROBE_FILE).read_text())["seed"] == 7
-    assert sorted(p.name for p in (run_dir / "dumps").iterdir()) == before
-    with pytest.raises(ConfigError, match="every = 0"):
-        probe(run_dir, every=0)

@@ -1,20 +1,19 @@
-"""Changes since ``BEFORE`` changed no trajectory: the code then and now, run on the same
-configs, write the same dumps and fields, and decks that differ only by what was added
-on purpose.
+"""Changes since ``BEFORE`` changed no output: the code then and now, run on the same
+configs, write the same dumps and fields, and decks that differ only in their comments.
 
-``BEFORE`` is the last commit before the decks dumped each frame's grain contacts
-(``dumps/contacts.<step>.txt``, for :mod:`granjet.fields.dissipation`); until then it was
-the flat package's last commit (fe010fe), which checked the layout by stage. Its code is
-taken from git into a temporary directory and run there (with its own ``inputs/``) beside
-today's code, both on the same packing cache:
+``BEFORE`` is the last commit before the decks' comments were reworded to name today's
+modules (they named the flat package's); until then it was the flat package's last
+commit (fe010fe), which checked the layout by stage. Its code is taken from git into a
+temporary directory and run there (with its own ``inputs/``) beside today's code, both on
+the same packing cache:
 
 * the small example, simulated and analysed by both: config.toml, the packing's pieces,
-  every dump frame and target.csv the same bytes; the set-up deck the same but for the
-  added lines (:data:`ADDED`) and reworded comments (:data:`CHANGED`); run.json the same
-  keys and values (but the commit in the provenance and the packing's wall time); the
-  ledger the same but for its wall-clock column; fields.h5 the same datasets;
+  every dump frame and target.csv the same bytes; the set-up deck the same but for
+  reworded comments (:data:`CHANGED`); run.json the same keys and values (but the commit
+  in the provenance and the packing's wall time); the ledger the same but for its
+  wall-clock column; fields.h5 the same datasets;
 * the built-in default, prepared by both and written as a ``granjet deck`` directory:
-  the same decks but for the added lines, batch script, pieces and run.json.
+  the same decks but for the comments, batch script, pieces and run.json.
 
 A change that means to alter the decks or the physics moves ``BEFORE`` to the commit
 before it, in the same commit, and says so.
@@ -37,10 +36,8 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-#: the last commit before the decks dumped the frames' contacts
+#: the last commit before the decks' comments named today's modules
 BEFORE = "8343cf0"
-#: the deck lines added since BEFORE: the contacts' computes and dump, and their comment
-ADDED = re.compile(r"^(#.*|compute +c(force|pair) .*|(un)?dump(_modify)? +contacts\b.*)$")
 #: the deck lines changed since BEFORE: comments and the text of a printed message (they
 #: named the flat package's modules)
 CHANGED = re.compile(r'^\s*(#|"print ).*$')
@@ -101,8 +98,7 @@ def _same_bytes(old: Path, new: Path, pattern: str) -> int:
 
 
 def _same_deck(old: Path, new: Path, pattern: str) -> int:
-    """The decks the same but for added lines that :data:`ADDED` allows and changed
-    comments and messages (:data:`CHANGED`)."""
+    """The decks the same but for reworded comments and messages (:data:`CHANGED`)."""
     names = sorted(p.relative_to(old) for p in old.glob(pattern))
     assert names == sorted(p.relative_to(new) for p in new.glob(pattern)), pattern
     for name in names:
@@ -112,10 +108,8 @@ def _same_deck(old: Path, new: Path, pattern: str) -> int:
         for tag, i1, i2, j1, j2 in diff.get_opcodes():
             if tag == "equal":
                 continue
-            if tag == "replace" and all(CHANGED.match(line) for line in a[i1:i2] + b[j1:j2]):
-                continue
-            assert tag == "insert", (name, a[i1:i2], b[j1:j2])
-            assert all(ADDED.match(line) for line in b[j1:j2]), (name, b[j1:j2])
+            assert tag == "replace", (name, a[i1:i2], b[j1:j2])
+            assert all(CHANGED.match(line) for line in a[i1:i2] + b[j1:j2]), (name, b[j1:j2])
     return len(names)
 
 
@@ -133,9 +127,7 @@ def test_small_run_is_unchanged(before, tmp_path):
     assert _same_bytes(old, new, "config.toml") == 1
     assert _same_deck(old, new, "in.jet.lmp") == 1
     assert _same_bytes(old, new, "tile.*.data") >= 2
-    frames = _same_bytes(old, new, "dumps/dump.*")
-    assert frames >= 20
-    assert len(list((new / "dumps").glob("contacts.*.txt"))) == frames
+    assert _same_bytes(old, new, "dumps/*") >= 20
     assert _same_bytes(old, new, "target.csv") == 1
     _same_record(old, new)
     ledgers = [np.genfromtxt(d / "ledger.csv", delimiter=",", names=True) for d in (old, new)]

@@ -91,16 +91,18 @@ DEFINITIONS = {
               "out (from the fields along the sides), _fluctuation: the rest of the "
               "translational outflow (the grains' fluctuations), _rotation: their spins, "
               "_stress: the contact stress's work, each over the inflow",
-    "energy": "where the energy goes (granjet.fields.dissipation): the power dissipated by "
-              "the contacts inside the control box, from the engine's contact forces "
-              "(contacts.<step>.txt) and the frames' velocities, over the box's energy "
-              "inflow: dissipation_normal (normal damping of grain contacts), _tangential "
-              "(tangential damping of sticking contacts), _sliding (the rest of the "
-              "tangential work: Coulomb sliding, and the spring energy slips lose), "
-              "_target (normal damping of the target's contacts), _contacts (their sum), "
-              "_work_tangential (-F_t . v_t of every grain contact: tangential + "
-              "sliding); all sampled at the dump frames; energy_closure = box "
-              "dissipated/in - dissipation_contacts (0: the contacts account for every loss)",
+    "energy": "where the energy goes (granjet.engines.contact_probe): the power the "
+              "contacts dissipate inside the control box, sampled from the engine every "
+              "few steps over a few chunks after the run's last checkpoint (energy_probe."
+              "json; granjet run: 2 chunks every 5 steps, granjet energy: longer), over "
+              "the box's energy inflow: dissipation_normal (normal damping of grain "
+              "contacts), _tangential (tangential damping of sticking contacts), _sliding "
+              "(the rest of the tangential work: Coulomb sliding, and the spring energy "
+              "slips lose), _target (normal damping of the target's contacts), _contacts "
+              "(their sum), _work_tangential (-F_t . v_t of every grain contact); "
+              "energy_closure = budget_dissipation - dissipation_contacts (0: the "
+              "contacts account for every loss); errors from the per-sample series' "
+              "autocorrelation",
     "sheet": "the outgoing sheet across the normal to Psi0 through the point 0.5 D_jet "
              "from the target edge along Psi0, 1 D_jet to either side (mean fields, "
              "both sides): sheet_thickness, its equivalent thickness at the jet's "
@@ -182,11 +184,12 @@ NUMBERS = (
     Number("budget_momentum_closure", "box: momentum closure", about="budget"),
     Number("budget_energy_out_over_in", "box: energy out/in", about="budget"),
     Number("budget_dissipation", "box: dissipated / in", about="budget"),
-    Number("dissipation_normal", "lost (frames): normal", about="energy"),
-    Number("dissipation_tangential", "lost (frames): tangential", about="energy"),
-    Number("dissipation_sliding", "lost (frames): sliding", about="energy"),
-    Number("dissipation_target", "lost (frames): target", about="energy"),
-    Number("energy_closure", "unaccounted (frames)", about="energy"),
+    Number("dissipation_normal", "lost: normal damping", about="energy"),
+    Number("dissipation_tangential", "lost: tangential damping", about="energy"),
+    Number("dissipation_sliding", "lost: sliding", about="energy"),
+    Number("dissipation_target", "lost: target", about="energy"),
+    Number("dissipation_contacts", "lost: all contacts", about="energy"),
+    Number("energy_closure", "energy unaccounted", about="energy"),
     Number("sheet_thickness", "sheet thickness", group="sheet_thickness", about="sheet",
            err=None),
     Number("sheet_thickness_mass", "sheet thickness (mass)", group="sheet_thickness",

@@ -41,14 +41,13 @@ import numpy as np
 
 from granjet.analysis.numbers import DEFINITIONS, UNITS
 from granjet.config import load as load_config
-from granjet.config.contact import contact
 from granjet.engines.deck_run import import_deck_run
 from granjet.errors import GranjetError, InputFileError, arg
 from granjet.euler import JetImpact, compare
 from granjet.fields import coarse as fields_mod
 from granjet.fields import insitu
 from granjet.fields.budget import ControlBudget, mean_flow_outflux
-from granjet.fields.dissipation import CHANNELS, ContactDissipation, energy_numbers
+from granjet.fields.dissipation import CHANNELS
 from granjet.fields.coarse import FIELD_UNITS, SUMS, CoarseGrain, Grid, block_error, run_together
 from granjet.fields.dumps import DumpSeries, list_dumps, parse_name, resolve_reader
 from granjet.fields.ejecta import EjectaAngle, ejecta_margin, ejecta_results, sheet_thickness
@@ -56,9 +55,10 @@ from granjet.fields.h5io import write_fields
 from granjet.fields.insitu import WITH_DUMPS, WITH_INSITU
 from granjet.fields.target import momentum_balance, read_table, target_profile, window_means
 from granjet.files import read_json
-from granjet.rundir import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, FIELDS_FILE,
-                            INSITU_FILE, LEDGER_FILE, STATE_FILE, SUMMARY_FILE,
-                            RunRecord, merge_summary_file, read_ledger, read_run)
+from granjet.rundir import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR,
+                            ENERGY_PROBE_FILE, FIELDS_FILE, INSITU_FILE, LEDGER_FILE,
+                            STATE_FILE, SUMMARY_FILE, RunRecord, merge_summary_file,
+                            read_ledger, read_run, read_summary)
 from granjet.rundir.lock import RunLock, check_free
 from granjet.rundir.provenance import record
 from granjet.rundir.summary import simulation_summary
@@ -321,10 +321,8 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
                      target_width=D_tar, wall=cfg.target.kind)
     ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
     budget = ControlBudget(series, D_tar, D_jet, info.box, blocks=blocks)
-    losses = ContactDissipation(series, run_dir / DUMPS_DIR, contact(cfg), D_tar, D_jet,
-                                info.box, blocks=blocks)
     try:
-        run_together([cg, ej, budget, losses])
+        run_together([cg, ej, budget])
     except GranjetError:
         if series.dropped and len(series.dropped) == len(series):
             step, why = next(iter(series.dropped.items()))
@@ -334,7 +332,7 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
         raise
     first = series.files[0][1]
     read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1],
-                budget=budget.results, losses=losses.results)
+                budget=budget.results)
     return cg.results, ej.results, blocks, len(series), dict(series.dropped), read
 
 
@@ -361,7 +359,7 @@ def _from_insitu(run_dir: Path, info: dict, cfg):
         target_width=info.target_width, wall=cfg.target.kind)
     e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
     return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None,
-                                                        budget=None, losses=None)
+                                                        budget=None)
 
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
@@ -422,7 +420,8 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                                                    info.packing_fraction)
     out.update(_target_numbers(run_dir, info, load, e, jet, blocks))
     out.update(_budget_numbers(read["budget"], out.get("target_force"), info))
-    out.update(_energy_numbers(read["losses"], read["budget"], info))
+    out.update(_energy_in(read["budget"], info))
+    out.update(energy_numbers(out, _read_probe(run_dir)))
     out.update(_mean_flow_numbers(read["budget"], fields, grid, info))
     dem_lines = compare.dem_free_surface(fields["packing_fraction"], grid,
                                          info.packing_fraction, D_jet, D_tar,
@@ -493,6 +492,7 @@ def _budget_numbers(b, target_force, info: RunRecord) -> dict:
         return out
     for k in BUDGET_KEYS:
         out[f"budget_{k}"], out[f"budget_{k}_err"] = b[k], b[f"{k}_err"]
+    out["budget_inflow_energy"] = b.inflow_energy  # grain mass x U0^3 / d
     out["budget_energy_out_rotation"] = b.energy_out_rotation
     out["budget_energy_out_stress"] = b.energy_out_stress
     out["budget_box"] = dict(half_width=b.half_width, depth=b.depth, top=b.top,
@@ -505,23 +505,66 @@ def _budget_numbers(b, target_force, info: RunRecord) -> dict:
     return out
 
 
-#: where the energy goes (granjet.fields.dissipation), over the box's energy inflow
+def _energy_in(budget, info: RunRecord) -> dict:
+    """The kinetic-energy flux of the jet into the control box, 1/2 Mdot U0^2, in rho_jet
+    U0^3 D_jet (NaN without a budget: in-situ fields)."""
+    if budget is None:
+        return {"energy_in_kinetic": math.nan}
+    return {"energy_in_kinetic": 0.5 * budget.inflow_mass / (info.jet_density * info.jet_width)}
+
+
+#: where the energy goes: the contact probe's channels over the box's energy inflow
 ENERGY_KEYS = tuple(f"dissipation_{c}" for c in CHANNELS) + (
     "dissipation_contacts", "dissipation_work_tangential", "energy_closure")
 
 
-def _energy_numbers(losses, budget, info: RunRecord) -> dict:
-    """The contacts' dissipation by channel and the energy closure (NaN without the
-    contacts files: in-situ fields, LIGGGHTS runs, runs made before them), and the
-    kinetic-energy flux of the jet, 1/2 Mdot U0^2, in rho_jet U0^3 D_jet."""
+def _read_probe(run_dir: Path) -> dict | None:
+    path = Path(run_dir) / ENERGY_PROBE_FILE
+    return read_json(path, "energy probe file") if path.exists() else None
+
+
+def energy_numbers(analysis: dict, probe: dict | None) -> dict:
+    """The contact probe's dissipation by channel (:mod:`granjet.engines.contact_probe`)
+    over the control box's energy inflow, and the energy closure: the box's loss (in -
+    out through its sides) less the contacts' ``dissipation_contacts``; NaN without a
+    probe (LIGGGHTS runs, stick targets, in-situ fields, runs made before it)."""
     out = {k: math.nan for k in ENERGY_KEYS}
-    out["energy_in_kinetic"] = math.nan
-    if budget is None:
+    e_in = float(analysis.get("budget_inflow_energy", math.nan))
+    if probe is None or not math.isfinite(e_in) or e_in <= 0:
         return out
-    out["energy_in_kinetic"] = 0.5 * budget.inflow_mass / (info.jet_density * info.jet_width)
-    if losses is not None:
-        out.update(energy_numbers(losses, budget))
+    power = probe["power"]
+    for k in CHANNELS + ("contacts", "work_tangential"):
+        out[f"dissipation_{k}"] = power[k] / e_in
+        out[f"dissipation_{k}_err"] = power[f"{k}_err"] / e_in
+    lost = float(analysis.get("budget_dissipation", math.nan))
+    out["energy_closure"] = lost - out["dissipation_contacts"]
+    out["energy_closure_err"] = math.hypot(
+        out["dissipation_contacts_err"], float(analysis.get("budget_dissipation_err", 0.0)))
+    out["energy_probe"] = {k: probe[k] for k in ("from_step", "chunks", "every", "samples")}
     return out
+
+
+def merge_energy(run_dir) -> dict:
+    """Put the run's contact probe into its summary.json's analysis (after ``granjet
+    energy``; a summary from before the probe existed is analysed afresh, without
+    figures); returns the analysis section.
+
+    Raises
+    ------
+    InputFileError
+        If the run has not been analysed yet.
+    """
+    run_dir = Path(run_dir)
+    summary = read_summary(run_dir)
+    if ANALYSIS not in summary:
+        raise InputFileError(f"run directory {run_dir}: not analysed yet; run "
+                             f"`granjet analyze {run_dir}` first")
+    analysis = dict(summary[ANALYSIS])
+    if "budget_inflow_energy" not in analysis:  # analysed before the probe existed
+        return analyze(run_dir, figures=False)
+    analysis.update(_jsonable(energy_numbers(analysis, _read_probe(run_dir))))
+    update_summary(run_dir / SUMMARY_FILE, analysis)
+    return analysis
 
 
 def _mean_flow_numbers(b, fields, grid, info: RunRecord) -> dict:

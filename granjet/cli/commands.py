@@ -79,9 +79,6 @@ def print_numbers(a: dict) -> None:
                   for word, key in _BESIDE.get(num.name, ()) if key in a]
         unit = "" if num.unit == "1" else f" {num.unit}"
         _line(num.label, text + unit + (f" ({', '.join(beside)})" if beside else ""))
-    if math.isfinite(a.get("energy_closure") or math.nan):
-        _line("energy by channel", "the frames hold few contacts (a rough split); "
-              "`granjet energy RUN_DIR` samples them at every step")
     cp = a.get("centreline_packing") or {}
     if cp:
         _line("packing on the axis", ", ".join(
@@ -185,21 +182,22 @@ def report_cli(args) -> int:
 
 
 def energy_cli(args) -> int:
-    """``granjet energy RUN_DIR [--chunks N] [--every K]``: the contact probe."""
-    from granjet.engines.contact_probe import PROBE_FILE, probe
+    """``granjet energy RUN_DIR [--chunks N] [--every K]``: the contact probe, then the
+    analysis's energy numbers from it."""
+    from granjet.analysis.pipeline import merge_energy
+    from granjet.engines.contact_probe import probe
 
-    result = probe(args.run_dir, chunks=args.chunks, every=args.every)
-    n = result["numbers"]
-    print(f"energy probe of {Path(args.run_dir).resolve()}: {result['samples']} samples "
-          f"over {result['steps']} steps from step {result['from_step']}, "
-          f"{result['wall_seconds']:.0f} s; fractions of the box's energy inflow:")
-    for key, label in (("normal", "normal damping"), ("tangential", "tangential damping"),
-                       ("sliding", "sliding"), ("target", "target"),
-                       ("contacts", "all contacts"), ("budget", "box budget (in - out)")):
-        name = "budget_dissipation" if key == "budget" else f"dissipation_{key}"
-        _line(label, format_error(n[name], n[f"{name}_err"]))
-    _line("unaccounted", format_error(n["energy_closure"], n["energy_closure_err"]))
-    print(f"written: {(Path(args.run_dir) / PROBE_FILE).resolve()}")
+    run_dir = Path(args.run_dir)
+    result = probe(run_dir, chunks=args.chunks, every=args.every)
+    a = merge_energy(run_dir)
+    print(f"energy probe: {result['samples']} samples over {result['steps']} steps from "
+          f"step {result['from_step']}, {result['wall_seconds']:.0f} s; over the box's "
+          "energy inflow:")
+    for num in NUMBERS:
+        if num.about == "energy" or num.name == "budget_dissipation":
+            _line(num.label, fmt(a.get(num.name), a.get(num.err_key), missing="n/a"))
+    _line("written", f"{(run_dir / rundir.ENERGY_PROBE_FILE).resolve()}, "
+          f"{(run_dir / rundir.SUMMARY_FILE).resolve()}")
     return 0
 
 

@@ -72,10 +72,6 @@ def truncate_after(run_dir: Path, step: int) -> None:
         parsed = parse_name(dump.name)  # any dump format: .txt, .txt.gz, .bin
         if parsed is not None and parsed[0] > step:
             dump.unlink()
-    for contacts in (run_dir / DUMPS_DIR).glob("contacts.*.txt"):
-        frame_step = contacts.name.split(".")[1]
-        if frame_step.isdigit() and int(frame_step) > step:
-            contacts.unlink()
 
 
 def full_disk_error(run_dir: Path, exc: BaseException, saved: dict | None) -> OutputError | None:

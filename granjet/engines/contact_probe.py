@@ -8,14 +8,17 @@ reads the run's last restart into LAMMPS with the run's own deck, renews the dri
 groups before every chunk as the driver does, and after every ``every`` steps takes the
 contacts (``compute pair/local``, ``property/local``) and the grains (velocities, spins,
 the target's contacts) straight from the engine, summing each channel inside the control
-box. Nothing is written to the run but ``energy_probe.json``; the feed is not topped up
-(a probe of ``chunks`` chunks moves the jet's top down by ``chunks x log_every x dt``
-grain diameters, a few at most).
+box. Nothing is written to the run but ``energy_probe.json`` (the mean power of each
+channel, engine units, with its error); the analysis divides them by the box's energy
+inflow (:func:`granjet.analysis.pipeline.energy_numbers`). The feed is not topped up (a
+probe of ``chunks`` chunks moves the jet's top down by ``chunks x log_every x dt`` grain
+diameters, a few at most). ``granjet run`` probes every LAMMPS run on a slip target for
+:data:`RUN_CHUNKS` chunks every :data:`RUN_EVERY` steps (seconds); ``granjet energy``
+probes longer.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import tempfile
 import time
@@ -34,14 +37,19 @@ from granjet.fields.coarse import correlated_error
 from granjet.fields.dissipation import CHANNELS, contact_powers
 from granjet.fields.dumps import Frame
 from granjet.files import write_json_atomic
-from granjet.rundir import CHECKPOINTS_DIR, CONFIG_FILE, read_run, read_summary
+from granjet.rundir import CHECKPOINTS_DIR, CONFIG_FILE, ENERGY_PROBE_FILE, read_run
 from granjet.rundir.provenance import record
 from granjet.runtime.lammps import open_lammps
 
-#: the probe's file in the run directory
-PROBE_FILE = "energy_probe.json"
 #: what it sums per sample: the channels and the tangential work
 SUMS = CHANNELS + ("work_tangential",)
+#: the probe ``granjet run`` makes: chunks, steps between samples (five samples a
+#: collision of the lightest grains at the default's 25 steps)
+RUN_CHUNKS, RUN_EVERY = 2, 5
+#: the contacts' computes (the production decks do not define them: an occasional
+#: neighbour list requested from the start changes a run's round-off)
+COMPUTES = ("compute cforce all pair/local force p1 p2 cutoff radius",
+            "compute cpair all property/local patom1 patom2 cutoff radius")
 
 
 def _frame(lmp, step: int) -> Frame:
@@ -73,16 +81,15 @@ def _contacts(lmp, step: int) -> dict:
 
 def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
     """Continue the run in ``run_dir`` from its last checkpoint for ``chunks`` chunks,
-    summing its contacts' dissipation in the control box every ``every`` steps; the
-    channels over the box's energy inflow (from its ``summary.json``) are written to
+    summing its contacts' dissipation in the control box every ``every`` steps; the mean
+    power of each channel (grain mass x U0^3 / d) and its error are written to
     ``energy_probe.json`` and returned.
 
     Raises
     ------
     ConfigError
-        For ``chunks`` or ``every`` out of range, a stick target (its stuck grains are
-        updated by the driver between segments, which the probe does not do), or a run
-        whose analysis has no box budget (analyse it first).
+        For ``chunks`` or ``every`` out of range, or a stick target (its stuck grains are
+        updated by the driver between segments, which the probe does not do).
     """
     run_dir = Path(run_dir)
     if int(chunks) < 1:
@@ -97,10 +104,6 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
         raise ConfigError(f"target.kind = {cfg.target.kind!r}: the energy probe runs slip "
                           "targets only (a stick target's grains are frozen by the driver "
                           "between segments)")
-    a = read_summary(run_dir).get("analysis", {})
-    if not math.isfinite(float(a.get("budget_dissipation", math.nan))):
-        raise ConfigError(f"run directory {run_dir}: no control-box budget in its "
-                          f"summary.json; analyse it first (`granjet analyze {run_dir}`)")
     state = load_state(run_dir, "lammps")
     restart = (run_dir / CHECKPOINTS_DIR / str(state["restart"])).resolve()
     law = contact(cfg)
@@ -116,7 +119,8 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
             os.mkdir("dumps")
             lmp.commands_string(deck)
             lmp.command("undump frames")
-            lmp.command("undump contacts")
+            for command in COMPUTES:
+                lmp.command(command)
             for chunk in range(int(chunks)):
                 for cmd in RENEW_GROUPS:
                     lmp.command(cmd)
@@ -134,35 +138,24 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
     finally:
         os.chdir(cwd)
         lmp.close()
-    # the box's kinetic-energy inflow 1/2 Mdot U0^2, grain mass x U0^3 / d (the budget's
-    # energy inflow but for the little stress work and spin the free jet carries)
-    e_in = float(a.get("energy_in_kinetic", math.nan)) * info.jet_density * info.jet_width
-    out: dict = {}
+    powers: dict = {}
     for k in SUMS:
-        series = np.asarray(samples[k]) / e_in
-        err = correlated_error(series)
-        out[f"dissipation_{k}"] = float(series.mean())
-        out[f"dissipation_{k}_err"] = float(err["err"])
-    total = sum(np.asarray(samples[k]) for k in CHANNELS) / e_in
-    out["dissipation_contacts"] = float(total.mean())
-    out["dissipation_contacts_err"] = float(correlated_error(total)["err"])
-    out["budget_dissipation"] = float(a["budget_dissipation"])
-    out["budget_dissipation_err"] = float(a.get("budget_dissipation_err", math.nan))
-    out["energy_closure"] = out["budget_dissipation"] - out["dissipation_contacts"]
-    out["energy_closure_err"] = math.hypot(out["dissipation_contacts_err"],
-                                           out["budget_dissipation_err"])
+        series = np.asarray(samples[k])
+        powers[k] = float(series.mean())
+        powers[f"{k}_err"] = float(correlated_error(series)["err"])
+    total = sum(np.asarray(samples[k]) for k in CHANNELS)
+    powers["contacts"] = float(total.mean())
+    powers["contacts_err"] = float(correlated_error(total)["err"])
     prov = record(cfg)
     result = {"from_step": int(state["step"]), "chunks": int(chunks), "every": int(every),
               "samples": len(samples["normal"]),
-              "steps": int(chunks) * log_every, "box": dict(half_width=half, depth=depth,
-                                                             top=top, units="d"),
-              "energy_in": e_in, "wall_seconds": time.perf_counter() - t0,
-              "numbers": out,
-              "about": "fractions of the control box's energy inflow (summary.json's "
-                       "budget); the budget from the dump window, the contacts from the "
-                       "probe's steps after the last checkpoint; errors: integrated "
-                       "autocorrelation of the per-sample series",
+              "steps": int(chunks) * (log_every // int(every)) * int(every),
+              "box": dict(half_width=half, depth=depth, top=top, units="d"),
+              "wall_seconds": time.perf_counter() - t0, "power": powers,
+              "about": "mean dissipated power inside the control box by channel, grain "
+                       "mass x U0^3 / d, over the probe's steps after the last checkpoint; "
+                       "errors: integrated autocorrelation of the per-sample series",
               "config_toml": prov["config_toml"], "seed": prov["seed"],
               "versions": prov["versions"]}
-    write_json_atomic(run_dir / PROBE_FILE, result)
+    write_json_atomic(run_dir / ENERGY_PROBE_FILE, result)
     return result

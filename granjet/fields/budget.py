@@ -152,7 +152,7 @@ class ControlBudget(FrameAnalysis):
                              strip=self.strip)
 
 
-def numbers_of(s: np.ndarray, frames: int) -> dict:
+def _numbers(s: np.ndarray, frames: int) -> dict:
     """The budget's numbers from sums over ``frames`` frames, shape (4, len(BUDGET_SUMS))."""
     per = s / max(frames, 1)
     mass, mom = BUDGET_SUMS.index("mass"), BUDGET_SUMS.index("momentum_y")
@@ -176,8 +176,8 @@ def budget_results(sums, frames_per_block) -> Results:
     """:class:`ControlBudget`'s results from its per-block sums."""
     sums = np.asarray(sums, float)
     frames = np.asarray(frames_per_block)
-    total = numbers_of(sums.sum(axis=0), int(frames.sum()))
-    blocks = [numbers_of(s, int(n)) for s, n in zip(sums, frames) if n > 0]
+    total = _numbers(sums.sum(axis=0), int(frames.sum()))
+    blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
     out = dict(total)
     for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "dissipation"):
         out[f"{key}_err"] = block_error([b[key] for b in blocks])

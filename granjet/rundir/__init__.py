@@ -11,6 +11,7 @@ The layout's names and the record are re-exported here (``rundir.RUN_FILE``).
 """
 
 from granjet.rundir.layout import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR,
+                                   ENERGY_PROBE_FILE,
                                    FIELDS_FILE, INSITU_FILE, LEDGER_COLUMNS, LEDGER_FILE,
                                    RUN_FILE, SIMULATION, STATE_FILE, SUMMARY_FILE,
                                    TARGET_FILE, ledger_header, ledger_line, merge_summary,
@@ -18,7 +19,8 @@ from granjet.rundir.layout import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS
                                    target_header, tile_file, write_run)
 from granjet.rundir.record import SCHEMA, STEP_KEYS, RunRecord
 
-__all__ = ["ANALYSIS", "CHECKPOINTS_DIR", "CONFIG_FILE", "DUMPS_DIR", "FIELDS_FILE",
+__all__ = ["ANALYSIS", "CHECKPOINTS_DIR", "CONFIG_FILE", "DUMPS_DIR", "ENERGY_PROBE_FILE",
+           "FIELDS_FILE",
            "INSITU_FILE", "LEDGER_COLUMNS", "LEDGER_FILE", "RUN_FILE", "RunRecord", "SCHEMA",
            "SIMULATION", "STATE_FILE", "STEP_KEYS", "SUMMARY_FILE", "TARGET_FILE",
            "ledger_header", "ledger_line", "merge_summary", "merge_summary_file",

@@ -18,6 +18,7 @@ A run directory holds::
     dumps/          one file per frame in the averaging window, in the config's
                     output.dump_format: dump.<step>.txt (text), dump.<step>.txt.gz
                     (gzip), dump.<step>.bin (LAMMPS binary); granjet.dumps reads them
+    energy_probe.json (LAMMPS, slip) the contacts' dissipation sampled after the run
     insitu.h5       (output.fields = insitu | both) the fields' raw sums, binned in the run
     checkpoints/    restart files and state.json (the engine's state at the last one)
     summary.json    sections ``simulation`` (from the ledger), ``analysis`` (from the
@@ -42,6 +43,8 @@ RUN_FILE = "run.json"
 LEDGER_FILE = "ledger.csv"
 TARGET_FILE = "target.csv"
 SUMMARY_FILE = "summary.json"
+#: the contacts' dissipation sampled densely (granjet.engines.contact_probe)
+ENERGY_PROBE_FILE = "energy_probe.json"
 FIELDS_FILE = "fields.h5"
 DUMPS_DIR = "dumps"
 #: the in-situ coarse-graining's raw sums (output.fields = insitu | both; granjet.insitu)

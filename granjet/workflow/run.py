@@ -21,8 +21,9 @@ from granjet import config as config_mod
 from granjet import engines, log, rundir
 from granjet.config.plan import DUMP_BYTES_PER_GRAIN, estimate, record_throughput, throughput
 from granjet.deck.prepare import prepare
+from granjet.engines import contact_probe
 from granjet.engines.checkpoint import has_checkpoint
-from granjet.errors import ConfigError, EngineError, InputFileError, arg
+from granjet.errors import ConfigError, EngineError, GranjetError, InputFileError, arg
 from granjet.rundir import ANALYSIS, CONFIG_FILE, RUN_FILE, SIMULATION, RunRecord
 from granjet.rundir import provenance
 from granjet.rundir.lock import RunLock
@@ -177,11 +178,28 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
         summary = rundir.merge_summary(
             run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
     if analyze and (simulated_now or ANALYSIS not in summary):
+        if simulated_now:
+            _probe_energy(run_dir, cfg)
         log.info("analysing the dumps")
         run_analysis(run_dir)
     elif not simulated_now:
         log.info(f"{run_dir}: the run was already complete"
                         + (" and analysed" if ANALYSIS in summary else ""))
+
+
+def _probe_energy(run_dir: Path, cfg: config_mod.Config) -> None:
+    """The contacts' dissipation sampled densely after the run (a few seconds;
+    :mod:`granjet.engines.contact_probe`), for the analysis to divide by the box's energy
+    inflow: LAMMPS runs on a slip target. A probe that fails costs only its numbers."""
+    if cfg.run.engine != "lammps" or cfg.target.kind != "slip" or not has_checkpoint(run_dir):
+        return
+    log.info(f"energy probe: {contact_probe.RUN_CHUNKS} chunks, every "
+             f"{contact_probe.RUN_EVERY} steps")
+    try:
+        contact_probe.probe(run_dir, chunks=contact_probe.RUN_CHUNKS,
+                            every=contact_probe.RUN_EVERY, progress=lambda m: None)
+    except GranjetError as exc:
+        log.warning(f"energy probe failed, the run is unharmed: {exc}")
 
 
 def _run_launched(world: launcher.World, config, out, ranks, engine, resume, overwrite,
