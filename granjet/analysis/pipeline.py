@@ -253,6 +253,10 @@ def analyze(run_dir, complete_frames: bool = False, reader: str = "auto",
     source = fields_source(run_dir, source)
     _check_window_reached(run_dir, info, source)
     with RunLock(run_dir, "granjet analyze"):
+        if load_config(run_dir / CONFIG_FILE).axisymmetric:  # a round jet: (r, y) fields
+            from granjet.analysis import axisymmetric
+
+            return axisymmetric.analyze(run_dir, info, figures=figures)
         return _analyze(run_dir, info, complete_frames, reader, figures, source)
 
 

@@ -30,7 +30,7 @@ from matplotlib.figure import Figure
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 from matplotlib.patches import Rectangle
 
-from granjet.files import atomic_file
+from granjet.files import atomic_file, read_json
 from granjet.euler.compare import distance_to_target
 from scipy.ndimage import gaussian_filter
 
@@ -511,3 +511,27 @@ def series(xs, ys, errs, *, xlabel, ylabel, labels, title=None, curve=None,
         ax.set_title(title)
     _legend_below(ax, ncol=2)
     return ax
+
+
+def axisymmetric_figure(run_dir, grid, fields: dict, jet_width: float, numbers: dict):
+    """A round jet's fields in a meridian section (r mirrored to -r): speed, pressure,
+    packing fraction and T_G, with the disk; ``figures/fields_rz.png``."""
+    run_dir = Path(run_dir)
+    r, y = grid.r / jet_width, grid.y / jet_width
+    run = read_json(run_dir / "run.json", "run file")
+    ratio = run["target_width"] / jet_width
+    thick = run["target_thickness"] / jet_width
+    flux = run["flux_line"] / jet_width
+    fig, axes = figure(2, 2, figsize=(10.0, 9.0))
+    for ax, (key, label) in zip(np.ravel(axes), (
+            ("speed", "|u| / U0"), ("pressure", "p / (rho_jet U0^2)"),
+            ("packing_fraction", "packing fraction"),
+            ("temperature", "T_G / (rho_jet U0^2)"))):
+        field_map(r, y, fields[key], label=label, target_ratio=ratio, thickness_ratio=thick,
+                  half=True, flux_line=flux, log=key == "temperature", ax=ax,
+                  title=f"{label} (r, y)")
+    cfg = run["provenance"]
+    fig.suptitle(f"round jet: Psi0 {numbers.get('psi0_deg', float('nan')):.1f} deg "
+                 f"(ideal fluid {numbers.get('psi0_euler_deg', float('nan')):.1f} deg)")
+    return save(fig, run_dir / "figures" / "fields_rz.png",
+                provenance_line(run_dir.name, cfg["seed"], cfg["versions"]))

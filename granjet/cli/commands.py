@@ -14,7 +14,7 @@ from pathlib import Path
 from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt, format_error, in_table
-from granjet.config.plan import estimate, packing_seconds, throughput
+from granjet.config.plan import engine_key, estimate, packing_seconds, throughput
 from granjet.deck.standalone import DECK, RESUME, SCRIPT, write_deck
 from granjet.errors import ConfigError
 from granjet.packing import is_cached
@@ -77,14 +77,17 @@ def print_numbers(a: dict) -> None:
         text = fmt(a[num.name], err, missing="n/a")
         beside = [f"{word} {fmt(a.get(key), missing='n/a')}"
                   for word, key in _BESIDE.get(num.name, ()) if key in a]
-        unit = "" if num.unit == "1" else f" {num.unit}"
+        # the analysis's own units (a round jet's forces are over rho_jet U0^2 pi D_jet^2/4)
+        unit = (a.get("units") or {}).get(num.group or num.name, num.unit)
+        unit = "" if unit == "1" else f" {unit}"
         _line(num.label, text + unit + (f" ({', '.join(beside)})" if beside else ""))
     cp = a.get("centreline_packing") or {}
     if cp:
         _line("packing on the axis", ", ".join(
             f"{k} {fmt(v)}" if k == "feed" else f"{k} D_jet {fmt(v)}" for k, v in cp.items()))
-    _line("free surface offset", f"median {fmt(a.get('free_surface_offset_median'))}, "
-          f"max {fmt(a.get('free_surface_offset_max'))} D_jet")
+    if "free_surface_offset_median" in a:  # planar runs (the round jet's has none yet)
+        _line("free surface offset", f"median {fmt(a.get('free_surface_offset_median'))}, "
+              f"max {fmt(a.get('free_surface_offset_max'))} D_jet")
 
 
 def print_summary(run_dir: Path, summary: dict, figures=None) -> None:
@@ -188,7 +191,7 @@ def plan_cli(args) -> int:
     if args.throughput:
         per_rank, source = args.throughput, "given (--throughput)"
     else:
-        per_rank, source = throughput(cfg.run.engine)
+        per_rank, source = throughput(engine_key(cfg))
     est = estimate(cfg, per_rank * ranks)
     cached = is_cached(cfg)
     est.update(ranks=ranks, throughput_per_rank=per_rank, throughput_source=source,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from granjet import config, log
 from granjet.config import allowed, check, setting
-from granjet.config.plan import estimate, throughput
+from granjet.config.plan import engine_key, estimate, throughput
 from granjet.config.shipped import EXAMPLES, examples
 from granjet.errors import ConfigError, GranjetError, Stopped
 from granjet.runtime import mpi as launcher
@@ -107,7 +107,8 @@ def _cmd_examples(args) -> int:
     width = max(map(len, shown), default=0)
     wrap = textwrap.TextWrapper(width=96, subsequent_indent=" " * (width + 2))
     for name, about in shown.items():
-        cost = estimate(config.load(name), throughput()[0])["predicted_seconds"]
+        cfg = config.load(name)
+        cost = estimate(cfg, throughput(engine_key(cfg))[0])["predicted_seconds"]
         print(wrap.fill(f"{name:<{width}}  {about} (~{_duration(cost)} on one core)"))
     print(f"(costs in the engine at {throughput()[1]}; run one with `granjet run NAME`; "
           f"`granjet plan NAME` says more; the files are in {EXAMPLES})")

@@ -6,7 +6,8 @@ this module imports no other granjet module, and the config can import it at the
 
 Units: LAMMPS ``lj`` with the mean grain diameter d = 1, the jet speed U0 = 1 and the
 grain material's areal density 1, so a disk of radius r has mass pi r^2 and the time unit
-is d/U0.
+is d/U0. An axisymmetric jet (``jet.geometry = "axisymmetric"``) is of spheres of the
+material's volume density 1: a sphere of radius r has mass 4/3 pi r^3.
 """
 
 from __future__ import annotations
@@ -51,16 +52,16 @@ def contact(cfg) -> Contact:
     that the config can import this module)."""
     a = cfg.jet.polydispersity
     r_min, r_max = 0.5 * (1.0 - a), 0.5 * (1.0 + a)
-    m_min = GRAIN_DENSITY * math.pi * r_min**2
-    m_max = GRAIN_DENSITY * math.pi * r_max**2
+    spheres = getattr(cfg.jet, "geometry", "planar") == "axisymmetric"
+    m_min, m_max = grain_mass(r_min, spheres), grain_mass(r_max, spheres)
     kn = m_max * U0**2 / cfg.grains.max_overlap**2
     t_c = math.pi * math.sqrt(0.5 * m_min / kn)
     return Contact(
         kn=kn,
         # kt/kn = 1/3 gives the tangential and normal contact oscillations of a disk
-        # (I = m r^2/2, so the tangential effective mass is m/3) the same frequency; the
-        # spheres' 2/7 would follow from I = 2/5 m r^2
-        kt=kn / 3.0,
+        # (I = m r^2/2, so the tangential effective mass is m/3) the same frequency; for
+        # spheres (I = 2/5 m r^2, tangential effective mass 2/7 m) the same rule is 2/7
+        kt=kn * 2.0 / 7.0 if spheres else kn / 3.0,
         restitution=cfg.grains.restitution,
         friction=cfg.grains.friction,
         xgammat=0.5,
@@ -70,3 +71,11 @@ def contact(cfg) -> Contact:
         mass_min=m_min,
         mass_max=m_max,
     )
+
+
+def grain_mass(radius: float, sphere: bool = False) -> float:
+    """Mass of a grain of ``radius`` (d): a disk of the areal density, or a sphere of the
+    volume density, both :data:`GRAIN_DENSITY`."""
+    if sphere:
+        return GRAIN_DENSITY * 4.0 / 3.0 * math.pi * radius**3
+    return GRAIN_DENSITY * math.pi * radius**2

@@ -22,6 +22,19 @@ from granjet.config.settings import Config
 PHI_JAMMED = 0.84
 
 
+#: the volume fraction of a just-jammed packing of these spheres (the round jet,
+#: jet.geometry = "axisymmetric"; granjet.packing.spheres measures it: 0.636 at W = 6 d)
+PHI_JAMMED_3D = 0.64
+
+
+def disk_annuli(cfg: Config) -> list[float]:
+    """Radial edges (d) of the annuli a round jet's disk target is binned in for its
+    pressure profile: equal widths of about analysis.bin_size from r = 0 to D_tar/2."""
+    half = 0.5 * cfg.target_width
+    n = max(1, int(round(half / cfg.analysis.bin_size)))
+    return [half * k / n for k in range(n + 1)]
+
+
 def flux_line(cfg: Config) -> float:
     """Height (d) of the flux line, the rigid feed's lower edge: the initial gap between
     the jet front and the target plus ``domain.upstream`` jet widths."""

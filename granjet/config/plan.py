@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from granjet.config.contact import contact
-from granjet.config.derived import PHI_JAMMED
+from granjet.config.derived import PHI_JAMMED, PHI_JAMMED_3D
 from granjet.config.settings import Config
 
 #: bytes per grain per dump frame of the dump columns of jet.lmp.j2, by
@@ -48,6 +48,28 @@ MIN_ENGINE_SECONDS = 10.0
 #: PACKING_GRAINS)^PACKING_POWER on one core (measured on the development machine:
 #: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500)
 PACKING_SECONDS, PACKING_GRAINS, PACKING_POWER = 50.0, 3400, 1.6
+
+
+#: a round jet (jet.geometry = "axisymmetric"): the ejecta are a conical sheet; its grains
+#: in the box are estimated as for the planar jet's, the jet's mass flux times the time the
+#: sheet takes to cross the domain beside and below the disk, with the planar jet's
+#: measured ratio (EJECTA_AREA = 1.25 = 1.19 x phi_J / mean disk area): grains = 1.19 phi
+#: (pi D_jet^2 / 4) (side + below) D_jet / mean sphere volume
+EJECTA_CROSSING = 1.19
+#: atom-steps/s of one serial LAMMPS run of a round jet, before this machine has measured
+#: one (small3d, 2026-12-17, beside two long runs on this 2-core machine: see
+#: docs/performance.md)
+THROUGHPUT_3D = 6e6
+#: the sphere packing's cost when not cached: PACKING_SECONDS_3D (N /
+#: PACKING_SPHERES)^PACKING_POWER on one core (measured: 7.5 CPU s for 512 spheres at
+#: W = 6 d; the power is the disks')
+PACKING_SECONDS_3D, PACKING_SPHERES = 7.5, 512
+
+
+def engine_key(cfg: Config) -> str:
+    """The name a run's throughput is kept and predicted under: its engine, with
+    ``-3d`` for a round jet (spheres cost more per atom-step than disks)."""
+    return cfg.run.engine + ("-3d" if cfg.axisymmetric else "")
 
 
 def cache_dir() -> Path:
@@ -98,7 +120,8 @@ def throughput(engine: str = "lammps") -> tuple[float, str]:
              and r.get("ranks") == 1 and r.get("engine") == engine
              and isinstance(r.get("atom_steps_per_second"), (int, float))]
     if not rates:
-        return THROUGHPUT, ("granjet's default, measured on its development machine (no "
+        default = THROUGHPUT_3D if engine.endswith("-3d") else THROUGHPUT
+        return default, ("granjet's default, measured on its development machine (no "
                             f"{engine} run has finished on this one yet)")
     return float(statistics.median(rates)), (
         f"measured on this machine: the median of its last {len(rates)} serial {engine} "
@@ -108,6 +131,10 @@ def throughput(engine: str = "lammps") -> tuple[float, str]:
 def packing_seconds(cfg: Config) -> float:
     """The predicted time (one core) to make the packing of ``cfg``, if it is not cached:
     its disks fill the jet's width times its repeat length at :data:`PHI_JAMMED`."""
+    if cfg.axisymmetric:  # a W x L x W cell of spheres
+        spheres = (cfg.jet.width ** 2 * cfg.jet_repeat_length * PHI_JAMMED_3D
+                   / _mean_sphere_volume(cfg))
+        return PACKING_SECONDS_3D * (spheres / PACKING_SPHERES) ** PACKING_POWER
     disks = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / _mean_disk_area(cfg)
     return PACKING_SECONDS * (disks / PACKING_GRAINS) ** PACKING_POWER
 
@@ -118,14 +145,29 @@ def _mean_disk_area(cfg: Config) -> float:
     return math.pi / 4 * (1 + a * a / 3)
 
 
-def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:
-    """Grains, steps, atom-steps and the predicted engine seconds of ``cfg``."""
-    mean_area = _mean_disk_area(cfg)
-    phi = cfg.jet.packing_fraction or PHI_JAMMED
+def _mean_sphere_volume(cfg: Config) -> float:
+    """pi <d^3> / 6 of diameters uniform in [1-a, 1+a] d: <d^3> = 1 + a^2."""
+    a = cfg.jet.polydispersity
+    return math.pi / 6 * (1 + a * a)
+
+
+def estimate(cfg: Config, throughput: float | None = None) -> dict:
+    """Grains, steps, atom-steps and the predicted engine seconds of ``cfg`` (at
+    ``throughput`` atom-steps/s; by default granjet's default for its geometry)."""
+    if throughput is None:
+        throughput = THROUGHPUT_3D if cfg.axisymmetric else THROUGHPUT
     d_jet = cfg.jet.width
-    column = d_jet * (cfg.domain.upstream * d_jet + cfg.tile_length + cfg.domain.gap)
-    grains = phi * column / mean_area + EJECTA_AREA * d_jet ** 2 * (
-        cfg.domain.side + cfg.domain.below)
+    length = cfg.domain.upstream * d_jet + cfg.tile_length + cfg.domain.gap
+    if cfg.axisymmetric:  # a cylinder of spheres, and the conical sheet
+        section = math.pi * d_jet ** 2 / 4
+        grains = PHI_JAMMED_3D * section / _mean_sphere_volume(cfg) * (
+            length + EJECTA_CROSSING * (cfg.domain.side + cfg.domain.below) * d_jet)
+    else:
+        mean_area = _mean_disk_area(cfg)
+        phi = cfg.jet.packing_fraction or PHI_JAMMED
+        column = d_jet * length
+        grains = phi * column / mean_area + EJECTA_AREA * d_jet ** 2 * (
+            cfg.domain.side + cfg.domain.below)
     dt = contact(cfg).dt
     steps = math.ceil((cfg.time.transient + cfg.time.average) * cfg.time_unit / dt)
     atom_steps = grains * steps

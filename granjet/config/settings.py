@@ -36,17 +36,34 @@ LOOSEST_PACKING = 0.70
 DEFAULT_CONFIG = EXAMPLES / "default.toml"
 
 
-def _spec(default, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None):
-    """Field with a default, a docstring and the range it must lie in."""
+def _spec(default, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
+          recorded_at_default=True):
+    """Field with a default, a docstring and the range it must lie in.
+
+    ``recorded_at_default=False`` marks a setting added after runs were recorded without
+    it: at its default it is left out of :meth:`Config.to_dict` (and so of config.toml,
+    the decks' headers and the provenance), so that a config that does not use it writes
+    the same bytes as before it existed.
+    """
     return field(
         default=default,
-        metadata=dict(doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices),
+        metadata=dict(doc=doc, lo=lo, hi=hi, lo_open=lo_open, hi_open=hi_open, choices=choices,
+                      recorded_at_default=recorded_at_default),
     )
+
+
+#: the jet's geometries (``jet.geometry``)
+GEOMETRIES = ("planar", "axisymmetric")
 
 
 @dataclass(frozen=True)
 class Jet:
-    width: float = _spec(20.0, "jet width D_jet/d", lo=4.0, hi=2000.0)
+    width: float = _spec(20.0, "jet width D_jet/d (the diameter of an axisymmetric jet)",
+                         lo=4.0, hi=2000.0)
+    geometry: str = _spec(
+        "planar", "planar (a 2D jet of disks onto a strip) or axisymmetric (a round 3D jet "
+        "of spheres along y onto a coaxial disk of diameter D_tar)", choices=GEOMETRIES,
+        recorded_at_default=False)
     packing_fraction: float = _spec(
         0.0, "area fraction of the jet's packing; 0: just jammed (random close packing, "
         "about 0.84 for these disks), else a looser packing in [0.70, 0.845)",
@@ -190,8 +207,21 @@ class Config:
         yhi = self.domain.gap + self.domain.upstream * self.jet.width + self.tile_length
         return (-half, half, ylo, yhi)
 
+    @property
+    def axisymmetric(self) -> bool:
+        """Whether the jet is round (3D spheres on a disk) rather than planar."""
+        return self.jet.geometry == "axisymmetric"
+
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        """The settings as a nested dict; a setting marked ``recorded_at_default=False``
+        is left out at its default (see :func:`_spec`)."""
+        data = dataclasses.asdict(self)
+        for name, cls in _SECTION_CLASSES.items():
+            for f in dataclasses.fields(cls):
+                if (not f.metadata["recorded_at_default"]
+                        and data[name].get(f.name) == f.default):
+                    del data[name][f.name]
+        return data
 
     def to_toml(self) -> str:
         return tomli_w.dumps(self.to_dict())
@@ -392,6 +422,8 @@ def _check_consistency(cfg: Config) -> None:
             f"output.log_interval = {cfg.output.log_interval:g}: must be at least one time "
             f"step, {step:.3g} D_tar/U0 (the time step follows from grains.max_overlap and "
             "grains.steps_per_collision)")
+    if cfg.axisymmetric:
+        _check_axisymmetric(cfg)
     if cfg.run.engine == "liggghts":
         # what LIGGGHTS cannot do: (dotted key, its value, what it must be, why)
         for key, value, must, why in (
@@ -405,6 +437,21 @@ def _check_consistency(cfg: Config) -> None:
                 raise ConfigError(
                     f"{key} = {value!r}: must be {must!r} with run.engine = 'liggghts' "
                     f"({why}); use {key.split('.')[1]} = {must!r} or run.engine = 'lammps'")
+
+
+def _check_axisymmetric(cfg: Config) -> None:
+    """What a round jet (jet.geometry = "axisymmetric") cannot do yet."""
+    # (dotted key, its value, what it must be, why)
+    for key, value, must, why in (
+            ("jet.packing_fraction", cfg.jet.packing_fraction, 0.0, "the round jet's "
+             "spheres are packed just jammed (random close packing, about 0.64); looser "
+             "packings are made for disks only"),
+            ("output.fields", cfg.output.fields, "dumps", "the in-situ binning is planar"),
+            ("run.engine", cfg.run.engine, "lammps", "the LIGGGHTS deck is planar")):
+        if value != must:
+            raise ConfigError(
+                f"{key} = {value!r}: must be {must!r} with jet.geometry = 'axisymmetric' "
+                f"({why}); use {key.split('.')[1]} = {must!r} or jet.geometry = 'planar'")
 
 
 def locate(source=None):

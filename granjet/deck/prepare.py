@@ -16,13 +16,14 @@ import numpy as np
 
 from granjet import log
 from granjet.config import Config
-from granjet.config.contact import GRAIN_DENSITY, U0, contact
-from granjet.config.derived import box, flux_line, steps
+from granjet.config.contact import GRAIN_DENSITY, U0, contact, grain_mass
+from granjet.config.derived import box, disk_annuli, flux_line, steps
 from granjet.deck.render import lammps_deck
 from granjet.errors import InputFileError, arg
 from granjet.euler import JetImpact
 from granjet.fields.target import strip_edges
 from granjet.packing import check_not_jammed, packing_for, pieces, write_lammps_data
+from granjet.packing.spheres import sphere_packing_for
 from granjet.rundir import (ANALYSIS, CONFIG_FILE, RUN_FILE, SUMMARY_FILE, RunRecord,
                             read_run, read_summary, tile_file, write_run)
 from granjet.rundir.lock import RunLock, check_free
@@ -63,14 +64,20 @@ def prepare(cfg: Config, run_dir: Path, overwrite: bool = False,
     try:
         if lock is not None:
             lock.acquire(tmp)
-        packing = packing_for(cfg, progress=log.info)
+        if cfg.axisymmetric:  # a round jet: a cylinder cut from a jammed packing of spheres
+            packing = sphere_packing_for(cfg, progress=log.info)
+        else:
+            packing = packing_for(cfg, progress=log.info)
         stats = packing.stats()
         check_not_jammed(stats["max_overlap"], cfg.jet.packing_fraction)
         # The jet is fed in pieces of the periodic packing, in turn (deck.render.Feed)
         tiles = []
         for k, piece in enumerate(pieces(packing, cfg.tile_length)):
             write_lammps_data(piece, tmp / tile_file(k))
-            mass = GRAIN_DENSITY * np.pi * (0.5 * piece.diameter) ** 2
+            if cfg.axisymmetric:
+                mass = grain_mass(0.5 * piece.diameter, sphere=True)
+            else:
+                mass = GRAIN_DENSITY * np.pi * (0.5 * piece.diameter) ** 2
             tiles.append(dict(file=tile_file(k), n=piece.n, mass=float(mass.sum())))
         (tmp / CONFIG_FILE).write_text(cfg.to_toml())
         (tmp / SETUP_DECK).write_text(lammps_deck(cfg))
@@ -104,8 +111,10 @@ def run_record(cfg: Config, packing_stats: dict, packing_fraction: float,
         box=list(box(cfg)), flux_line=line,
         euler_pressure_at_flux_line=_euler_centre_pressure(cfg, line),
         tiles=tiles, tile_length=repeat_length / len(tiles), repeat_length=repeat_length,
-        target_strips=strip_edges(cfg.target_width, cfg.analysis.bin_size,
-                                  folded=False).tolist(),
+        # a round jet's disk: annuli from its axis to its edge (derived.disk_annuli)
+        target_strips=(disk_annuli(cfg) if cfg.axisymmetric else
+                       strip_edges(cfg.target_width, cfg.analysis.bin_size,
+                                   folded=False).tolist()),
         contact=law.to_dict(), provenance=provenance_record(cfg))
 
 
@@ -131,7 +140,9 @@ def _holds_a_run(run_dir: Path) -> str:
 
 
 def _euler_centre_pressure(cfg: Config, y: float) -> float:
-    """Euler pressure on the jet's axis at height ``y`` (d), over p_max = rho U0^2/2."""
+    """Euler pressure on the jet's axis at height ``y`` (d), over p_max = rho U0^2/2: the
+    planar solution's (for a round jet too: its own, granjet.euler.axisymmetric, is
+    solved in a box only 3 D_jet high, below its flux line)."""
     jet = JetImpact(cfg.target.width_ratio)
     return float(jet.pressure(0.0, y / cfg.jet.width)) / 0.5
 

@@ -146,6 +146,26 @@ def lammps_variables(cfg: Config) -> dict:
     )
 
 
+def _grown_3d(cfg: Config, by: float) -> str:
+    """The round target's bounding box grown by ``by``, as a LAMMPS block's x, y, z bounds."""
+    half, thick = 0.5 * cfg.target_width + by, cfg.target.thickness
+    return " ".join(f"{v:.6f}" for v in (-half, half, -thick - by, by, -half, half))
+
+
+def lammps_variables_3d(cfg: Config) -> dict:
+    """:func:`lammps_variables` for a round jet (``inputs/lammps/jet3d.lmp.j2``): the
+    near-target and contact zones are the disk's bounding box grown (a superset of the
+    grown disk, so no contact is missed), and the pressure profile is in annuli."""
+    out = lammps_variables(cfg)
+    c = contact(cfg)
+    s = steps(cfg)
+    margin = near_margin(c.dt, s["log_every"], cfg.jet.polydispersity)
+    out.update(near_zone=_grown_3d(cfg, margin),
+               contact_zone=_grown_3d(cfg, out["contact_reach"]),
+               strips=len(derived.disk_annuli(cfg)) - 1)
+    return out
+
+
 def lammps_deck(cfg: Config, restart: str | None = None, restart_step: int = 0) -> str:
     """The LAMMPS set-up deck: box (or restart), contact law, target, fixes, dumps.
 
@@ -153,10 +173,14 @@ def lammps_deck(cfg: Config, restart: str | None = None, restart_step: int = 0) 
     that step: the frame at the checkpoint step is on disk already, and LAMMPS would
     otherwise write it again at the set-up, from forces summed in another order.
     """
-    variables = lammps_variables(cfg)
+    if cfg.axisymmetric:
+        variables = lammps_variables_3d(cfg)
+    else:
+        variables = lammps_variables(cfg)
     if restart:
         variables["dump_after"] = max(variables["avg_start"], restart_step + 1)
-    return render("lammps/jet.lmp.j2", restart=restart, **variables)
+    template = "lammps/jet3d.lmp.j2" if cfg.axisymmetric else "lammps/jet.lmp.j2"
+    return render(template, restart=restart, **variables)
 
 
 def chunk_command(cfg: Config, steps: int) -> str:
@@ -180,7 +204,8 @@ def lammps_stick() -> str:
     return render("lammps/stick.lmp.j2")
 
 
-def lammps_feed(tile_data: str, bottom: float) -> str:
-    """LAMMPS commands that add one tile of packing with its bottom edge at ``bottom``."""
+def lammps_feed(tile_data: str, bottom: float, spheres: bool = False) -> str:
+    """LAMMPS commands that add one tile of packing with its bottom edge at ``bottom``
+    (of spheres, the material's density a volume one, for a round jet)."""
     return render("lammps/feed.lmp.j2", tile_data=tile_data, bottom=bottom,
-                  grain_density=GRAIN_DENSITY, u0=U0)
+                  grain_density=GRAIN_DENSITY, u0=U0, spheres=spheres)

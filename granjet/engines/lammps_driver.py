@@ -49,33 +49,40 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 # ranks along x for an even number of ranks: the box is cut at the jet's symmetry axis
 X_RANKS = 2
 
-def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray) -> float:
-    """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none."""
+def max_pair_overlap(x: np.ndarray, y: np.ndarray, radius: np.ndarray,
+                     z: np.ndarray | None = None) -> float:
+    """Largest overlap r_i + r_j - |x_i - x_j| over all touching pairs, 0 if none (in 3D
+    with ``z``)."""
     if len(x) < 2:
         return 0.0
-    pts = np.column_stack([x, y])
+    pts = np.column_stack([x, y] if z is None else [x, y, z])
     pairs = cKDTree(pts).query_pairs(r=2.0 * float(radius.max()), output_type="ndarray")
     if len(pairs) == 0:
         return 0.0
     i, j = pairs[:, 0], pairs[:, 1]
-    gap = np.hypot(*(pts[i] - pts[j]).T) - radius[i] - radius[j]
+    if z is None:
+        gap = np.hypot(*(pts[i] - pts[j]).T) - radius[i] - radius[j]
+    else:
+        gap = np.linalg.norm(pts[i] - pts[j], axis=1) - radius[i] - radius[j]
     return max(0.0, float(-gap.min()))
 
 
-def ledger_numbers(x, y, radius, mass, flux_line, target_half, target_thickness) -> dict:
+def ledger_numbers(x, y, radius, mass, flux_line, target_half, target_thickness,
+                   z=None) -> dict:
     """What a ledger row says about the grains, from their gathered arrays.
 
     Computed in numpy rather than by LAMMPS computes: a compute asked twice at the same
-    step returns its cached value, which would miss grains deleted since (strays).
+    step returns its cached value, which would miss grains deleted since (strays). With
+    ``z`` (a round jet on a disk) "over the target" is within its radius of the y axis.
     """
-    over_target = np.abs(x) < target_half
+    over_target = (np.abs(x) if z is None else np.hypot(x, z)) < target_half
     return dict(
         mass=float(mass.sum()),
         mass_above=float(mass[y > flux_line].sum()),
         in_target=int(np.count_nonzero(over_target & (y < 0.0) & (y > -target_thickness))),
         wall_overlap=float(max(0.0, np.max(radius - y, where=over_target & (y > 0.0),
                                            initial=0.0))),
-        pair_overlap=max_pair_overlap(x, y, radius),
+        pair_overlap=max_pair_overlap(x, y, radius, z),
     )
 
 
@@ -153,7 +160,8 @@ class LammpsDriver:
         tiles = self.meta.tiles
         for bottom in bottoms:
             piece = tiles[state["tiles"] % len(tiles)]
-            self.commands(decks.lammps_feed(piece["file"], bottom), "feed")
+            self.commands(decks.lammps_feed(piece["file"], bottom, self.cfg.axisymmetric),
+                          "feed")
             state["tiles"] += 1
             state["tile_bottom"], state["tile_step"] = bottom, step
             state["inserted_mass"] += piece["mass"]
@@ -310,7 +318,8 @@ class LammpsDriver:
         if self.rank != 0:
             return
         g = ledger_numbers(x[:, 0], x[:, 1], r, m, self.meta.flux_line,
-                           0.5 * self.meta.target_width, self.meta.target_thickness)
+                           0.5 * self.meta.target_width, self.meta.target_thickness,
+                           z=x[:, 2] if self.cfg.axisymmetric else None)
         row = (step, step * self.meta.dt / self.meta.time_unit, n, g["mass"],
                g["mass_above"], state["inserted_mass"], g["in_target"], g["wall_overlap"],
                g["pair_overlap"], forces[0], forces[1], state["wall_seconds"],

@@ -425,6 +425,21 @@ def _read_numpy(path: Path, dt: float) -> dict:
         return _parse_text(f.read())
 
 
+def read_columns(path: str | Path) -> dict:
+    """Every column of a dump frame by its name (numpy reader, any format), ordered by
+    grain id, with ``step`` and ``box``: for dumps beyond the planar contract (a round
+    jet's x y z vx vy vz sxx syy szz sxy sxz syz wfx wfy wfz wcx wcy wcz)."""
+    path = Path(path)
+    try:
+        data = _read_numpy(path, 1.0)
+    except (OSError, ValueError, EOFError, zlib.error) as exc:
+        raise InputFileError(f"dump file {path}: cannot be read ({exc})") from None
+    table, names = data["table"], data["names"]
+    out = {name: table[:, k] for k, name in enumerate(names)}
+    out.update(step=data["step"], box=data["box"])
+    return out
+
+
 def _is_binary(path: Path) -> bool:
     return path.name.endswith(FORMATS["binary"])
 

@@ -606,8 +606,11 @@ class _Jammer:
     an :class:`EngineError` naming the command and keeping the run directory.
     """
 
-    def __init__(self, deck_path: Path, run_dir: Path, width: float, area: float, kn: float):
+    def __init__(self, deck_path: Path, run_dir: Path, width: float, area: float, kn: float,
+                 dims: int = 2):
+        # dims 3: spheres in a W x L x W cell (granjet.packing.spheres), ``area`` their volume
         self.run_dir, self.width, self.area, self.kn = run_dir, width, area, kn
+        self.dims = dims
         self.iterations = 0
         self.relaxations = 0
         try:
@@ -636,6 +639,8 @@ class _Jammer:
         return float(box[1][1] - box[0][1])
 
     def phi(self) -> float:
+        if self.dims == 3:
+            return self.area / (self.width * self.width * self.period())
         return self.area / (self.width * self.period())
 
     def relax(self, phi: float | None, ftol: float, maxiter: int, rel: float = 0.0,
@@ -651,6 +656,8 @@ class _Jammer:
         """
         if phi is not None:
             ly = self.area / (self.width * phi)
+            if self.dims == 3:
+                ly = ly / self.width
             self.command(f"change_box all y final 0.0 {float(ly)!r} remap units box")
         steps = 0
         while True:
@@ -672,7 +679,7 @@ class _Jammer:
         """(period, ids, positions): enough to restore the disks exactly."""
         nlocal = int(self.lmp.extract_global("nlocal"))
         ids = np.array(self.lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()[:nlocal]
-        pos = np.array(self.lmp.numpy.extract_atom("x"), dtype=float)[:nlocal, :2]
+        pos = np.array(self.lmp.numpy.extract_atom("x"), dtype=float)[:nlocal, :self.dims]
         order = np.argsort(ids)
         return self.period(), pos[order].copy()
 
@@ -684,11 +691,15 @@ class _Jammer:
         nlocal = int(self.lmp.extract_global("nlocal"))
         ids = np.array(self.lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()[:nlocal]
         x = self.lmp.numpy.extract_atom("x")
-        x[:nlocal, :2] = pos[ids - 1]
+        x[:nlocal, :self.dims] = pos[ids - 1]
 
     def contacts(self, min_overlap=0.0) -> dict:
         """:func:`contact_statistics` of the current state."""
         ly, pos = self.state()
+        if self.dims == 3:
+            from granjet.packing.spheres import contact_statistics_3d
+            return contact_statistics_3d(pos, self.diameters(), (self.width, ly, self.width),
+                                         min_overlap)
         return contact_statistics(pos[:, 0], pos[:, 1], self.diameters(), self.width, ly,
                                   min_overlap)
 
@@ -1053,10 +1064,15 @@ def pieces(packing: Packing, piece_length_nominal: float) -> list[Packing]:
     out = []
     for j in range(n):
         sel = k == j
-        out.append(Packing(width=packing.width, length=lp, polydispersity=packing.polydispersity,
-                           seed=packing.seed, x=packing.x[sel].copy(), y=y[sel].copy(),
-                           diameter=packing.diameter[sel].copy(),
-                           protocol=dict(piece=j, pieces=n, parent_length=packing.length)))
+        # a packing of spheres (granjet.packing.spheres) keeps its class and its z
+        extra = {} if getattr(packing, "z", None) is None else dict(
+            z=packing.z[sel].copy(), cylinder=packing.cylinder)
+        out.append(type(packing)(width=packing.width, length=lp,
+                                 polydispersity=packing.polydispersity,
+                                 seed=packing.seed, x=packing.x[sel].copy(), y=y[sel].copy(),
+                                 diameter=packing.diameter[sel].copy(),
+                                 protocol=dict(piece=j, pieces=n, parent_length=packing.length),
+                                 **extra))
     return out
 
 
@@ -1098,7 +1114,13 @@ def _request(cfg) -> tuple:
 
 
 def is_cached(cfg) -> bool:
-    """Whether the packing :func:`packing_for` gives ``cfg`` is in the cache already."""
+    """Whether the packing :func:`packing_for` gives ``cfg`` is in the cache already (for a
+    round jet, the sphere packing of :func:`granjet.packing.spheres.sphere_packing_for`)."""
+    if getattr(cfg, "axisymmetric", False):
+        from granjet.packing import spheres
+
+        width, length, _, a, seed = _checked(*_request(cfg))
+        return spheres._cache_path(cache_root(), width, length, a, seed).exists()
     key = _cache_key(*_checked(*_request(cfg)))
     return (cache_root() / (key + ".npz")).exists()
 
@@ -1120,11 +1142,17 @@ def write_lammps_data(packing: Packing, path, density=1.0) -> None:
     """
     path = Path(path)
     p = packing
+    z = getattr(p, "z", None)  # spheres (granjet.packing.spheres): z in [-W/2, W/2]
+    zbox = "-0.5 0.5" if z is None else f"{-p.width / 2:.17g} {p.width / 2:.17g}"
     lines = [f"granjet packing W={p.width:g} L={p.length:g} a={p.polydispersity:g} "
              f"seed={p.seed} phi={p.packing_fraction:.6f}", "",
              f"{p.n} atoms", "1 atom types", "",
              f"{-p.width / 2:.17g} {p.width / 2:.17g} xlo xhi",
-             f"0 {p.length:.17g} ylo yhi", "-0.5 0.5 zlo zhi", "", "Atoms # sphere", ""]
-    lines += [f"{i + 1} 1 {p.diameter[i]:.17g} {density:.17g} {p.x[i]:.17g} {p.y[i]:.17g} 0"
-              for i in range(p.n)]
+             f"0 {p.length:.17g} ylo yhi", f"{zbox} zlo zhi", "", "Atoms # sphere", ""]
+    if z is None:
+        lines += [f"{i + 1} 1 {p.diameter[i]:.17g} {density:.17g} {p.x[i]:.17g} "
+                  f"{p.y[i]:.17g} 0" for i in range(p.n)]
+    else:
+        lines += [f"{i + 1} 1 {p.diameter[i]:.17g} {density:.17g} {p.x[i]:.17g} "
+                  f"{p.y[i]:.17g} {z[i]:.17g}" for i in range(p.n)]
     write_text_atomic(path, "\n".join(lines) + "\n")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ def simulation_summary(run_dir: Path) -> dict:
     Mass flux in is the mass that crossed the flux line (inserted mass minus the mass
     still above the line), flux out the mass that left the box (inserted minus present);
     each is the slope of a straight-line fit over the averaging window, in units of
-    rho_jet U0 D_jet (so 1 means the jet's nominal flux).
+    rho_jet U0 A, A the jet's cross-section (:func:`jet_section`; so 1 means the jet's
+    nominal flux).
     """
     run_dir = Path(run_dir)
     meta = read_run(run_dir)
@@ -26,7 +28,7 @@ def simulation_summary(run_dir: Path) -> dict:
     t = led["step"] * meta.dt
     m_in = led["inserted_mass"] - led["mass_above"]
     m_out = led["inserted_mass"] - led["mass"]
-    nominal = meta.jet_density * U0 * meta.jet_width
+    nominal = meta.jet_density * U0 * jet_section(meta)
     flux = {}
     if window.sum() >= 3:
         flux_in = np.polyfit(t[window], m_in[window], 1)[0]
@@ -50,6 +52,15 @@ def simulation_summary(run_dir: Path) -> dict:
         atom_steps_per_second=float(led["atom_steps"][-1]) / wall if wall > 0 else float("nan"),
         packing=meta.packing, **flux,
     )
+
+
+def jet_section(meta: RunRecord) -> float:
+    """The jet's cross-section A, in d (planar: its width D_jet, per unit depth) or d^2 (a
+    round jet, jet.geometry = "axisymmetric": pi D_jet^2 / 4): forces are reported over
+    rho_jet U0^2 A, fluxes over rho_jet U0 A."""
+    if meta.provenance["config"]["jet"].get("geometry") == "axisymmetric":
+        return math.pi * meta.jet_width ** 2 / 4.0
+    return meta.jet_width
 
 
 def _grains_inserted(meta: RunRecord, inserted_mass: float) -> int:

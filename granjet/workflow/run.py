@@ -19,7 +19,8 @@ import numpy as np
 
 from granjet import config as config_mod
 from granjet import engines, log, rundir
-from granjet.config.plan import DUMP_BYTES_PER_GRAIN, estimate, record_throughput, throughput
+from granjet.config.plan import (DUMP_BYTES_PER_GRAIN, engine_key, estimate, record_throughput,
+                                 throughput)
 from granjet.deck.prepare import prepare
 from granjet.engines.checkpoint import has_checkpoint
 from granjet.errors import ConfigError, EngineError, InputFileError, arg
@@ -83,7 +84,7 @@ def _record_core_throughput(run_dir: Path, cfg: config_mod.Config, cpu: float) -
     CPU second, not per wall second, so that what shared the machine does not count."""
     atom_steps = float(rundir.read_ledger(run_dir)["atom_steps"][-1])
     if cpu > 0:
-        record_throughput(atom_steps / cpu, cpu, 1, cfg.run.engine)
+        record_throughput(atom_steps / cpu, cpu, 1, engine_key(cfg))
 
 
 def _open(config, out, ranks, engine, resume, overwrite) -> tuple[Path, config_mod.Config,
@@ -150,7 +151,7 @@ def _engine_task(run_dir: Path, cfg: config_mod.Config, ranks: int, resume) -> b
     if cfg.output.fields != "insitu":  # in-situ sums take a few MiB, whatever the run
         warn_if_disk_short(run_dir, meta, cfg.output.dump_format)
     if fresh:
-        per_rank, source = throughput(cfg.run.engine)
+        per_rank, source = throughput(engine_key(cfg))
         est = estimate(cfg, per_rank * ranks)
         log.info(
             f"plan: about {est['grains']} grains, {est['steps']} steps, "

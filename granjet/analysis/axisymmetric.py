@@ -1,0 +1,310 @@
+"""The analysis of a round jet's run directory (``jet.geometry = "axisymmetric"``):
+dumps -> axisymmetric fields (:mod:`granjet.fields.axisym`) -> the ideal-fluid solution of
+the same ratio (:mod:`granjet.euler.axisymmetric`) -> fields.h5 and summary.json.
+
+The headline numbers keep the planar analysis's keys where they mean the same thing in
+(r, y) (:data:`DEFINITIONS` says how), so the registry (:mod:`granjet.analysis.numbers`)
+prints them; forces are over rho_jet U0^2 A and fluxes over rho_jet U0 A with the jet's
+cross-section A = pi D_jet^2 / 4 (:func:`granjet.rundir.summary.jet_section`):
+
+* ``psi0_deg``, ``exit_speed``: the cone (:func:`granjet.fields.axisym.cone_sums`), with
+  block errors; ``psi0_euler_deg``, ``target_force_euler``: the axisymmetric ideal fluid;
+* ``temperature_warm``: mean T_G over valid bins with r < D_tar/2, 0 < y < D_tar/4;
+  ``temperature_hot``: within D_tar/8 of the disk's edge (r = D_tar/2, y = 0), above it;
+* ``divergence_*``, ``vorticity_*``: median and 90th percentile of |D_tar div u / U0| and
+  D_tar |omega_theta| / U0 over valid bins within 1 D_jet of the disk (y < D_jet, r <
+  D_tar/2 + D_jet) and inside the jet (packing >= half the jet's), with their floors;
+* ``target_force``, ``feed_force``, ``feed_load_fraction``, ``momentum_closure``: the
+  ledger's disk and feed forces and F = Mdot_in U0 - Mdot_out u_exit cos Psi0 + F_feed
+  (:func:`granjet.fields.target.momentum_balance`);
+* ``p_max``: the disk's pressure in its central annulus (target.csv), and the profile
+  ``target_profile`` in annuli beside the ideal fluid's.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from granjet.analysis.numbers import DEFINITIONS, UNITS
+from granjet.analysis.pipeline import _jsonable
+from granjet.config import load as load_config
+from granjet.errors import InputFileError
+from granjet.euler import axisymmetric as ideal
+from granjet.fields import axisym
+from granjet.fields.coarse import block_error
+from granjet.fields.dumps import list_dumps, read_columns
+from granjet.fields.h5io import write_fields
+from granjet.fields.target import momentum_balance, read_table, window_means
+from granjet.rundir import (CONFIG_FILE, DUMPS_DIR, FIELDS_FILE, LEDGER_FILE, SUMMARY_FILE,
+                            RunRecord, merge_summary_file, read_ledger)
+from granjet.rundir.provenance import record
+from granjet.rundir.summary import jet_section, simulation_summary
+
+#: heights on the axis, in D_jet, where the packing fraction is reported
+CENTRELINE_HEIGHTS = (1.5, 1.0, 0.5, 0.25)
+
+#: the units of the round jet's numbers where they differ from the planar ones
+UNITS_3D = {"target_force": "rho_jet U0^2 pi D_jet^2/4"}
+
+#: the definitions of the round jet's numbers where they differ from the planar ones
+DEFINITIONS_3D = {
+    "temperature_warm": "mean T_G over valid bins with r < D_tar/2, 0 < y < D_tar/4",
+    "temperature_hot": "mean T_G over valid bins within D_tar/8 of the disk's edge, above it",
+    "temperature": "T_G = (K_rr + K_tt + K_yy)/3, K the kinetic stress about the local mean "
+                   "velocity field (interpolated linearly between bin centres), over "
+                   "rho_jet U0^2",
+    "divergence": "|D_tar ((1/r) d(r u_r)/dr + du_y/dy) / U0| over valid bins within 1 D_jet "
+                  "of the disk, inside the DEM jet (packing >= half the jet's)",
+    "vorticity": "D_tar |du_r/dy - du_y/dr| / U0 (azimuthal), same bins as divergence",
+    "p_max": "pressure on the disk in its central annulus r < D_tar/2 / annuli, from its "
+             "contact forces (target.csv)",
+    "target_force": "mean y force of the grains on the disk over the window (ledger), in "
+                    "rho_jet U0^2 pi D_jet^2/4; _euler: the axisymmetric ideal fluid's",
+    "psi0": "direction in the meridian plane of the mass-weighted mean velocity of mobile "
+            "grains beyond the disk's edge (r > D_tar/2), below its surface by D_jet/4, "
+            "moving away from the axis; _euler: the axisymmetric ideal fluid's",
+    "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
+                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4",
+    "centreline_packing": "packing fraction at heights (D_jet) above the disk, within "
+                          "D_jet/4 of the axis; feed: the jet's packing",
+}
+
+
+def window_files(run_dir: Path, info: RunRecord) -> list[tuple[int, Path]]:
+    files = [(s, p) for s, p in list_dumps(run_dir / DUMPS_DIR)
+             if info.avg_start_step <= s <= info.end_step]
+    if not files:
+        raise InputFileError(f"dump directory {run_dir / DUMPS_DIR}: no frame in the "
+                             f"averaging window (steps {info.avg_start_step} to "
+                             f"{info.end_step})")
+    return files
+
+
+def _frame(path: Path):
+    d = read_columns(path)
+    pos = np.column_stack([d["x"], d["y"], d["z"]])
+    vel = np.column_stack([d["vx"], d["vy"], d["vz"]])
+    trace = d["sxx"] + d["syy"] + d["szz"]
+    if "wfx" in d:  # the disk's contact: -(x - x_c) . F_wall, as a pair contact's virial
+        wf = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
+        wc = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
+        touching = np.any(wf != 0.0, axis=1)
+        trace = trace - np.where(touching, np.sum((pos - wc) * wf, axis=1), 0.0)
+    return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1
+
+
+def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
+                 jet_width: float):
+    """Two passes over the frames: (sums per block (blocks, SUMS, ny, nr), cone sums per
+    block (blocks, 3), frames per block, cone samples)."""
+    parts = np.array_split(np.arange(len(files)), blocks)
+    sums = np.zeros((blocks, len(axisym.SUMS)) + grid.shape)
+    cone = np.zeros((blocks, 3))
+    samples = 0
+    for b, idx in enumerate(parts):
+        for k in idx:
+            pos, vel, m, rad, trace, mobile = _frame(files[k][1])
+            sums[b] += axisym.frame_sums(grid, pos, vel, m, rad, trace)
+            cone[b] += axisym.cone_sums(pos, vel, m, target_width, jet_width, mobile)
+            samples += int(np.count_nonzero(mobile))
+    total = sums.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = axisym.mean_field(grid, total[2] / total[1], total[4] / total[1])
+    k_dv2 = axisym.SUMS.index("mdv2")
+    for b, idx in enumerate(parts):  # pass 2: fluctuations about the window's mean field
+        for k in idx:
+            pos, vel, m, rad, _, _ = _frame(files[k][1])
+            sums[b, k_dv2] = sums[b, k_dv2] + axisym.frame_sums(
+                grid, pos, vel, m, rad, mean_field=mean)[k_dv2]
+    return sums, cone, np.array([len(i) for i in parts]), samples
+
+
+def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing) -> dict:
+    R = 0.5 * D_tar
+    rr, yy = np.meshgrid(grid.r, grid.y)
+    inside = np.nan_to_num(packing) >= 0.5 * jet_packing
+    return dict(
+        warm=(rr < R) & (yy > 0) & (yy < 0.25 * D_tar),
+        hot=(np.hypot(rr - R, yy) < D_tar / 8) & (yy > 0),
+        near=(yy > 0) & (yy < D_jet) & (rr < R + D_jet) & inside,
+        axis=rr < 0.25 * D_jet)
+
+
+def _stat(values, how):
+    v = np.abs(values[np.isfinite(values)])
+    if v.size == 0:
+        return math.nan
+    return float(np.median(v)) if how == "median" else float(np.percentile(v, 90))
+
+
+def headline(f: dict, regions: dict) -> dict:
+    def mean(field, region):
+        v = field[region & f["valid"]]
+        v = v[np.isfinite(v)]
+        return float(v.mean()) if v.size else math.nan
+
+    near = regions["near"] & f["valid"]
+    return dict(temperature_warm=mean(f["temperature"], regions["warm"]),
+                temperature_hot=mean(f["temperature"], regions["hot"]),
+                divergence_median=_stat(f["divergence"][near], "median"),
+                divergence_p90=_stat(f["divergence"][near], "p90"),
+                vorticity_median=_stat(f["vorticity"][near], "median"),
+                vorticity_p90=_stat(f["vorticity"][near], "p90"))
+
+
+def centreline_packing(packing, grid: axisym.Grid, D_jet: float, feed: float) -> dict:
+    out = {}
+    axis = grid.r < 0.25 * D_jet
+    for h in CENTRELINE_HEIGHTS:
+        row = int(np.argmin(np.abs(grid.y - h * D_jet)))
+        v = packing[row, axis]
+        v = v[np.isfinite(v)]
+        out[f"{h:g}"] = float(v.mean()) if v.size else math.nan
+    out["feed"] = feed
+    return out
+
+
+def disk_profile(run_dir: Path, info: RunRecord, blocks: int) -> dict | None:
+    """The disk's pressure in its annuli over the window (target.csv), rho_jet U0^2."""
+    table = read_table(run_dir)
+    if table is None or table["force"].size == 0:
+        return None
+    rows = (table["step"] > info.avg_start_step) & (table["step"] <= info.end_step)
+    force = table["force"][rows]
+    if len(force) == 0:
+        return None
+    edges = np.asarray(info.target_strips, float)
+    area = np.pi * np.diff(edges ** 2) * info.jet_density
+    parts = np.array_split(force, min(blocks, len(force)))
+    per = np.array([p.mean(axis=0) / area for p in parts])
+    return dict(r=0.5 * (edges[1:] + edges[:-1]), pressure=force.mean(axis=0) / area,
+                pressure_err=np.array([block_error(per[:, k]) for k in range(per.shape[1])]),
+                force=float(force.mean(axis=0).sum()))
+
+
+def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
+    """Analyse a round jet's run directory (the caller holds its lock); returns the numbers
+    also stored under ``summary.json["analysis"]``."""
+    run_dir = Path(run_dir)
+    cfg = load_config(run_dir / CONFIG_FILE)
+    an = cfg.analysis
+    D_jet, D_tar = info.jet_width, info.target_width
+    files = window_files(run_dir, info)
+    blocks = min(an.blocks, len(files))
+    xlo, xhi, ylo, yhi = info.box
+    grid = axisym.Grid.make(xhi, ylo, min(yhi, info.flux_line + D_jet), an.bin_size)
+    sums, cone_blocks, frames, samples = coarse_grain(files, grid, blocks, D_tar, D_jet)
+    rho = info.jet_density
+
+    def fields_of(s, n):
+        return axisym.fields_from_sums(grid, s, n, rho, an.min_samples, D_tar)
+
+    fields = fields_of(sums.sum(axis=0), int(frames.sum()))
+    block_fields = [fields_of(sums[b], int(frames[b])) for b in range(blocks)]
+    regions = _regions(grid, D_tar, D_jet, fields["packing_fraction"], info.packing_fraction)
+    numbers = headline(fields, regions)
+    per_block = [headline(b, regions) for b in block_fields]
+    out = {}
+    for key, value in numbers.items():
+        out[key] = value
+        out[f"{key}_err"] = block_error([b[key] for b in per_block])
+    # floors: the same statistics of a field of the same noise and no signal
+    floor_ur = axisym.noise_floor_field([b["u_r"] for b in block_fields])
+    floor_uy = axisym.noise_floor_field([b["u_y"] for b in block_fields])
+    div0, vort0 = axisym.derivatives(grid, floor_ur, floor_uy)
+    near = regions["near"] & fields["valid"]
+    out.update(divergence_median_floor=_stat(div0[near] * D_tar, "median"),
+               divergence_p90_floor=_stat(div0[near] * D_tar, "p90"),
+               vorticity_median_floor=_stat(vort0[near] * D_tar, "median"),
+               vorticity_p90_floor=_stat(vort0[near] * D_tar, "p90"))
+
+    cone = axisym.cone_from_blocks(cone_blocks, samples)
+    sol = ideal.solve(D_tar / D_jet, "axisymmetric")
+    out.update(psi0_deg=cone.psi0_deg, psi0_err_deg=cone.psi0_err_deg,
+               psi0_samples=cone.samples, psi0_euler_deg=sol.psi0_deg,
+               exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
+               target_force_euler=sol.plate_force)
+    out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
+                                                   info.packing_fraction)
+    out["packing_fraction_jet"] = info.packing_fraction
+    profile = disk_profile(run_dir, info, blocks)
+    section = jet_section(info)
+    unit = rho * section  # rho_jet U0^2 A
+    if profile is not None:
+        euler_p = np.interp(profile["r"] / D_jet, sol.plate_x, sol.plate_pressure)
+        out.update(p_max=float(profile["pressure"][0]), p_max_err=float(profile["pressure_err"][0]),
+                   target_face_force=profile["force"] / unit,
+                   target_profile=dict(r=(profile["r"] / D_jet).tolist(),
+                                       pressure=profile["pressure"].tolist(),
+                                       pressure_err=profile["pressure_err"].tolist(),
+                                       euler=euler_p.tolist(),
+                                       units="r: D_jet, p: rho_jet U0^2"))
+    if (run_dir / LEDGER_FILE).exists():
+        ledger = read_ledger(run_dir)
+        means = window_means(ledger, info.avg_start_step, info.end_step,
+                             ("target_force", "feed_force"), blocks)
+        sim = simulation_summary(run_dir)
+        if "flux_in" in sim and np.isfinite(means["target_force"]):
+            balance = momentum_balance(
+                target_force=means["target_force"], feed_force=means["feed_force"],
+                flux_in=sim["flux_in"], flux_out=sim["flux_out"],
+                exit_speed=cone.exit_speed, psi0=math.radians(cone.psi0_deg),
+                jet_density=rho, jet_width=section)
+            out.update(balance)
+            out["target_force_err"] = means["target_force_err"] / unit
+            out["feed_force_err"] = means["feed_force_err"] / unit
+            f_t = balance["target_force"]
+            out["feed_load_fraction_err"] = out["feed_force_err"] / f_t if f_t else math.nan
+            out["momentum_closure_err"] = (1 + balance["momentum_closure"]) * math.hypot(
+                out["target_force_err"] / f_t if f_t else math.nan,
+                cone.exit_speed_err * balance["momentum_out"] / cone.exit_speed
+                / balance["momentum_flux"])
+    steps = [s for s, _ in files]
+    units = dict(UNITS, **UNITS_3D)
+    definitions = dict(DEFINITIONS, **DEFINITIONS_3D)
+    out.update(geometry="axisymmetric", frames_used=len(files), frames_dropped=0,
+               dropped_steps=[], frames_in_window=len(files), window_steps=[steps[0], steps[-1]],
+               window_time=[steps[0] * info.dt / info.time_unit,
+                            steps[-1] * info.dt / info.time_unit],
+               blocks=blocks, bin_size=an.bin_size, min_samples=an.min_samples,
+               reader="numpy", fields_source="dumps", run_status=info.status,
+               ideal_fluid=dict(psi0_deg=sol.psi0_deg, plate_force=sol.plate_force,
+                                converged=bool(sol.converged), residual=sol.residual,
+                                solver="granjet.euler.axisymmetric (boundary integral)"),
+               units=units, definitions=definitions)
+
+    prov = record(cfg)
+    field_units = {
+        "u_r": ("mean radial velocity", "U0"), "u_t": ("mean azimuthal velocity", "U0"),
+        "u_y": ("mean axial velocity", "U0"), "speed": ("|(u_r, u_y)|", "U0"),
+        "density": ("mass density", "grain mass / d^3"),
+        "packing_fraction": ("volume fraction of grains (counted whole at their centres)",
+                             "1"),
+        "temperature": ("T_G = (K_rr + K_tt + K_yy)/3 about the local mean field",
+                        "rho_jet U0^2"),
+        "pressure": ("trace of the stress / 3 (contact + kinetic)", "rho_jet U0^2"),
+        "divergence": ("(1/r) d(r u_r)/dr + du_y/dy", "U0/D_tar"),
+        "vorticity": ("du_r/dy - du_y/dr", "U0/D_tar"),
+        "valid": ("bin has >= min_samples grain samples", "1")}
+    h5 = write_fields(
+        run_dir / FIELDS_FILE, grid.r, grid.y, fields,
+        block_sums={name: sums[:, k] for k, name in enumerate(axisym.SUMS)},
+        frames_per_block=frames, field_attrs=field_units,
+        attrs={"config_toml": prov["config_toml"], "config": prov["config"],
+               "seed": prov["seed"], "versions": prov["versions"], "run": info.to_dict(),
+               "geometry": "axisymmetric", "bin_size": an.bin_size, "jet_width": D_jet,
+               "length_unit": "d (mean grain diameter): the x dataset is r (distance from "
+                              "the jet's axis), y the axial coordinate",
+               "steps": steps, "analysis": _jsonable(out)})
+    out["fields_file"] = str(Path(h5).resolve())
+    if figures:
+        from granjet.analysis.plots import axisymmetric_figure
+        out["figures"] = [str(Path(axisymmetric_figure(run_dir, grid, fields, D_jet,
+                                                       out)).resolve())]
+    out = _jsonable(out)
+    merge_summary_file(run_dir / SUMMARY_FILE, {"analysis": out})
+    return out
+
