@@ -64,8 +64,8 @@ DEFINITIONS_3D = {
     "target_force": "mean y force of the grains on the disk over the window (ledger), in "
                     "rho_jet U0^2 pi D_jet^2/4; _euler: the axisymmetric ideal fluid's",
     "psi0": "direction in the meridian plane of the mass-weighted mean velocity of mobile "
-            "grains beyond the disk's edge (r > D_tar/2), below its surface by D_jet/4, "
-            "moving away from the axis; _euler: the axisymmetric ideal fluid's",
+            "grains beyond the disk's edge (r > D_tar/2 + D_jet/4) and below its surface by "
+            "D_jet/4, moving away from the axis; _euler: the axisymmetric ideal fluid's",
     "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
                         "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4",
     "centreline_packing": "packing fraction at heights (D_jet) above the disk, within "

@@ -51,11 +51,12 @@ PACKING_SECONDS, PACKING_GRAINS, PACKING_POWER = 50.0, 3400, 1.6
 
 
 #: a round jet (jet.geometry = "axisymmetric"): the ejecta are a conical sheet; its grains
-#: in the box are estimated as for the planar jet's, the jet's mass flux times the time the
-#: sheet takes to cross the domain beside and below the disk, with the planar jet's
-#: measured ratio (EJECTA_AREA = 1.25 = 1.19 x phi_J / mean disk area): grains = 1.19 phi
-#: (pi D_jet^2 / 4) (side + below) D_jet / mean sphere volume
-EJECTA_CROSSING = 1.19
+#: in the box are the jet's mass flux times the time the sheet takes to cross the domain
+#: beside and below the disk: grains = EJECTA_CROSSING phi (pi D_jet^2 / 4) (side + below)
+#: D_jet / mean sphere volume. Measured on small3d (2026-12-17): 1683 grains in the box on
+#: average over its window, 1032 of them the column, so 1.86 (the planar jet's EJECTA_AREA
+#: is 1.19 in the same terms)
+EJECTA_CROSSING = 1.86
 #: atom-steps/s of one serial LAMMPS run of a round jet, before this machine has measured
 #: one (small3d, 2026-12-17, beside two long runs on this 2-core machine: see
 #: docs/performance.md)

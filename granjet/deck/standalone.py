@@ -149,6 +149,11 @@ def write_deck(config=None, out: str | Path | None = None, engine: str | None = 
         name = Path(config).stem if config else "default"
     if engine is not None:
         cfg = cfg.replace(**{"run.engine": engine})
+    if cfg.axisymmetric:
+        raise ConfigError(
+            "jet.geometry = 'axisymmetric': `granjet deck` writes planar decks only (the "
+            "round jet's whole-run deck is not written yet); use `granjet run` for a round "
+            "jet, or jet.geometry = 'planar'")
     if cfg.output.fields != "dumps":
         raise ConfigError(
             f"output.fields = {cfg.output.fields!r}: must be 'dumps' for `granjet deck` (a "

@@ -32,8 +32,9 @@ balanced signs, summed over blocks and divided by their number.
 
 The cone angle Psi0 is the direction, from the downward axis, of the mass-weighted mean
 velocity (in the meridian plane: ``sum m u_r``, ``sum m u_y``) of the mobile grains beyond
-the disk's edge (r > D_tar/2), lower than its surface by D_jet/4 and moving away from the
-axis: the outgoing conical sheet; the exit speed is the norm of that mean velocity.
+the disk's edge and lower than its surface, both by D_jet/4 (the planar streams' margin,
+:mod:`granjet.fields.ejecta`), moving away from the axis: the outgoing conical sheet; the
+exit speed is the norm of that mean velocity.
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from granjet.fields.coarse import block_error
+from granjet.fields.ejecta import ejecta_margin
 
 #: the raw sums of a bin: samples, mass, mass x (u_r, u_t, u_y), volume of grains,
 #: contact virial trace (pressure x volume), mass x |v - u|^2 (pass 2)
@@ -61,9 +63,12 @@ class Grid:
 
     @classmethod
     def make(cls, r_max: float, y_lo: float, y_hi: float, bin_size: float) -> "Grid":
+        """Bins of ``bin_size`` covering r < r_max and y_lo < y < y_hi, their y edges at
+        multiples of ``bin_size`` (one of them the disk's surface y = 0)."""
         nr = max(1, int(math.ceil(r_max / bin_size - 1e-9)))
-        ny = max(1, int(math.ceil((y_hi - y_lo) / bin_size - 1e-9)))
-        return cls(bin_size * np.arange(nr + 1), y_lo + bin_size * np.arange(ny + 1))
+        lo = math.floor(y_lo / bin_size + 1e-9)
+        ny = max(1, int(math.ceil(y_hi / bin_size - 1e-9)) - lo)
+        return cls(bin_size * np.arange(nr + 1), bin_size * (lo + np.arange(ny + 1)))
 
     @property
     def r(self) -> np.ndarray:
@@ -206,9 +211,11 @@ def _fill(field):
 
 def cone_sums(pos, vel, mass, target_width: float, jet_width: float, mobile=None):
     """(sum m, sum m u_r, sum m u_y) of the grains of the outgoing sheet: beyond the disk's
-    edge, lower than its surface by D_jet/4, moving away from the axis."""
+    edge and lower than its surface, both by the planar streams' margin D_jet/4
+    (:data:`granjet.fields.ejecta.EJECTA_MARGIN`), moving away from the axis."""
     r, y, ur, _, uy = cylindrical(np.asarray(pos, float), np.asarray(vel, float))
-    sel = (r > 0.5 * target_width) & (y < -0.25 * jet_width) & (ur > 0)
+    margin = ejecta_margin(jet_width)
+    sel = (r > 0.5 * target_width + margin) & (y < -margin) & (ur > 0)
     if mobile is not None:
         sel &= mobile
     m = np.asarray(mass, float)[sel]

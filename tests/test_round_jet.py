@@ -1,0 +1,98 @@
+"""The round jet end to end: ``granjet run small3d`` (a jammed cylinder of spheres on a
+coaxial disk, LAMMPS, then the (r, y) analysis), and its sphere packing. About 2.5 min on
+one core shared with another run (packing 35 s, engine 90 s, analysis 40 s)."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import h5py
+import numpy as np
+import pytest
+
+from granjet import config
+
+pytestmark = [pytest.mark.lammps, pytest.mark.slow]
+
+
+@pytest.fixture(scope="module")
+def small3d(tmp_path_factory, lammps_available):
+    from granjet.workflow import run
+
+    out = tmp_path_factory.mktemp("runs") / "small3d"
+    run_dir = run.run(config.EXAMPLES / "small3d.toml", out=out)
+    return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+def test_the_deck_is_three_dimensional_with_a_disk(small3d):
+    run_dir, _ = small3d
+    deck = (run_dir / "in.jet.lmp").read_text()
+    assert "dimension       3" in deck and "boundary        f f f" in deck
+    assert "region          target cylinder y 0.0 0.0 3.0 -3.0 0.0 side out" in deck
+    assert "fix             integrate mobile nve/sphere\n" in deck  # no `disc`, no enforce2d
+
+
+def test_the_jet_is_a_jammed_cylinder_with_a_rough_surface(small3d):
+    run_dir, summary = small3d
+    record = json.loads((run_dir / "run.json").read_text())
+    packing = record["packing"]
+    # random close packing of spheres is 0.64; cut by centres, a cylinder of ~1000 of
+    # them keeps it to its count's Poisson noise, 1/sqrt(1000) = 3 %
+    assert 0.62 < record["packing_fraction"] < 0.66
+    assert packing["cylinder"] and packing["max_overlap"] < 1e-4
+    # the cell it is cut from is jammed and isostatic: z = 2 x 3 contacts per non-rattler
+    # (the protocol's stopping pressure leaves a few excess contacts at most)
+    assert packing["protocol"]["jammed"]
+    for tile in record["tiles"]:
+        rows = [line.split() for line in (run_dir / tile["file"]).read_text().splitlines()
+                if len(line.split()) == 7]
+        xyz = np.array([[float(v) for v in row[4:7]] for row in rows])
+        r = np.hypot(xyz[:, 0], xyz[:, 2])
+        assert r.max() < 3.0 and r.max() > 2.7  # within the cylinder, out to its surface
+        assert len(rows) == tile["n"]
+
+
+def test_the_run_is_steady_and_its_feed_unloaded(small3d):
+    _, summary = small3d
+    sim, a = summary["simulation"], summary["analysis"]
+    # the window is steady: what enters leaves (measured 0.993)
+    assert sim["flux_balance"] == pytest.approx(1.0, abs=0.02)
+    assert sim["max_pair_overlap_steady"] < sim["max_overlap_bound"]
+    # the rigid feed 3 D_jet up carries little of the load (measured 0.3 %)
+    assert abs(a["feed_load_fraction"]) < 0.02
+
+
+def test_the_cone_and_the_disk_load(small3d):
+    run_dir, summary = small3d
+    a = summary["analysis"]
+    assert a["geometry"] == "axisymmetric"
+    # the ideal fluid on a disk of D_tar = D_jet: 51.8 deg (granjet.euler.axisymmetric)
+    assert a["psi0_euler_deg"] == pytest.approx(51.8, abs=0.1)
+    # the DEM sheet is a cone well below the disk's plane and off the axis (measured
+    # 43.3 +- 0.4 deg at this coarse grain size)
+    assert 30.0 < a["psi0_deg"] < a["psi0_euler_deg"] and a["psi0_err_deg"] < 2.0
+    # the steady momentum balance F = Mdot (U0 - u_exit cos Psi0): measured +0.086 +- 0.04
+    # (the sheet's mean velocity is density- not flux-weighted); within 4 of its sigmas
+    assert abs(a["momentum_closure"]) < 0.2
+    # the stagnation pressure on the disk's axis is rho U0^2 / 2 for an ideal fluid;
+    # measured 0.57 +- 0.10 rho_jet U0^2 in the central annulus
+    assert a["p_max"] == pytest.approx(0.5, abs=0.3)
+    with h5py.File(run_dir / "fields.h5") as f:
+        assert f.attrs["geometry"] == "axisymmetric"
+        ut, m = f["u_t"][()], f["sums_m"][()].sum(axis=0)
+    # no swirl: the mass-weighted azimuthal velocity is noise (< 1 % of U0)
+    ok = np.isfinite(ut)
+    assert abs(np.sum(ut[ok] * m[ok]) / np.sum(m[ok])) < 0.01
+    assert (run_dir / "figures" / "fields_rz.png").stat().st_size > 10_000
+
+
+def test_the_plan_counts_the_round_jet(small3d):
+    from granjet.config.plan import estimate
+
+    _, summary = small3d
+    est = estimate(config.load("small3d"))
+    # the estimate's ejecta constant was measured on this run: within 10 %
+    assert est["grains"] == pytest.approx(summary["simulation"]["grains_steady_mean"],
+                                          rel=0.1)
+    assert math.isclose(est["steps"], summary["simulation"]["steps"], rel_tol=0.01)
