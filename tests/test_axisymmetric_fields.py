@@ -203,3 +203,28 @@ def test_spheres_weigh_and_stiffen_as_spheres():
     assert law3.kn == pytest.approx(law3.mass_max / 0.005**2, rel=1e-12)
     assert law3.kt == pytest.approx(law3.kn * 2 / 7, rel=1e-12)
     assert law2.kt == law2.kn / 3.0  # the disks' law is unchanged, to the bit
+
+
+def test_sphere_pieces_keep_their_z_and_the_cylinder_its_surface(tmp_path):
+    from granjet.packing import pieces, write_lammps_data
+    from granjet.packing.spheres import SpherePacking, cylinder
+
+    rng = np.random.default_rng(8)
+    n, w, length = 600, 6.0, 12.0
+    cell = SpherePacking(width=w, length=length, polydispersity=0.2, seed=1,
+                         x=rng.uniform(-3, 3, n), y=rng.uniform(0, length, n),
+                         z=rng.uniform(-3, 3, n), diameter=rng.uniform(0.8, 1.2, n))
+    jet = cylinder(cell)
+    r = np.hypot(jet.x, jet.z)
+    # cut by centres: pi/4 of the cell's spheres, to their count's Poisson noise (4 %)
+    assert r.max() < 3.0 and jet.n == pytest.approx(n * math.pi / 4, rel=0.12)
+    assert jet.packing_fraction == pytest.approx(cell.packing_fraction, rel=0.12)
+    parts = pieces(jet, 6.0)
+    assert [type(p) for p in parts] == [SpherePacking] * 2 and all(p.cylinder for p in parts)
+    assert sum(p.n for p in parts) == jet.n
+    assert np.sort(np.concatenate([p.z for p in parts])).tolist() == np.sort(jet.z).tolist()
+    write_lammps_data(parts[0], tmp_path / "tile.data")
+    rows = [line.split() for line in (tmp_path / "tile.data").read_text().splitlines()
+            if len(line.split()) == 7 and line.split()[0].isdigit()]
+    assert len(rows) == parts[0].n
+    assert sorted(float(row[6]) for row in rows) == sorted(parts[0].z.tolist())

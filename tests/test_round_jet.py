@@ -46,7 +46,7 @@ def test_the_jet_is_a_jammed_cylinder_with_a_rough_surface(small3d):
     assert packing["protocol"]["jammed"]
     for tile in record["tiles"]:
         rows = [line.split() for line in (run_dir / tile["file"]).read_text().splitlines()
-                if len(line.split()) == 7]
+                if len(line.split()) == 7 and line.split()[0].isdigit()]
         xyz = np.array([[float(v) for v in row[4:7]] for row in rows])
         r = np.hypot(xyz[:, 0], xyz[:, 2])
         assert r.max() < 3.0 and r.max() > 2.7  # within the cylinder, out to its surface

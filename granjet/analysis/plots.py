@@ -530,6 +530,7 @@ def axisymmetric_figure(run_dir, grid, fields: dict, jet_width: float, numbers: 
         field_map(r, y, fields[key], label=label, target_ratio=ratio, thickness_ratio=thick,
                   half=True, flux_line=flux, log=key == "temperature", ax=ax,
                   title=f"{label} (r, y)")
+        ax.set_xlabel("r / D_jet (mirrored to -r: a meridian section)")
     cfg = run["provenance"]
     fig.suptitle(f"round jet: Psi0 {numbers.get('psi0_deg', float('nan')):.1f} deg "
                  f"(ideal fluid {numbers.get('psi0_euler_deg', float('nan')):.1f} deg)")
