@@ -64,8 +64,9 @@ BAD_VALUES = [
      "time.transient = -inf: must be finite; must be in [0, 100000]"),
     ({"run": {"ranks": INF}}, "run.ranks = inf: must be an integer; must be in [1, 4096]"),
     # unknown keys and sections
-    ({"jet": {"widht": 20}}, "jet.widht: unknown setting; allowed in [jet]: packing_fraction, "
-                             "polydispersity, repeat_length, tile_length, width"),
+    ({"jet": {"widht": 20}}, "jet.widht: unknown setting; allowed in [jet]: geometry, "
+                             "packing_fraction, polydispersity, repeat_length, tile_length, "
+                             "width"),
     ({"jet": {"packing_fraction": 0.5}},
      "jet.packing_fraction = 0.5: must be 0 (just jammed) or in [0.7, 0.845)"),
     ({"jet": {"packing_fraction": 0.845}},
