@@ -100,6 +100,9 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
         raise ConfigError(f"{arg('every')} = {every}: must be in [1, {log_every}] (a chunk "
                           f"is {log_every} steps)")
     cfg = load_config(run_dir / CONFIG_FILE)
+    if cfg.jet.geometry != "planar":
+        raise ConfigError(f"jet.geometry = {cfg.jet.geometry!r}: the energy probe runs planar "
+                          "jets only (its contact powers are those of disks)")
     if cfg.target.kind != "slip":
         raise ConfigError(f"target.kind = {cfg.target.kind!r}: the energy probe runs slip "
                           "targets only (a stick target's grains are frozen by the driver "

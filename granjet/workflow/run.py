@@ -191,8 +191,10 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
 def _probe_energy(run_dir: Path, cfg: config_mod.Config) -> None:
     """The contacts' dissipation sampled densely after the run (a few seconds;
     :mod:`granjet.engines.contact_probe`), for the analysis to divide by the box's energy
-    inflow: LAMMPS runs on a slip target. A probe that fails costs only its numbers."""
-    if cfg.run.engine != "lammps" or cfg.target.kind != "slip" or not has_checkpoint(run_dir):
+    inflow: planar LAMMPS runs on a slip target. A probe that fails costs only its
+    numbers."""
+    if (cfg.run.engine != "lammps" or cfg.target.kind != "slip" or cfg.jet.geometry != "planar"
+            or not has_checkpoint(run_dir)):
         return
     log.info(f"energy probe: {contact_probe.RUN_CHUNKS} chunks, every "
              f"{contact_probe.RUN_EVERY} steps")
