@@ -1,9 +1,12 @@
-"""Shared fixtures: engine gates that say why they skip, and a private packing cache."""
+"""Shared fixtures: engine gates that say why they skip, a private packing cache, and a
+one-node Slurm cluster."""
 
 from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +73,37 @@ def small_mpi_run(tmp_path_factory, lammps_available):
     out = tmp_path_factory.mktemp("runs") / "small-mpi"
     run_dir = run.run(config.EXAMPLES / "small.toml", out=out, ranks=2)
     return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+#: starts and stops the one-node Slurm cluster of the `slurm` tests
+CLUSTER = Path(__file__).parent / "slurm" / "cluster.sh"
+
+
+@pytest.fixture(scope="session")
+def slurm_cluster(tmp_path_factory):
+    """A one-node Slurm (munged, slurmctld, slurmd: tests/slurm/cluster.sh) for the
+    session, its ``SLURM_CONF`` in os.environ, so sbatch and squeue (and the jobs, which
+    inherit the environment) talk to it; stopped afterwards, whatever the tests did. Its
+    daemons, hence its jobs, run at nice 5 (the machine is shared)."""
+    missing = [exe for exe in ("munged", "slurmctld", "slurmd", "sbatch")
+               if shutil.which(exe) is None]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed: apt-get install slurm-wlm munge "
+                    "(setup.sh does)")
+    if os.geteuid() != 0:
+        pytest.skip("the test cluster's slurmd must run as root")
+    where = tmp_path_factory.mktemp("slurm")
+    previous = os.environ.get("SLURM_CONF")
+    try:
+        proc = subprocess.run(["nice", "-n", "5", "bash", str(CLUSTER), "start", str(where)],
+                              capture_output=True, text=True, timeout=120)
+        if proc.returncode != 0:
+            pytest.fail(f"the test cluster did not start: {proc.stdout}{proc.stderr}")
+        os.environ["SLURM_CONF"] = str(where / "slurm.conf")
+        yield where
+    finally:
+        subprocess.run(["bash", str(CLUSTER), "stop", str(where)], timeout=120)
+        if previous is None:
+            os.environ.pop("SLURM_CONF", None)
+        else:
+            os.environ["SLURM_CONF"] = previous

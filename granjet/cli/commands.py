@@ -16,11 +16,12 @@ from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt, format_error, in_table
 from granjet.config.plan import estimate, packing_seconds, throughput
 from granjet.deck.standalone import DECK, RESUME, SCRIPT, write_deck
-from granjet.errors import ConfigError
+from granjet.errors import ConfigError, EngineError
+from granjet.files import write_text_atomic
 from granjet.packing import is_cached
 from granjet.runtime import mpi as launcher
 from granjet.studies.replicas import run_replicas
-from granjet.studies.sweep import _show, default_jobs, grid, parse_set, plan, sweep
+from granjet.studies.sweep import _show, default_jobs, grid, parse_set, plan, sweep, table
 from granjet.workflow.run import run
 from granjet.analysis.pipeline import analyze
 from granjet.analysis.report import report
@@ -242,8 +243,62 @@ def print_table(result: dict) -> None:
         print("  ".join(cells))
 
 
+def _slurm_options(args, config_file=None):
+    """The [slurm] section of ``config_file`` with the flags given in its place."""
+    from granjet.config import slurm
+
+    return slurm.merged(slurm.from_file(config_file), partition=args.partition,
+                        time=args.time, account=args.account, ntasks=args.ntasks, mpi=args.mpi,
+                        signal=args.signal, max_requeues=args.max_requeues,
+                        extra=args.sbatch)
+
+
+def print_submitted(record: dict, out: Path) -> None:
+    tasks = sum(1 for p in record["points"] if p["task"] is not None)
+    done = len(record["points"]) - tasks
+    if record["array_job"]:
+        print(f"submitted: job array {record['array_job']} ({tasks} points"
+              + (f"; {done} already done" if done else "") + f"), table job "
+              f"{record['table_job']} after it (afterany)")
+    else:
+        print(f"submitted: table job {record['table_job']} (all {done} points done already)")
+    print(f"scripts and job output: {out.resolve() / 'slurm'}; follow it with: "
+          f"granjet sweep --status {out}")
+
+
+def sweep_status_cli(args) -> int:
+    """``granjet sweep --status DIR``: one line per point, then the table job."""
+    from granjet.studies.slurm import point_states
+
+    result = point_states(Path(args.status))
+    if not result["scheduler"]:
+        print("(squeue not reachable: states from the run directories alone)")
+    width = max([len(r["point"]) for r in result["points"]] + [5])
+    print(f"{'point':<{width}} {'seed':>5} {'state':<8} {'job':<12} progress")
+    for r in result["points"]:
+        extra = r["progress"] + (f" ({r['reason']})" if r.get("reason") else "")
+        if r["state"] == "failed":
+            extra += f"  {r['why']}: {r['log']}"
+        print(f"{r['point']:<{width}} {r['seed']:>5} {r['state']:<8} {r['job'] or '-':<12} "
+              f"{extra}")
+    counts = {}
+    for r in result["points"]:
+        counts[r["state"]] = counts.get(r["state"], 0) + 1
+    print(", ".join(f"{n} {state}" for state, n in counts.items())
+          + f"; table job {result['table_job']}: {result['table_state']}")
+    return 0
+
+
 def sweep_cli(args) -> int:
-    """``granjet sweep [CONFIG] --set KEY=V1,V2 ... [--seeds N] [--jobs J] --out DIR``."""
+    """``granjet sweep [CONFIG] --set KEY=V1,V2 ... [--seeds N] [--jobs J] --out DIR``,
+    ``--submit slurm``, ``--no-run``, ``--status DIR``."""
+    from granjet.studies.slurm import submit
+
+    if args.status:
+        return sweep_status_cli(args)
+    if not args.out:
+        raise ConfigError("--out: the directory of the sweep is required (or --status DIR)")
+    options = _slurm_options(args, config_mod.locate(args.config) if args.config else None)
     base = config_mod.load(args.config)
     if not args.set:
         raise ConfigError("--set: give at least one KEY=V1,V2,... to sweep (for seeds "
@@ -264,7 +319,50 @@ def sweep_cli(args) -> int:
         print_plan(plan(base, points, out, throughput=args.throughput or throughput()[0],
                         jobs=jobs))
         return 0
+    if args.submit:
+        (out / "slurm").mkdir(parents=True, exist_ok=True)
+        base_file = (out / "slurm" / "base.toml").resolve()
+        write_text_atomic(base_file, base.to_toml())
+        table_args = ["sweep", str(base_file), *(f"--set={t}" for t in args.set),
+                      f"--seeds={args.seeds}", f"--out={out.resolve()}", "--no-run"]
+        record = submit(base, points, out, table_args, options, what=f"sweep {out}",
+                        name=f"granjet-{out.resolve().name}", throttle=args.jobs or 0)
+        print_submitted(record, out)
+        return 0
+    if args.no_run:
+        result = table(base, points, out)
+        failed = [r for r in result["rows"] if r["status"] == "failed"]
+        print_table(result)
+        print(f"table: {out.resolve() / 'sweep.csv'}, {out.resolve() / 'sweep.json'}")
+        if failed:
+            raise EngineError("sweep", f"point seed {failed[0]['seed']}",
+                              f"{len(failed)} of {len(points)} points failed; see "
+                              f"{failed[0]['log']}", run_dir=out, returncode=1)
+        return 0
     result = sweep(base, sets, seeds, out, jobs=jobs, progress=log.info)
     print_table(result)
     print(f"table: {out.resolve() / 'sweep.csv'}, {out.resolve() / 'sweep.json'}")
+    return 0
+
+
+def paper_submit_cli(args) -> int:
+    """``granjet paper --scale quick|full --out DIR --submit slurm``: the scale's runs as a
+    job array, the figures and index as a job after it."""
+    from granjet.studies import paper
+    from granjet.studies.slurm import submit
+
+    if args.scale == "paper":
+        raise ConfigError("--scale paper --submit slurm: the paper-scale job is one run on "
+                          "many ranks; write it with `granjet paper --scale paper --out DIR` "
+                          "and submit DIR/job.sh with sbatch")
+    if args.no_run:
+        raise ConfigError("--no-run: must not be combined with --submit (the figures job "
+                          "that --submit queues runs `granjet paper --no-run` itself)")
+    out = Path(args.out or f"paper-{args.scale}").resolve()
+    options = _slurm_options(args)
+    table_args = ["paper", f"--scale={args.scale}", f"--out={out}", "--no-run"]
+    record = submit(paper.base_config(args.scale), paper.all_points(args.scale),
+                    paper.pool(out), table_args, options, what=f"paper {args.scale} {out}",
+                    name=f"granjet-paper-{args.scale}", throttle=args.jobs or 0)
+    print_submitted(record, paper.pool(out))
     return 0

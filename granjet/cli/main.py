@@ -32,7 +32,8 @@ FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "rank
          "engine": "--engine", "config": "CONFIG", "source": "--from", "scale": "--scale",
          "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
          "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
-         "plot": "--plot", "target_ratio": "--target-ratio"}
+         "plot": "--plot", "target_ratio": "--target-ratio", "submit": "--submit",
+         "status": "--status"}
 
 
 def _ratio(text: str) -> float:
@@ -135,6 +136,11 @@ def _cmd_paper(args) -> int:
     from granjet.studies.paper import make_paper
     from granjet.studies.sweep import default_jobs
 
+    if args.submit:
+        from granjet.cli import commands
+
+        return commands.paper_submit_cli(args)
+
     result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
                         progress=log.info,
                         run=not args.no_run)
@@ -144,6 +150,31 @@ def _cmd_paper(args) -> int:
               f"the engine; figures: {', '.join(sorted(result['figures']))}")
         print(f"index: {out / 'index.html'}")
     return 0
+
+
+def _slurm_flags(parser) -> None:
+    """The scheduler flags of ``sweep`` and ``paper`` (granjet.config.slurm)."""
+    g = parser.add_argument_group("submitting to Slurm (with --submit slurm; they override "
+                                  "the config's [slurm] section)")
+    g.add_argument("--submit", choices=("slurm",), default=None,
+                   help="submit the points as a Slurm job array and the table as a job "
+                        "after it, instead of running them here")
+    g.add_argument("--partition", help="sbatch --partition")
+    g.add_argument("--time", metavar="LIMIT", help="each allocation's time limit (sbatch "
+                                                   "--time; default 24:00:00)")
+    g.add_argument("--account", help="sbatch --account")
+    g.add_argument("--ntasks", type=_positive_int("--ntasks"), metavar="N",
+                   help="MPI ranks per point, started by srun (default 1)")
+    g.add_argument("--mpi", metavar="TYPE", help="with --ntasks > 1: srun --mpi, e.g. pmi2 "
+                   "(default: the site's MpiDefault)")
+    g.add_argument("--signal", type=_positive_int("--signal"), metavar="SECONDS",
+                   help="SIGTERM this long before the time limit: the run checkpoints and "
+                        "the task requeues itself (default 300)")
+    g.add_argument("--max-requeues", type=int, metavar="N", dest="max_requeues",
+                   help="allocations a point may take after its first (default 20)")
+    g.add_argument("--sbatch", action="append", metavar="OPTION", default=[],
+                   help="one more #SBATCH line for every job, e.g. --sbatch=--mem-per-cpu=2G "
+                        "(repeatable)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -232,11 +263,17 @@ def build_parser() -> argparse.ArgumentParser:
                     help="seeds per grid point: the config's seed, seed+1, ... (default 1)")
     sw.add_argument("--jobs", type=_positive_int("--jobs"), default=None, metavar="J",
                     help="points run at once, one core each (default: the machine's cores)")
-    sw.add_argument("--out", required=True, help="directory of the sweep")
+    sw.add_argument("--out", help="directory of the sweep (required)")
     sw.add_argument("--plan", action="store_true",
                     help="print the grid and its predicted cost; run nothing")
     sw.add_argument("--throughput", type=float, default=None, metavar="ATOM_STEPS_PER_S",
                     help="with --plan: one job's engine throughput (default: measured here)")
+    sw.add_argument("--no-run", action="store_true",
+                    help="write the table from the points already done; run nothing")
+    sw.add_argument("--status", metavar="DIR",
+                    help="the state of every point of the sweep submitted into DIR "
+                         "(queued, running, stopped, done, failed) and its job id")
+    _slurm_flags(sw)
     sw.set_defaults(func=_command("sweep_cli"))
 
     pl = sub.add_parser("plan", help="what a run will cost: grains, steps, atom-steps, dump "
@@ -259,6 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs at once, one core each (default: the machine's cores)")
     pp.add_argument("--no-run", action="store_true",
                     help="make the figures and the index from the runs already done")
+    _slurm_flags(pp)
     pp.set_defaults(func=_cmd_paper)
 
     rp = sub.add_parser("report", help="all figures of an analysed run")

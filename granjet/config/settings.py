@@ -462,6 +462,7 @@ def load(path=None) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise InputFileError(f"config file {path}: not valid TOML ({exc})") from None
+    data.pop("slurm", None)  # how a sweep is submitted, not what runs (granjet.config.slurm)
     return from_dict(data)
 
 

@@ -145,12 +145,21 @@ def grid(sets: dict[str, list], seeds: Iterable[int]) -> list[Point]:
 
 def status(point: Point, out: Path) -> str:
     """``done`` (analysed), ``stopped`` (has a run.json), ``failed`` or ``todo``."""
-    run_dir = point.run_dir(out)
+    return run_status(point.run_dir(out))
+
+
+def run_status(run_dir: Path) -> str:
+    """:func:`status` of the point whose run directory is ``run_dir``."""
     if rundir.ANALYSIS in rundir.read_summary(run_dir):
         return "done"
-    if (run_dir.parent / f"seed-{point.seed}.failed").exists():
+    if _beside(run_dir, ".failed").exists():
         return "failed"
     return "stopped" if (run_dir / rundir.RUN_FILE).exists() else "todo"
+
+
+def _beside(run_dir: Path, suffix: str) -> Path:
+    """``.../seed-<s>`` -> ``.../seed-<s><suffix>``: a point's files beside its run dir."""
+    return Path(run_dir).parent / f"{Path(run_dir).name}{suffix}"
 
 
 def plan(base: config_mod.Config, points: list[Point], out: Path,
@@ -175,6 +184,59 @@ def _die_with_parent():
         pass
 
 
+#: the command that runs granjet in a point's process (this Python, this granjet)
+GRANJET = (sys.executable, "-m", "granjet.cli")
+
+
+def log_file(point: Point, out: Path) -> Path:
+    """Where a point's ``granjet run`` writes its output: ``seed-<s>.log`` beside its run
+    directory."""
+    return _beside(point.run_dir(out), ".log")
+
+
+def failed_file(point: Point, out: Path) -> Path:
+    """The mark of a point whose last run failed, ``seed-<s>.failed`` (it names the exit
+    status and the log)."""
+    return _beside(point.run_dir(out), ".failed")
+
+
+def prepare_points(base: config_mod.Config, points: list[Point], out: Path,
+                   ranks: int = 1) -> list[tuple[Point, list[str]]]:
+    """Write each point's config (``seed-<s>.toml`` beside its run directory, on ``ranks``
+    ranks), forget its last failure, and return the points not yet analysed with the
+    ``granjet`` arguments that start or resume them.
+
+    Raises
+    ------
+    ConfigError
+        If a run directory holds a run of another config.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    todo = []
+    for p in points:
+        run_dir = p.run_dir(out)
+        run_dir.parent.mkdir(parents=True, exist_ok=True)
+        path = run_dir.parent / f"seed-{p.seed}.toml"
+        cfg = p.config(base)
+        if ranks != 1:
+            cfg = cfg.replace(**{"run.ranks": ranks})
+        if (run_dir / rundir.CONFIG_FILE).exists() and \
+                not same_run(config_mod.load(run_dir / rundir.CONFIG_FILE), cfg):
+            raise ConfigError(f"{arg('out')} {out}: {run_dir} holds a run of another config; "
+                              f"pick another {arg('out')} for this sweep")
+        write_text_atomic(path, cfg.to_toml())
+        failed_file(p, out).unlink(missing_ok=True)
+        if status(p, out) == "done":
+            continue
+        if (run_dir / rundir.RUN_FILE).exists():
+            cmd = ["run", "--resume", str(run_dir)]
+        else:
+            cmd = ["run", str(path), "--out", str(run_dir)]
+        todo.append((p, cmd))
+    return todo
+
+
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
                progress: Callable[[str], None] = log.info,
                label: str = "point", longest_first: bool = True) -> list[tuple[Point, str]]:
@@ -186,26 +248,7 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
     Returns the points that failed with their log files (the others are done).
     """
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    todo = []
-    for p in points:
-        run_dir = p.run_dir(out)
-        run_dir.parent.mkdir(parents=True, exist_ok=True)
-        path = run_dir.parent / f"seed-{p.seed}.toml"
-        cfg = p.config(base)
-        if (run_dir / rundir.CONFIG_FILE).exists() and \
-                not same_run(config_mod.load(run_dir / rundir.CONFIG_FILE), cfg):
-            raise ConfigError(f"{arg('out')} {out}: {run_dir} holds a run of another config; "
-                              f"pick another {arg('out')} for this sweep")
-        write_text_atomic(path, cfg.to_toml())
-        (run_dir.parent / f"seed-{p.seed}.failed").unlink(missing_ok=True)
-        if status(p, out) == "done":
-            continue
-        if (run_dir / rundir.RUN_FILE).exists():
-            cmd = ["run", "--resume", str(run_dir)]
-        else:
-            cmd = ["run", str(path), "--out", str(run_dir)]
-        todo.append((p, [sys.executable, "-m", "granjet.cli", *cmd]))
+    todo = [(p, [*GRANJET, *cmd]) for p, cmd in prepare_points(base, points, out)]
     if longest_first:
         todo.sort(key=lambda item: -plan_mod.estimate(item[0].config(base))["atom_steps"])
     if todo:
@@ -218,8 +261,7 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
                 p, cmd = todo.pop(0)
                 how = "resuming" if "--resume" in cmd else "starting"
                 progress(f"{label} {p.slug} seed {p.seed}: {how}")
-                log_file = p.run_dir(out).parent / f"seed-{p.seed}.log"
-                with open(log_file, "ab") as fh:
+                with open(log_file(p, out), "ab") as fh:
                     proc = subprocess.Popen(cmd, stdout=fh, stderr=fh,
                                             preexec_fn=_die_with_parent)
                 running.append((p, proc, time.perf_counter()))
@@ -229,13 +271,13 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
                 if proc.poll() is None:
                     continue
                 running.remove(item)
-                log_file = p.run_dir(out).parent / f"seed-{p.seed}.log"
+                point_log = log_file(p, out)
                 if proc.returncode != 0:
-                    (log_file.parent / f"seed-{p.seed}.failed").write_text(
-                        f"exit status {proc.returncode}; see {log_file.name}\n")
-                    failed.append((p, str(log_file)))
+                    failed_file(p, out).write_text(
+                        f"exit status {proc.returncode}; see {point_log.name}\n")
+                    failed.append((p, str(point_log)))
                     progress(f"{label} {p.slug} seed {p.seed}: FAILED (exit status "
-                             f"{proc.returncode}); see {log_file}")
+                             f"{proc.returncode}); see {point_log}")
                 else:
                     progress(f"{label} {p.slug} seed {p.seed}: done in "
                              f"{time.perf_counter() - t0:.0f} s")
@@ -267,7 +309,7 @@ def row(point: Point, out: Path, base: config_mod.Config) -> dict:
     r.update(seed=point.seed, status=status(point, out),
              run_dir=str(point.run_dir(out).resolve()))
     if r["status"] == "failed":
-        r["log"] = str(point.run_dir(out).parent / f"seed-{point.seed}.log")
+        r["log"] = str(log_file(point, out))
     if r["status"] != "done":
         return r
     s = rundir.read_summary(point.run_dir(out))

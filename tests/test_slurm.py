@@ -1,0 +1,116 @@
+"""Sweeps on a real Slurm: ``granjet sweep ... --submit slurm`` on the one-node cluster of
+``tests/slurm/cluster.sh`` (the ``slurm_cluster`` fixture, tests/conftest.py).
+
+The jet of ``tests/data/slurm_jet.toml`` (the small example averaged longer, about a
+minute in the engine on a free core) needs more than its first one-minute allocation: the
+time limit's warning (``--signal=B:TERM@20``, from the file's ``[slurm]`` section; Slurm
+sends it at its next look at the time limits, about 30 s into the job here) stops it with
+a checkpoint, the array task requeues itself, and the next allocation resumes it. Once
+the first requeue has happened, the test raises the task's limit to 15 min (``scontrol
+update``) so that the rest ends in the next allocation however loaded the machine is. A serial run resumed from a checkpoint is the
+run never stopped, bit for bit (tests/test_reliability.py), so the point's dumps, ledger,
+summary and fields must equal those of the same config run here without a stop. A second
+point, whose run directory is broken, fails: it is reported failed with its log, and the
+table job after the array still runs.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from granjet import config
+from granjet.packing import packing_for
+from granjet.studies.slurm import point_states
+
+from test_reliability import assert_same_run
+
+pytestmark = [pytest.mark.slurm, pytest.mark.lammps]
+
+JET = Path(__file__).parent / "data" / "slurm_jet.toml"
+GRANJET = [sys.executable, "-m", "granjet.cli"]
+#: the whole sweep, allocations and requeues included, must end by then (it takes 2-4 min
+#: on a free 2-core machine)
+PATIENCE = 12 * 60
+
+
+def granjet(*args, check=True) -> subprocess.CompletedProcess:
+    proc = subprocess.run([*GRANJET, *map(str, args)], capture_output=True, text=True)
+    if check:
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc
+
+
+def timeline(log: Path) -> list[str]:
+    """The lines of a point's log that say when what happened to it."""
+    keep = ("allocation", "requeued", "stopped by", "resum", "analysing", "engine:")
+    return [ln for ln in log.read_text().splitlines() if any(k in ln for k in keep)]
+
+
+def test_a_sweep_outlives_its_time_limit_and_a_failed_point(slurm_cluster, lammps_available,
+                                                            tmp_path):
+    cfg = config.load(JET)
+    packing_for(cfg)  # made once, before the clock starts (a run that makes it would be
+    # stopped in the middle of it by the first time limit)
+    out = tmp_path / "sweep"
+    broken = out / "jet.width=12" / "seed-8"  # the second point: a run.json that is no JSON
+    broken.mkdir(parents=True)
+    (broken / "run.json").write_text("{ not json")
+
+    t0 = time.time()
+    submitted = granjet("sweep", JET, "--set", "jet.width=12", "--seeds", 2, "--out", out,
+                        "--submit", "slurm")
+    assert re.search(r"job array \d+ \(2 points\), table job \d+ after it", submitted.stdout)
+    # the same config, never stopped, beside it (the cluster's 2 CPUs are its own)
+    with open(tmp_path / "reference.log", "w") as fh:
+        reference = subprocess.Popen([*GRANJET, "run", JET, "--out", tmp_path / "reference"],
+                                     stdout=fh, stderr=fh)
+    point_log = out / "jet.width=12" / "seed-7.log"
+    seen, extended = [], False
+    while True:
+        states = point_states(out)
+        if not extended and point_log.exists() and "requeued at" in point_log.read_text():
+            # the first allocation ended at its time limit; give the next ones time to
+            # finish on a loaded machine (on a free one 2 allocations of 1 min suffice)
+            job = f"{states['array_job']}_0"
+            subprocess.run(["scontrol", "update", f"JobId={job}", "TimeLimit=15"], check=True)
+            extended = True
+        now = [(r["seed"], r["state"]) for r in states["points"]] + [
+            ("table", states["table_state"])]
+        if not seen or seen[-1][1] != now:
+            seen.append((round(time.time() - t0), now))
+        if states["table_state"] in ("done", "ended"):
+            break
+        assert time.time() - t0 < PATIENCE, f"the sweep did not end in time: {seen}"
+        time.sleep(3)
+    assert reference.wait(timeout=PATIENCE) == 0, (tmp_path / "reference.log").read_text()
+    print("\nstates (seconds since the submission):", *seen, sep="\n  ")
+    print("point seed 7:", *timeline(point_log), sep="\n  ")
+
+    done, failed = states["points"]
+    assert (done["seed"], done["state"]) == (7, "done"), seen
+    allocations = re.findall(r"allocation (\d+), on", point_log.read_text())
+    assert len(allocations) >= 2, f"the run fitted in one allocation: {timeline(point_log)}"
+    assert point_log.read_text().count("stopped by SIGTERM at step") >= 1
+    # bitwise the uninterrupted run (test_reliability's comparison)
+    ref = tmp_path / "reference"
+    assert_same_run(Path(done["run_dir"]), (ref, json.loads((ref / "summary.json").read_text())),
+                    f"(over {len(allocations)} Slurm allocations)")
+
+    assert (failed["seed"], failed["state"]) == (8, "failed"), seen
+    assert "exit status" in failed["why"] and Path(failed["log"]).exists()
+    assert "run.json" in Path(failed["log"]).read_text()  # the reason, in its log
+    # the table job ran after both, with the failed point in it
+    table = json.loads((out / "sweep.json").read_text())
+    assert [(r["seed"], r["status"]) for r in table["rows"]] == [(7, "done"), (8, "failed")]
+    assert table["rows"][1]["log"] == failed["log"]
+
+    shown = granjet("sweep", "--status", out).stdout
+    assert re.search(r"jet\.width=12\s+7 done\s+\d+_0", shown), shown
+    assert re.search(r"jet\.width=12\s+8 failed\s+\d+_1 .*exit status", shown), shown
