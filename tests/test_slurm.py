@@ -7,11 +7,12 @@ time limit's warning (``--signal=B:TERM@20``, from the file's ``[slurm]`` sectio
 sends it at its next look at the time limits, about 30 s into the job here) stops it with
 a checkpoint, the array task requeues itself, and the next allocation resumes it. Once
 the first requeue has happened, the test raises the task's limit to 15 min (``scontrol
-update``) so that the rest ends in the next allocation however loaded the machine is. A serial run resumed from a checkpoint is the
-run never stopped, bit for bit (tests/test_reliability.py), so the point's dumps, ledger,
-summary and fields must equal those of the same config run here without a stop. A second
-point, whose run directory is broken, fails: it is reported failed with its log, and the
-table job after the array still runs.
+update``) so that the rest ends in the next allocation however loaded the machine is.
+A serial run resumed from a checkpoint is the run never stopped, bit for bit
+(tests/test_reliability.py), so the point's dumps, ledger, summary and fields must equal
+those of the same config run here without a stop. A second point, whose run directory is
+broken, fails: it is reported failed with its log, and the table job after the array
+still runs.
 """
 
 from __future__ import annotations
@@ -114,3 +115,30 @@ def test_a_sweep_outlives_its_time_limit_and_a_failed_point(slurm_cluster, lammp
     shown = granjet("sweep", "--status", out).stdout
     assert re.search(r"jet\.width=12\s+7 done\s+\d+_0", shown), shown
     assert re.search(r"jet\.width=12\s+8 failed\s+\d+_1 .*exit status", shown), shown
+
+
+def wait_for(out: Path, t0: float) -> dict:
+    """Poll ``point_states(out)`` until the table job has ended; the last states."""
+    while True:
+        states = point_states(out)
+        if states["table_state"] in ("done", "ended"):
+            return states
+        assert time.time() - t0 < PATIENCE, f"the sweep did not end in time: {states}"
+        time.sleep(3)
+
+
+@pytest.mark.mpi
+def test_a_two_rank_point_under_srun_is_the_np_2_run(slurm_cluster, small_mpi_run, tmp_path):
+    """``--ntasks 2 --mpi pmi2``: the task's ``srun --mpi=pmi2`` starts 2 granjet processes,
+    the wheel's MPICH takes its ranks from Slurm's PMI-2, and together they are the 2
+    ranks of one run: the run ``granjet run --np 2`` makes (the wheel's mpiexec), byte
+    for byte."""
+    out = tmp_path / "mpi"
+    t0 = time.time()
+    granjet("sweep", "small", "--set", "jet.width=12", "--out", out, "--submit", "slurm",
+            "--ntasks", 2, "--mpi", "pmi2", "--time", 15)
+    (point,) = wait_for(out, t0)["points"]
+    assert point["state"] == "done", point
+    log = Path(point["run_dir"]).parent / "seed-7.log"
+    assert "on 2 rank(s)" in log.read_text()
+    assert_same_run(Path(point["run_dir"]), small_mpi_run, "(srun --mpi=pmi2 -n 2 in a job)")
