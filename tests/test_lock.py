@@ -3,11 +3,13 @@
 A second ``granjet run --resume``, ``granjet analyze`` or ``run --overwrite`` on a run
 directory that a live process holds refuses with one line naming the holder's pid; after
 the holder is SIGKILLed the kernel has released its ``flock``, so the stale ``.lock``
-file does not block a resume.
+file does not block a resume. The engine's processes (mpiexec and its ranks, LIGGGHTS)
+inherit the lock: it is free only when they are gone too.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -20,6 +22,7 @@ import pytest
 from conftest import write_record
 from granjet import config, rundir
 from granjet.rundir import lock
+from granjet.errors import GranjetError
 from granjet.rundir.lock import RunDirBusy, RunLock
 
 SMALL = config.EXAMPLES / "small.toml"
@@ -114,3 +117,79 @@ def test_resume_during_a_live_run_is_refused_and_after_sigkill_it_goes_on(
     assert out.returncode == 0, out.stderr
     steps = rundir.read_ledger(run_dir)["step"]
     assert (steps[1:] > steps[:-1]).all(), "the ledger has duplicate or unordered rows"
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every live descendant of ``pid`` (Linux /proc)."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        for task in Path(f"/proc/{parent}/task").glob("*"):
+            try:
+                kids = [int(k) for k in (task / "children").read_text().split()]
+            except OSError:
+                continue
+            found += kids
+            todo += kids
+    return found
+
+
+def _rows(run_dir: Path) -> int:
+    try:
+        return len(rundir.read_ledger(run_dir)["step"])
+    except GranjetError:  # not written yet, or only its header
+        return 0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.lammps
+@pytest.mark.mpi
+def test_sigkill_of_the_holder_alone_leaves_its_ranks_locking_until_they_stop(
+        tmp_path, lammps_available):
+    """``granjet run --np 2`` holds the lock; its mpiexec and ranks inherit the lock's
+    descriptor, and mpiexec gets SIGTERM when granjet dies. SIGKILL granjet alone: the
+    directory stays locked while a rank lives, the ranks checkpoint and stop by themselves,
+    and then the lock is free."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(config.load(SMALL).replace(**{"time.transient": 4.0,
+                                                 "time.average": 1.0}).to_toml())
+    run_dir, children = tmp_path / "short", []
+    with open(tmp_path / "first.log", "w") as log:
+        first = subprocess.Popen([sys.executable, "-m", "granjet.cli", "run", str(cfg),
+                                  "--out", str(run_dir), "--np", "2", "--no-analyze"],
+                                 stdout=log, stderr=log, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 300  # the packing, if not cached: ~20 s
+        while _rows(run_dir) < 2:
+            assert first.poll() is None, (tmp_path / "first.log").read_text()
+            assert time.monotonic() < deadline, "the run never started its engine"
+            time.sleep(0.2)
+        children = _descendants(first.pid)
+        assert len(children) >= 3, children  # mpiexec, its proxy, 2 ranks
+        os.kill(first.pid, signal.SIGKILL)
+        first.wait()
+        held = lock.holder(run_dir)
+        alive = [pid for pid in children if _alive(pid)]
+        assert alive and held == f"pid {first.pid} (granjet run)", (alive, held)
+        deadline = time.monotonic() + 120
+        while any(_alive(pid) for pid in children):
+            assert time.monotonic() < deadline, "the ranks went on without their holder"
+            time.sleep(0.2)
+    finally:
+        for pid in [first.pid, *children]:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    assert lock.holder(run_dir) is None
+    text = (tmp_path / "first.log").read_text()
+    assert "stopped by SIGTERM at step" in text, text  # the ranks' own checkpoint
+    state = json.loads((run_dir / "checkpoints" / "state.json").read_text())
+    assert state["step"] == rundir.read_ledger(run_dir)["step"][-1]

@@ -30,6 +30,9 @@ from granjet import config
 from granjet.packing import packing_for
 from granjet.studies.slurm import point_states
 
+from granjet.workflow import run
+
+from test_launcher import TINY  # the tiny jet of the launcher tests
 from test_reliability import assert_same_run
 
 pytestmark = [pytest.mark.slurm, pytest.mark.lammps]
@@ -128,17 +131,23 @@ def wait_for(out: Path, t0: float) -> dict:
 
 
 @pytest.mark.mpi
-def test_a_two_rank_point_under_srun_is_the_np_2_run(slurm_cluster, small_mpi_run, tmp_path):
+def test_a_two_rank_point_under_srun_is_the_np_2_run(slurm_cluster, lammps_available,
+                                                     tmp_path):
     """``--ntasks 2 --mpi pmi2``: the task's ``srun --mpi=pmi2`` starts 2 granjet processes,
     the wheel's MPICH takes its ranks from Slurm's PMI-2, and together they are the 2
     ranks of one run: the run ``granjet run --np 2`` makes (the wheel's mpiexec), byte
-    for byte."""
+    for byte (dumps, ledger, summary, fields)."""
+    tiny = tmp_path / "tiny.toml"
+    tiny.write_text(config.load("small").replace(**TINY).to_toml())
+    reference = run.run(tiny, out=tmp_path / "np2", ranks=2)  # first: the 2 CPUs are its
     out = tmp_path / "mpi"
     t0 = time.time()
-    granjet("sweep", "small", "--set", "jet.width=12", "--out", out, "--submit", "slurm",
+    granjet("sweep", tiny, "--set", "jet.width=10", "--out", out, "--submit", "slurm",
             "--ntasks", 2, "--mpi", "pmi2", "--time", 15)
     (point,) = wait_for(out, t0)["points"]
-    assert point["state"] == "done", point
     log = Path(point["run_dir"]).parent / "seed-7.log"
+    assert point["state"] == "done", log.read_text()
     assert "on 2 rank(s)" in log.read_text()
-    assert_same_run(Path(point["run_dir"]), small_mpi_run, "(srun --mpi=pmi2 -n 2 in a job)")
+    assert_same_run(Path(point["run_dir"]),
+                    (reference, json.loads((reference / "summary.json").read_text())),
+                    "(srun --mpi=pmi2 -n 2 in a job, against --np 2)")

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from granjet.errors import EngineError, Stopped
 from granjet.runtime.mpi import world
+from granjet.rundir.lock import die_with_parent, held_fd
 from granjet.engines.base import Engine
 from granjet.runtime.lammps import lammps_version
 from granjet.engines.lammps_driver import LammpsDriver
@@ -37,7 +38,11 @@ class LammpsEngine(Engine):
 
         cmd = [mpiexec(), "-n", str(ranks), sys.executable, "-m",
                "granjet.engines.lammps_driver", str(run_dir)] + (["--resume"] if resume else [])
-        returncode = _wait_for_ranks(subprocess.Popen(cmd))
+        # the ranks keep the run directory's lock (its descriptor) while they live, and
+        # mpiexec gets SIGTERM if this process dies: the ranks then checkpoint and stop
+        lock = held_fd(run_dir)
+        returncode = _wait_for_ranks(subprocess.Popen(
+            cmd, pass_fds=() if lock is None else (lock,), preexec_fn=die_with_parent))
         if returncode - 128 in (signal.SIGINT, signal.SIGTERM):
             raise Stopped(returncode - 128, told=True)  # rank 0 said where and how to resume
         if returncode != 0:

@@ -14,8 +14,10 @@ directory it was taken in.
 
 from __future__ import annotations
 
+import ctypes
 import fcntl
 import os
+import signal
 from pathlib import Path
 
 from granjet.errors import GranjetError
@@ -102,6 +104,32 @@ class RunLock:
 
     def __exit__(self, *exc) -> None:
         self.release()
+
+
+def held_fd(run_dir) -> int | None:
+    """The descriptor of the run directory's lock if this process holds it, else None.
+
+    An engine started as a subprocess inherits it (``pass_fds``): a ``flock`` belongs to
+    the open file, so the lock is then held until the holder *and* every child that kept
+    the descriptor (mpiexec, its ranks, LIGGGHTS) have ended; a holder killed alone
+    (SIGKILL) leaves its children locking the directory, and a resume is refused until
+    they are gone.
+    """
+    try:
+        st = os.stat(Path(run_dir) / LOCK_FILE)
+    except OSError:
+        return None
+    entry = _held.get((st.st_dev, st.st_ino))
+    return None if entry is None else entry[0]
+
+
+def die_with_parent(signum: int = signal.SIGTERM) -> None:
+    """In a child, before it executes its program: get ``signum`` when the parent dies
+    (Linux's PR_SET_PDEATHSIG; elsewhere nothing happens)."""
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signum))  # PR_SET_PDEATHSIG
+    except Exception:  # not Linux (no libc.so.6 or no prctl): the lock still holds
+        pass
 
 
 def holder(run_dir) -> str | None:

@@ -39,8 +39,8 @@ from granjet import rundir
 from granjet.errors import ConfigError, EngineError, arg
 from granjet.files import write_json_atomic, write_text_atomic
 from granjet.analysis.numbers import as_float, in_table
-import ctypes
 from granjet.rundir import provenance
+from granjet.rundir.lock import die_with_parent
 
 @dataclass(frozen=True)
 class Point:
@@ -176,14 +176,6 @@ def plan(base: config_mod.Config, points: list[Point], out: Path,
             "throughput": throughput}
 
 
-def _die_with_parent():
-    """In the child: get SIGTERM if the sweep dies (so no orphan drives a run dir)."""
-    try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except Exception:  # not Linux: the sweep's Ctrl-C still stops its children
-        pass
-
-
 #: the command that runs granjet in a point's process (this Python, this granjet)
 GRANJET = (sys.executable, "-m", "granjet.cli")
 
@@ -263,7 +255,7 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
                 progress(f"{label} {p.slug} seed {p.seed}: {how}")
                 with open(log_file(p, out), "ab") as fh:
                     proc = subprocess.Popen(cmd, stdout=fh, stderr=fh,
-                                            preexec_fn=_die_with_parent)
+                                            preexec_fn=die_with_parent)
                 running.append((p, proc, time.perf_counter()))
             time.sleep(0.5)
             for item in list(running):

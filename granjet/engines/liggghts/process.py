@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 from granjet.errors import GranjetError
+from granjet.rundir.lock import die_with_parent, held_fd
 import subprocess
 import pty
 import termios
@@ -47,8 +48,13 @@ def _spawn_pty(argv: list[str], cwd: Path, env: dict):
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
     except Exception:
         pass
+    # LIGGGHTS keeps the run directory's lock while it lives, and ends if this process
+    # dies (nothing else would turn its output into the ledger and checkpoint state)
+    lock = held_fd(cwd)
     proc = subprocess.Popen(argv, cwd=cwd, env=env, stdin=slave, stdout=slave, stderr=slave,
-                            close_fds=True, start_new_session=True)
+                            close_fds=True, start_new_session=True,
+                            pass_fds=() if lock is None else (lock,),
+                            preexec_fn=die_with_parent)
     os.close(slave)
     return proc, master
 
