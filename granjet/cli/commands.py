@@ -292,7 +292,7 @@ def sweep_status_cli(args) -> int:
 def sweep_cli(args) -> int:
     """``granjet sweep [CONFIG] --set KEY=V1,V2 ... [--seeds N] [--jobs J] --out DIR``,
     ``--submit slurm``, ``--no-run``, ``--status DIR``."""
-    from granjet.studies.slurm import submit
+    from granjet.studies.slurm import check_sbatch, submit
 
     if args.status:
         return sweep_status_cli(args)
@@ -320,6 +320,7 @@ def sweep_cli(args) -> int:
                         jobs=jobs))
         return 0
     if args.submit:
+        check_sbatch()  # before anything is written
         (out / "slurm").mkdir(parents=True, exist_ok=True)
         base_file = (out / "slurm" / "base.toml").resolve()
         write_text_atomic(base_file, base.to_toml())

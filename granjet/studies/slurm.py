@@ -34,7 +34,7 @@ from granjet import config as config_mod
 from granjet import rundir
 from granjet.config.slurm import SlurmOptions
 from granjet.deck.render import render
-from granjet.errors import ConfigError, GranjetError, InputFileError, arg
+from granjet.errors import GranjetError, InputFileError
 from granjet.files import read_json, write_json_atomic, write_text_atomic
 from granjet.studies import sweep as sweep_mod
 from granjet.studies.sweep import Point
@@ -52,11 +52,16 @@ class SchedulerError(GranjetError):
     """sbatch or squeue is missing or refused."""
 
 
-def _sbatch(script: Path, *options: str) -> str:
-    """Submit ``script`` (with ``options`` before it); its job id."""
+def check_sbatch() -> None:
+    """Raise :class:`SchedulerError` if there is no sbatch to submit with."""
     if shutil.which("sbatch") is None:
         raise SchedulerError("--submit slurm: sbatch not found on PATH (run this on a Slurm "
                              "login node, or without --submit to run the points here)")
+
+
+def _sbatch(script: Path, *options: str) -> str:
+    """Submit ``script`` (with ``options`` before it); its job id."""
+    check_sbatch()
     proc = subprocess.run(["sbatch", "--parsable", *options, str(script)],
                           capture_output=True, text=True)
     if proc.returncode != 0:
@@ -78,6 +83,7 @@ def submit(base: config_mod.Config, points: list[Point], out: Path, table_args: 
     ``throttle``: at most this many tasks at once (0: as many as Slurm allows).
     Returns the record written to ``OUT/slurm/submitted.json``.
     """
+    check_sbatch()  # before anything is written
     out = Path(out).resolve()
     todo = sweep_mod.prepare_points(base, points, out, ranks=options.ntasks)
     where = out / SLURM_DIR
@@ -197,9 +203,3 @@ def point_states(out: Path) -> dict:
     return {"points": rows, "array_job": array, "table_job": table_job,
             "table_state": table_state, "scheduler": jobs is not None,
             "submitted": record.get("submitted")}
-
-
-def check_submit(value: str | None) -> None:
-    if value not in (None, "slurm"):
-        raise ConfigError(f"{arg('submit')} {value!r}: must be slurm (the only scheduler "
-                          "granjet submits to)")
