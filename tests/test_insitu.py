@@ -246,7 +246,7 @@ def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed
 
 def test_insitu_only_run_writes_no_dumps_and_says_what_it_lacks(killed_and_resumed):
     out = killed_and_resumed[0]
-    assert not list((out / "dumps").iterdir())
+    assert not (out / "dumps").exists()  # not even an empty directory
     a = analysis.analyze(out, figures=False)
     assert a["fields_source"] == "insitu" and set(a["unavailable"]) == {"snapshot", "frames"}
     assert "output.fields = 'insitu'" in a["unavailable"]["snapshot"]

@@ -175,7 +175,8 @@ class LammpsDriver:
         ckdir = self.run_dir / CHECKPOINTS_DIR
         if self.rank == 0:
             ckdir.mkdir(exist_ok=True)
-            (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
+            if self.cfg.output.fields in insitu.WITH_DUMPS:  # an in-situ-only run has none
+                (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
         if state is None:
             state = dict(engine="lammps", step=0, tiles=0, tile_bottom=0.0, tile_step=0,
                          inserted_mass=0.0, wall_seconds=0.0, atom_steps=0.0, restart=None)
