@@ -181,7 +181,7 @@ def report_cli(args) -> int:
     run_dir = Path(args.run_dir)
     rundir.read_run(run_dir)  # a clear message for what is not a run directory
     paths = report(run_dir)
-    print_summary(run_dir, rundir.read_summary(run_dir), figures=paths)
+    print_summary(run_dir, rundir.read_summary(run_dir), figures=[Path(p).resolve() for p in paths])
     return 0
 
 
