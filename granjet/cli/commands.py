@@ -15,6 +15,7 @@ from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt, format_error, in_table
 from granjet.config.plan import estimate, packing_seconds, throughput
+from granjet.config.scaling import EFFICIENCY_FLOOR
 from granjet.deck.standalone import DECK, RESUME, SCRIPT, write_deck
 from granjet.errors import ConfigError
 from granjet.packing import is_cached
@@ -189,7 +190,7 @@ def plan_cli(args) -> int:
         per_rank, source = args.throughput, "given (--throughput)"
     else:
         per_rank, source = throughput(cfg.run.engine)
-    est = estimate(cfg, per_rank * ranks)
+    est = estimate(cfg, per_rank, ranks)
     cached = is_cached(cfg)
     est.update(ranks=ranks, throughput_per_rank=per_rank, throughput_source=source,
                packing_cached=cached,
@@ -205,7 +206,21 @@ def plan_cli(args) -> int:
     hours = est["predicted_seconds"] / 3600
     print(f"predicted         : {est['predicted_seconds'] / 60:.1f} min ({hours:.2f} h) in "
           f"the engine on {ranks} rank(s) at {per_rank / 1e6:.1f} M atom-steps/s per rank, "
-          f"{source}; assumes perfect scaling over ranks")
+          f"{source}")
+    if ranks > 1:
+        print(f"scaling           : speed-up {est['speedup']:.1f} on {ranks} ranks, efficiency "
+              f"{est['efficiency']:.0%}: granjet's strong-scaling model (load imbalance, "
+              "ghost grains, latency; granjet.config.scaling, calibrated on 1 and 2 ranks of "
+              "a 2-core machine), not perfect scaling "
+              f"({est['perfect_seconds'] / 60:.1f} min)")
+        if est["suggested_ranks"] != ranks:
+            core_h = est["predicted_seconds"] * ranks / 3600
+            best = est["suggested_ranks"]
+            print(f"ranks             : {ranks} ranks waste the allocation (efficiency "
+                  f"{est['efficiency']:.0%} < {EFFICIENCY_FLOOR:.0%}: {core_h:.0f} core-h); ask "
+                  f"for {best}: {est['suggested_seconds'] / 60:.1f} min, efficiency "
+                  f"{est['suggested_efficiency']:.0%}, "
+                  f"{est['suggested_seconds'] * best / 3600:.0f} core-h")
     print("packing           : " + ("in the cache" if cached else
                                     f"not in the cache: about {est['packing_seconds'] / 60:.0f}"
                                     " min more, once, to make it (one core)"))

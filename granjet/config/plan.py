@@ -22,6 +22,7 @@ from pathlib import Path
 
 from granjet.config.contact import contact
 from granjet.config.derived import PHI_JAMMED
+from granjet.config.scaling import MODEL
 from granjet.config.settings import Config
 
 #: bytes per grain per dump frame of the dump columns of jet.lmp.j2, by
@@ -118,8 +119,16 @@ def _mean_disk_area(cfg: Config) -> float:
     return math.pi / 4 * (1 + a * a / 3)
 
 
-def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:
-    """Grains, steps, atom-steps and the predicted engine seconds of ``cfg``."""
+def estimate(cfg: Config, throughput: float = THROUGHPUT, ranks: int = 1) -> dict:
+    """Grains, steps, atom-steps and the predicted engine seconds of ``cfg`` on ``ranks``
+    ranks at ``throughput`` atom-steps/s a rank.
+
+    Past one rank the time is the serial time over the speed-up of granjet's
+    strong-scaling model (:mod:`granjet.config.scaling`), not over ``ranks``: the entry
+    ``perfect_seconds`` is what perfect scaling would give, ``suggested_ranks`` the count
+    the model says to ask for instead when ``ranks`` wastes the allocation (``ranks``
+    itself when it does not), with its ``suggested_seconds``.
+    """
     mean_area = _mean_disk_area(cfg)
     phi = cfg.jet.packing_fraction or PHI_JAMMED
     d_jet = cfg.jet.width
@@ -133,6 +142,13 @@ def estimate(cfg: Config, throughput: float = THROUGHPUT) -> dict:
     if cfg.output.fields == "insitu":  # binned in the run: no per-grain dump frames
         frames = 0
     per_grain = DUMP_BYTES_PER_GRAIN[cfg.output.dump_format]
+    serial = atom_steps / throughput
+    speedup = MODEL.speedup(grains, ranks)
+    best = MODEL.best_ranks(grains, ranks)
     return {"grains": round(grains), "steps": steps, "atom_steps": atom_steps,
             "dump_frames": frames, "dump_bytes": frames * grains * per_grain,
-            "throughput": throughput, "predicted_seconds": atom_steps / throughput}
+            "throughput": throughput, "ranks": ranks, "speedup": speedup,
+            "efficiency": speedup / ranks, "predicted_seconds": serial / speedup,
+            "perfect_seconds": serial / ranks, "suggested_ranks": best,
+            "suggested_seconds": serial / MODEL.speedup(grains, best),
+            "suggested_efficiency": MODEL.efficiency(grains, best)}

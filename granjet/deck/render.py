@@ -19,6 +19,7 @@ import jinja2
 
 from granjet.version import __version__
 from granjet.config import Config
+from granjet.errors import ConfigError
 from granjet.config.contact import GRAIN_DENSITY, U0, contact
 from granjet.config import derived
 from granjet.config.derived import box, flux_line, near_margin, rigid_line, steps, stick_every
@@ -105,6 +106,67 @@ NEIGH_EVERY = 5
 RENEW_GROUPS = ("group rigid clear", "group rigid region rigidzone",
                 "group near clear", "group near region nearzone",
                 "group far clear", "group far subtract all near")
+
+
+#: ranks from which the box is cut by recursive bisection of the load (`balance rcb`);
+#: below it, the cut at the jet's axis (``processors 2 * 1``, jet.lmp.j2), which balances 2
+#: ranks exactly by the jet's symmetry
+RCB_RANKS = 3
+#: the decompositions a run can ask for (the environment variable
+#: :data:`DECOMPOSITION_VARIABLE`), besides ``auto``: by the rank count, as above
+DECOMPOSITIONS = ("auto", "axis", "rcb")
+DECOMPOSITION_VARIABLE = "GRANJET_DECOMPOSITION"
+#: what a grain of the rigid feed costs a step against a free grain's, the weight the
+#: bisection gives it: the feed's mutual contacts are not computed, so it costs the
+#: per-grain work (integration, fixes, binning: alpha) without the contacts (beta a pair,
+#: about 2.9 pairs a free grain). Measured on the default and d56 jets' developed states,
+#: serial (LAMMPS's timer: Modify + Neigh + Other against Pair), alpha/beta = 1.4-1.7:
+#: alpha / (alpha + 2.9 beta) = 0.33-0.37 (bench/bench_mpi.py --imbalance)
+RIGID_WEIGHT = 0.35
+
+
+def decomposition(ranks: int, asked: str | None = None) -> str:
+    """How a run on ``ranks`` ranks cuts the box: ``serial`` (1 rank), ``axis`` (the cut
+    at x = 0 for an even count, LAMMPS's even slabs in y beyond 2) or ``rcb`` (recursive
+    bisection of the load, renewed every chunk). ``asked``: ``auto`` or None (``axis`` for
+    2 ranks, ``rcb`` for 3 or more), ``axis`` or ``rcb``."""
+    if asked not in (None, "", *DECOMPOSITIONS):
+        raise ConfigError(f"{DECOMPOSITION_VARIABLE} = {asked!r}: must be one of "
+                          f"{', '.join(DECOMPOSITIONS)} (or unset: auto)")
+    if ranks <= 1:
+        return "serial"
+    if asked in ("axis", "rcb"):
+        return asked
+    return "rcb" if ranks >= RCB_RANKS else "axis"
+
+
+def mpi_setup(cfg: Config, method: str) -> tuple[str, ...]:
+    """LAMMPS commands after the set-up deck for a run cut by ``method``
+    (:func:`decomposition`; none but for ``rcb``: the deck is the same for every rank
+    count). ``outside`` is every grain outside the box, as LAMMPS's ``boundary f`` decides
+    it (lo <= x < hi inside)."""
+    if method != "rcb":
+        return ()
+    return ("comm_style tiled",
+            'variable outside atom "(x < xlo) || (x >= xhi) || (y < ylo) || (y >= yhi)"')
+
+
+def mpi_chunk(method: str) -> tuple[str, ...]:
+    """LAMMPS commands before every chunk, after :data:`RENEW_GROUPS`, for a run cut by
+    ``method``: for ``rcb``, the cuts renewed to balance the ranks' load.
+
+    The grains that left the box since the last neighbour-list build are deleted first.
+    ``balance`` hands every rank's grains to their new owners after an exchange that drops
+    the grains outside a fixed boundary, and then finds fewer grains than LAMMPS counted
+    and stops ("Lost atoms via balance"); the chunk's set-up would drop them anyway,
+    before any force on them is computed. The cuts are a function of the grains'
+    positions and groups only (weights by the group ``rigid``, no timings), so a run
+    repeated on the same number of ranks repeats bit for bit.
+    """
+    if method != "rcb":
+        return ()
+    return ("delete_atoms variable outside compress no",
+            f"balance 1.0 rcb weight group 1 rigid {RIGID_WEIGHT}")
 
 
 #: the LAMMPS dump style of each output.dump_format (custom/gz: the wheel's COMPRESS

@@ -91,6 +91,7 @@ class LammpsDriver:
         self.show_progress = progress
         self.lmp = None
         self.rank = 0
+        self.balance: tuple[str, ...] = ()
         self._stop = 0  # set by SIGINT/SIGTERM: checkpoint and stop after the current chunk
         self._saved: dict | None = None  # the state of the last checkpoint written
         self.insitu: insitu.InSituSums | None = None  # output.fields = insitu | both
@@ -120,6 +121,8 @@ class LammpsDriver:
                               f"has {launched} processes: this LAMMPS is not built on the MPI "
                               "that started them (docs/cluster.md)",
                               run_dir=self.run_dir)
+        method = decks.decomposition(ranks, os.environ.get(decks.DECOMPOSITION_VARIABLE))
+        self.balance = decks.mpi_chunk(method)  # before every chunk
         log = self.run_dir / "log.lammps"
         self.command(f"log {log}{' append' if state else ''}", "setup")
         if ranks % 2 == 0:
@@ -138,6 +141,7 @@ class LammpsDriver:
                     f"cannot read it ({exc.engine_message.strip()}); the run cannot resume "
                     "from it: start it over with --overwrite") from None
             raise
+        self.commands("\n".join(decks.mpi_setup(self.cfg, method)), "setup")
 
     def _load_state(self) -> dict | None:
         if not self.resume:
@@ -201,7 +205,7 @@ class LammpsDriver:
                 # force evaluation per chunk, and it makes a serial run resumed from any
                 # checkpoint bitwise identical to one never stopped.
                 cmd = decks.chunk_command(self.cfg, n)
-                for renew in decks.RENEW_GROUPS:
+                for renew in decks.RENEW_GROUPS + self.balance:
                     self.command(renew)
                 natoms = self.lmp.get_natoms()
                 t0 = time.perf_counter()

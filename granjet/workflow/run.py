@@ -151,12 +151,14 @@ def _engine_task(run_dir: Path, cfg: config_mod.Config, ranks: int, resume) -> b
         warn_if_disk_short(run_dir, meta, cfg.output.dump_format)
     if fresh:
         per_rank, source = throughput(cfg.run.engine)
-        est = estimate(cfg, per_rank * ranks)
+        est = estimate(cfg, per_rank, ranks)
         log.info(
             f"plan: about {est['grains']} grains, {est['steps']} steps, "
             f"{est['atom_steps']:.3g} atom-steps, {est['dump_bytes'] / 2**20:.0f} MiB of "
             f"dumps; predicted {est['predicted_seconds'] / 60:.1f} min on {ranks} rank(s) "
-            f"at {per_rank / 1e6:.1f} M atom-steps/s per rank, {source}")
+            f"at {per_rank / 1e6:.1f} M atom-steps/s per rank, {source}"
+            + (f"; speed-up {est['speedup']:.1f} from granjet's scaling model "
+               "(granjet.config.scaling), not perfect scaling" if ranks > 1 else ""))
     meta.status, meta.ranks = "running", ranks
     rundir.write_run(run_dir, meta)
     return not fresh
