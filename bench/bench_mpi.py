@@ -103,10 +103,7 @@ def worker(state_dir: Path, mode: str, steps: int, out: Path) -> None:
     for k in range(lmp.get_neighlist_size(idx) if idx >= 0 else 0):
         pairs += lmp.get_neighlist_element_neighbors(idx, k)[1]
     nlocal, nghost = int(lmp.extract_global("nlocal")), int(lmp.extract_global("nghost"))
-    rigid = int(np.count_nonzero(
-        np.asarray(lmp.numpy.extract_atom("mask"))[:nlocal]
-        & (1 << _group_bit(lmp, "rigid")))) if nlocal else 0
-    rows = comm.gather((nlocal, nghost, pairs, rigid), root=0)
+    rows = comm.gather((nlocal, nghost, pairs), root=0)
     natoms = lmp.get_natoms()
     lmp.close()
     if rank == 0:
@@ -119,13 +116,7 @@ def worker(state_dir: Path, mode: str, steps: int, out: Path) -> None:
         out.write_text(json.dumps(dict(
             ranks=ranks, mode=mode, steps=steps, natoms=natoms, seconds=seconds,
             grains=rows[:, 0].tolist(), ghosts=rows[:, 1].tolist(), pairs=rows[:, 2].tolist(),
-            rigid=rows[:, 3].tolist(), times=times)))
-
-
-def _group_bit(lmp, name: str) -> int:
-    """The bit of group ``name`` in LAMMPS's atom mask."""
-    groups = [lmp.id_name("group", i) for i in range(lmp.id_count("group"))]
-    return groups.index(name)
+            times=times)))
 
 
 def measure(state_dir: Path, ranks: int, mode: str, steps: int, tmp: Path) -> dict:

@@ -218,6 +218,46 @@ def driver_mpi(tmp_path_factory, lammps_available):
     return out
 
 
+@pytest.fixture(scope="module")
+def driver_rcb(tmp_path_factory, lammps_available):
+    """The tiny jet on 2 ranks cut by the recursive bisection (what 3 or more ranks get),
+    twice: two run directories."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv(decks.DECOMPOSITION_VARIABLE, "rcb")  # the ranks inherit it through mpiexec
+    try:
+        return [run.run(tiny(), out=tmp_path_factory.mktemp("deck") / f"rcb-{k}", ranks=2,
+                        analyze=False) for k in (1, 2)]
+    finally:
+        mp.undo()
+
+
+@pytest.mark.lammps
+@pytest.mark.mpi
+def test_bisection_repeats_bit_for_bit_and_keeps_the_feed_exact(driver_rcb, driver_mpi,
+                                                                driver_serial):
+    first, second = driver_rcb
+    log = (first / "log.lammps").read_text()
+    balanced = re.findall(r"^balance 1.0 rcb weight group 1 rigid .*$", log, re.M)
+    chunks = len(rundir.read_ledger(first)["step"])
+    assert len(balanced) == chunks  # the cuts renewed before every chunk
+    # grains that had left the box were deleted before a balance (without that, LAMMPS
+    # stops: "Lost atoms via balance"); the tiny jet's ejecta leave it within the run
+    deleted = [int(n) for n in re.findall(
+        r"^delete_atoms variable outside compress no\nDeleted (\d+) atoms", log, re.M)]
+    assert len(deleted) == chunks and sum(deleted) > 0
+    # the same rank count, the same cuts, the same sums: the same frames, byte for byte
+    assert frames(first) == frames(second) and len(frames(first)) == 11
+    a, b = rundir.read_ledger(first), rundir.read_ledger(second)
+    for column in a.dtype.names:
+        if column != "wall_seconds":
+            np.testing.assert_array_equal(a[column], b[column], err_msg=column)
+    # another decomposition than the axis cut's (another order of the force sums)
+    assert frames(first) != frames(driver_mpi)
+    # the rigid feed is the same whatever the cuts: the same mass in, to the last bit
+    np.testing.assert_array_equal(a["inserted_mass"], rundir.read_ledger(driver_serial)[
+        "inserted_mass"])
+
+
 @pytest.mark.lammps
 def test_deck_directory_needs_only_the_engine(deck_serial, driver_serial):
     out, _ = deck_serial

@@ -30,11 +30,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-#: load imbalance I(N) = 1 + IMBALANCE_PER_DOUBLING * log2(N / 2) for N >= 2 (measured:
-#: see the module docstring; at 2 ranks the cut at the axis balances exactly)
-IMBALANCE_PER_DOUBLING = 0.045
-#: ghost grains of the busiest rank per sqrt(grains a rank) (measured at 16 ranks: 5.7
-#: on the default jet, 5.5 on d56)
+#: load imbalance I(N) = 1 + IMBALANCE_PER_DOUBLING * log2(N / 2) for N >= 2 (measured
+#: 2026-12-17, the fit over 4, 8 and 16 ranks: 0.027 on the default jet, 1.04-1.08; 0.012
+#: on d56, 1.02-1.03; the larger is taken; at 2 ranks the cut at the axis balances
+#: exactly)
+IMBALANCE_PER_DOUBLING = 0.027
+#: ghost grains of the busiest rank per sqrt(grains a rank) (measured, the fit over 4, 8
+#: and 16 ranks: 5.88 on the default jet, 5.48 on d56)
 GHOST_COEFF = 5.7
 #: a ghost grain's cost a step, in serial grain-steps (calibrated: bench_mpi.py)
 GHOST_SECONDS = 1.0

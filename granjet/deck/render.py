@@ -120,8 +120,10 @@ DECOMPOSITION_VARIABLE = "GRANJET_DECOMPOSITION"
 #: bisection gives it: the feed's mutual contacts are not computed, so it costs the
 #: per-grain work (integration, fixes, binning: alpha) without the contacts (beta a pair,
 #: about 2.9 pairs a free grain). Measured on the default and d56 jets' developed states,
-#: serial (LAMMPS's timer: Modify + Neigh + Other against Pair), alpha/beta = 1.4-1.7:
-#: alpha / (alpha + 2.9 beta) = 0.33-0.37 (bench/bench_mpi.py --imbalance)
+#: serial (LAMMPS's timer: Modify + Neigh + Other against Pair; 2026-12-17, a shared
+#: machine), alpha/beta = 1.3-1.7: alpha / (alpha + 2.9 beta) = 0.31-0.37
+#: (bench/bench_mpi.py --imbalance). With it the ranks' work (alpha grains + beta pairs)
+#: is within 2-8 % of the mean at 4-16 ranks, against 17-25 % with every grain weighted 1
 RIGID_WEIGHT = 0.35
 
 

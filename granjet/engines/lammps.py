@@ -5,11 +5,13 @@ wheel's ``mpiexec``, which this process starts (one copy of the driver per rank)
 
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
 from pathlib import Path
 
+from granjet.deck.render import DECOMPOSITION_VARIABLE, decomposition
 from granjet.errors import EngineError, Stopped
 from granjet.runtime.mpi import world
 from granjet.engines.base import Engine
@@ -30,6 +32,8 @@ class LammpsEngine(Engine):
 
     def run(self, run_dir: str | Path, ranks: int = 1, resume: bool = False) -> None:
         run_dir = Path(run_dir)
+        # a bad GRANJET_DECOMPOSITION is refused here, before any rank starts
+        decomposition(ranks, os.environ.get(DECOMPOSITION_VARIABLE))
         if ranks == world().size:  # this process alone, or as one rank of a site's launcher
 
             LammpsDriver(run_dir, resume=resume).run()
