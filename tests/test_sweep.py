@@ -274,7 +274,11 @@ def test_plan_predicts_the_small_jets_cost(small_run):
     proc = _granjet("plan", run_dir / "config.toml", "--json", "--np", "2",
                     "--throughput", "1e7")
     numbers = json.loads(proc.stdout)
-    assert numbers["predicted_seconds"] == pytest.approx(numbers["atom_steps"] / 2e7)
+    # on 2 ranks: the serial time over the scaling model's speed-up (granjet.config.scaling)
+    assert numbers["perfect_seconds"] == pytest.approx(numbers["atom_steps"] / 2e7)
+    assert numbers["predicted_seconds"] == pytest.approx(
+        numbers["atom_steps"] / (1e7 * numbers["speedup"]))
+    assert 1 < numbers["speedup"] <= 2
 
 
 def test_a_run_that_only_checkpoints_differently_is_the_same_point():

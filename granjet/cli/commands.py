@@ -209,9 +209,9 @@ def plan_cli(args) -> int:
           f"{source}")
     if ranks > 1:
         print(f"scaling           : speed-up {est['speedup']:.1f} on {ranks} ranks, efficiency "
-              f"{est['efficiency']:.0%}: granjet's strong-scaling model (load imbalance, "
-              "ghost grains, latency; granjet.config.scaling, calibrated on 1 and 2 ranks of "
-              "a 2-core machine), not perfect scaling "
+              f"{est['efficiency']:.0%}: granjet's strong-scaling model (granjet.config.scaling: "
+              "load imbalance and ghost grains measured to 16 ranks, a ghost's cost on 1 and 2 "
+              "ranks of a 2-core machine, latency estimated), not perfect scaling "
               f"({est['perfect_seconds'] / 60:.1f} min)")
         if est["suggested_ranks"] != ranks:
             core_h = est["predicted_seconds"] * ranks / 3600

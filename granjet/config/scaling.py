@@ -18,11 +18,12 @@ A step of the jet on N ranks costs (seconds, per step)
   sides of the cut: ``newton off``);
 * ``L``: the latency of a step's messages and reductions, per doubling of the ranks.
 
-``gamma`` and ``L`` are calibrated on this 2-core machine's 2-rank runs against 1-rank
-runs of the same developed states (:data:`GHOST_SECONDS`, :data:`LATENCY_SECONDS`, in
-units of the serial time per grain so that they follow the machine's speed). The model
-knows nothing of a cluster's interconnect; it is the 2-core machine's picture carried
-over, and states it as such.
+``gamma`` comes from this 2-core machine's 2-rank run against a 1-rank run of the same
+developed state on idle cores (:data:`GHOST_SECONDS`), ``L`` is an estimate
+(:data:`LATENCY_SECONDS`); both are in serial grain-steps, so that they follow the
+machine's speed. ``bench/bench_mpi.py --calibrate`` measures both (:func:`fit_costs`)
+given two idle cores. The model knows nothing of a cluster's interconnect; it is the
+2-core machine's picture carried over, and says so.
 """
 
 from __future__ import annotations
@@ -38,10 +39,16 @@ IMBALANCE_PER_DOUBLING = 0.027
 #: ghost grains of the busiest rank per sqrt(grains a rank) (measured, the fit over 4, 8
 #: and 16 ranks: 5.88 on the default jet, 5.48 on d56)
 GHOST_COEFF = 5.7
-#: a ghost grain's cost a step, in serial grain-steps (calibrated: bench_mpi.py)
-GHOST_SECONDS = 1.0
-#: a step's latency per doubling of the ranks, in serial grain-steps (calibrated)
-LATENCY_SECONDS = 100.0
+#: a step's latency per doubling of the ranks, in serial grain-steps: 3 us (a shared-memory
+#: exchange and the step's reductions) at 17 M atom-steps/s a core. Assumed, not measured:
+#: the 2-rank runs of 2026-12-17 (bench_mpi.py --calibrate) shared the cores with other
+#: jobs, which made 2 ranks slower than 1 (0.71-0.73 on the default, 1.26-1.42 on d56)
+LATENCY_SECONDS = 50.0
+#: a ghost grain's cost a step, in serial grain-steps, from the one 2-rank measurement on
+#: two idle cores: the developed D_jet = 40 d state (13 960 grains, about 350 ghosts at the
+#: axis cut), serial 9.4-9.8 s, 2 ranks 4.7-5.5 s (2026-12-15, docs/performance.md), a
+#: speed-up of 1.88: 2 ranks cost n/2 + 346 grain-steps = 350 gamma + L
+GHOST_SECONDS = (13_960 * (1 / 1.88 - 0.5) - LATENCY_SECONDS) / 350
 #: below this parallel efficiency a rank count is said to waste the allocation
 EFFICIENCY_FLOOR = 0.5
 
