@@ -248,7 +248,7 @@ def test_bisection_repeats_bit_for_bit_and_keeps_the_feed_exact(driver_rcb, driv
     # the same rank count, the same cuts, the same sums: the same frames, byte for byte
     assert frames(first) == frames(second) and len(frames(first)) == 11
     a, b = rundir.read_ledger(first), rundir.read_ledger(second)
-    for column in a.dtype.names:
+    for column in a:
         if column != "wall_seconds":
             np.testing.assert_array_equal(a[column], b[column], err_msg=column)
     # another decomposition than the axis cut's (another order of the force sums)

@@ -66,8 +66,7 @@ def runs(tmp_path_factory, lammps_available):
         run.run(cfg, out=ref, analyze=False)
     finally:
         mp.undo()
-    shutil.rmtree(killed / "dumps")
-    (killed / "dumps").mkdir()
+    shutil.rmtree(killed / "dumps")  # an in-situ-only run has no dumps/ at all
     (killed / "config.toml").write_text(tiny("insitu").to_toml())
     state = json.loads((killed / "checkpoints" / "state.json").read_text())
     assert json.loads((killed / "run.json").read_text())["status"] == "running"

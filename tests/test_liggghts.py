@@ -4,7 +4,7 @@ and a real small run checked through physical invariants.
 Tests that run the binary carry ``@pytest.mark.liggghts`` and the ``liggghts_bin``
 fixture, which skips with the reason when /usr/bin/liggghts is missing (CI installs it,
 so nothing is skipped there). Refresh the golden files with
-``GRANJET_UPDATE_GOLDEN=1 .venv/bin/pytest tests/test_liggghts.py``.
+``GRANJET_REGOLD=1 .venv/bin/pytest tests/test_liggghts.py``.
 """
 
 from __future__ import annotations
@@ -52,12 +52,12 @@ def check_golden(name: str, text: str) -> None:
 
     text = text.replace(f"granjet {__version__}", "granjet <version>")
     path = GOLDEN / name
-    if os.environ.get("GRANJET_UPDATE_GOLDEN"):
+    if os.environ.get("GRANJET_REGOLD"):
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(text)
-    assert path.exists(), f"golden file {path} missing; run with GRANJET_UPDATE_GOLDEN=1"
+    assert path.exists(), f"golden file {path} missing; run with GRANJET_REGOLD=1"
     assert text == path.read_text(), \
-        f"rendered text differs from {path}; if intended, refresh with GRANJET_UPDATE_GOLDEN=1"
+        f"rendered text differs from {path}; if intended, refresh with GRANJET_REGOLD=1"
 
 
 @pytest.fixture(scope="session")

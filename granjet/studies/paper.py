@@ -420,16 +420,18 @@ def write_job(out: Path, progress=log.info) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     src = config_mod.EXAMPLES / "paper.toml"
     cfg = config_mod.load(src)
-    est = plan_mod.estimate(cfg)
-    core_hours = est["predicted_seconds"] / 3600
     ranks = cfg.run.ranks
-    numbers = {"scale": "paper", **est, "core_hours": core_hours, "ranks": ranks,
-               "hours_at_ranks_ideal": core_hours / ranks, "config": cfg.to_dict()}
+    est = plan_mod.estimate(cfg, ranks=ranks)
+    core_hours = est["perfect_seconds"] * ranks / 3600  # the serial engine time
+    hours = est["predicted_seconds"] / 3600  # on `ranks` ranks, by the scaling model
+    numbers = {"scale": "paper", **est, "core_hours": core_hours,
+               "hours_at_ranks_ideal": core_hours / ranks, "hours_at_ranks": hours,
+               "config": cfg.to_dict()}
     write_text_atomic(out / "config.toml", src.read_text())
     write_json_atomic(out / "plan.json", numbers)
     write_text_atomic(out / "job.sh", render(
-        "slurm/paper.sh.j2", ranks=ranks, core_hours=core_hours, hours=core_hours / ranks,
-        limit=max(1, math.ceil(3 * core_hours / ranks)), **est))
+        "slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
+        limit=max(1, math.ceil(3 * hours)), **est))
     (out / "job.sh").chmod(0o755)
     progress(f"the paper's job (D_jet = {cfg.jet.width:g} d) is in {out}: {est['grains']} "
              f"grains, {est['atom_steps']:.3g} atom-steps, about {core_hours:.0f} core-hours; "
