@@ -37,7 +37,7 @@ from granjet.fields import axisym
 from granjet.fields.coarse import block_error
 from granjet.fields.dumps import list_dumps, read_columns
 from granjet.fields.h5io import write_fields
-from granjet.fields.target import momentum_balance, read_table, window_means
+from granjet.fields.target import balance_with_errors, read_table, window_means
 from granjet.rundir import (CONFIG_FILE, DUMPS_DIR, FIELDS_FILE, LEDGER_FILE, SUMMARY_FILE,
                             RunRecord, merge_summary_file, read_ledger)
 from granjet.rundir.provenance import record
@@ -247,21 +247,9 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
         means = window_means(ledger, info.avg_start_step, info.end_step,
                              ("target_force", "feed_force"), blocks)
         sim = simulation_summary(run_dir)
-        if "flux_in" in sim and np.isfinite(means["target_force"]):
-            balance = momentum_balance(
-                target_force=means["target_force"], feed_force=means["feed_force"],
-                flux_in=sim["flux_in"], flux_out=sim["flux_out"],
-                exit_speed=cone.exit_speed, psi0=math.radians(cone.psi0_deg),
-                jet_density=rho, jet_width=section)
-            out.update(balance)
-            out["target_force_err"] = means["target_force_err"] / unit
-            out["feed_force_err"] = means["feed_force_err"] / unit
-            f_t = balance["target_force"]
-            out["feed_load_fraction_err"] = out["feed_force_err"] / f_t if f_t else math.nan
-            out["momentum_closure_err"] = (1 + balance["momentum_closure"]) * math.hypot(
-                out["target_force_err"] / f_t if f_t else math.nan,
-                cone.exit_speed_err * balance["momentum_out"] / cone.exit_speed
-                / balance["momentum_flux"])
+        out.update(balance_with_errors(
+            means, sim, exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
+            psi0=math.radians(cone.psi0_deg), jet_density=rho, jet_width=section))
     steps = [s for s, _ in files]
     units = dict(UNITS, **UNITS_3D)
     definitions = dict(DEFINITIONS, **DEFINITIONS_3D)

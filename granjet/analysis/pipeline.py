@@ -53,7 +53,7 @@ from granjet.fields.dumps import DumpSeries, list_dumps, parse_name, resolve_rea
 from granjet.fields.ejecta import EjectaAngle, ejecta_margin, ejecta_results, sheet_thickness
 from granjet.fields.h5io import write_fields
 from granjet.fields.insitu import WITH_DUMPS, WITH_INSITU
-from granjet.fields.target import momentum_balance, read_table, target_profile, window_means
+from granjet.fields.target import balance_with_errors, read_table, target_profile, window_means
 from granjet.files import read_json
 from granjet.rundir import (ANALYSIS, CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR,
                             ENERGY_PROBE_FILE, FIELDS_FILE, INSITU_FILE, LEDGER_FILE,
@@ -534,8 +534,8 @@ def energy_numbers(analysis: dict, probe: dict | None) -> dict:
     probe (LIGGGHTS runs, stick targets, in-situ fields, runs made before it)."""
     out = {k: math.nan for k in ENERGY_KEYS}
     e_in = float(analysis.get("budget_inflow_energy", math.nan))
-    if probe is None or not math.isfinite(e_in) or e_in <= 0:
-        return out
+    if probe is None or "power" not in probe or not math.isfinite(e_in) or e_in <= 0:
+        return out  # (a probe file of another format: rerun `granjet energy`)
     power = probe["power"]
     for k in CHANNELS + ("contacts", "work_tangential"):
         out[f"dissipation_{k}"] = power[k] / e_in
@@ -649,23 +649,9 @@ def _target_numbers(run_dir: Path, info: dict, load, ejecta, jet, blocks: int) -
     means = window_means(ledger, info.avg_start_step, info.end_step,
                          ("target_force", "feed_force"), blocks)
     sim = simulation_summary(run_dir)
-    if "flux_in" not in sim or not np.isfinite(means["target_force"]):
-        return out
-    balance = momentum_balance(
-        target_force=means["target_force"], feed_force=means["feed_force"],
-        flux_in=sim["flux_in"], flux_out=sim["flux_out"], exit_speed=ejecta.exit_speed,
-        psi0=ejecta.psi0, jet_density=rho, jet_width=D_jet)
-    out.update(balance)
-    out["target_force_err"] = means["target_force_err"] / unit
-    out["feed_force_err"] = means["feed_force_err"] / unit
-    # the load fraction's error, from the feed force's (the target force is far better
-    # known); the closure's from the target force's and the exit speed's
-    f_t = balance["target_force"]
-    out["feed_load_fraction_err"] = out["feed_force_err"] / f_t if f_t else math.nan
-    out["momentum_closure_err"] = (1 + balance["momentum_closure"]) * math.hypot(
-        out["target_force_err"] / f_t if f_t else math.nan,
-        ejecta.exit_speed_err * balance["momentum_out"] / ejecta.exit_speed
-        / balance["momentum_flux"])
+    out.update(balance_with_errors(means, sim, exit_speed=ejecta.exit_speed,
+                                   exit_speed_err=ejecta.exit_speed_err, psi0=ejecta.psi0,
+                                   jet_density=rho, jet_width=D_jet))
     return out
 
 

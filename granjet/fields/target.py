@@ -180,3 +180,28 @@ def momentum_balance(*, target_force, feed_force, flux_in, flux_out, exit_speed,
                 momentum_out=m_out, momentum_flux=flux,
                 momentum_closure=f_target / flux - 1.0 if flux else math.nan,
                 feed_load_fraction=f_feed / f_target if f_target else math.nan)
+
+
+def balance_with_errors(means: dict, sim: dict, *, exit_speed, exit_speed_err, psi0,
+                        jet_density, jet_width) -> dict:
+    """:func:`momentum_balance` from a window's ledger means (:func:`window_means` of
+    ``target_force`` and ``feed_force``, with their errors) and the run's fluxes
+    (``sim``: ``flux_in``, ``flux_out``), with the errors of the forces, of the feed's
+    load fraction (from the feed force's: the target force is far better known) and of
+    the closure (from the target force's and the exit speed's); {} without the fluxes or
+    a finite target force."""
+    if "flux_in" not in sim or not math.isfinite(means["target_force"]):
+        return {}
+    out = momentum_balance(
+        target_force=means["target_force"], feed_force=means["feed_force"],
+        flux_in=sim["flux_in"], flux_out=sim["flux_out"], exit_speed=exit_speed, psi0=psi0,
+        jet_density=jet_density, jet_width=jet_width)
+    unit = jet_density * jet_width
+    out["target_force_err"] = means["target_force_err"] / unit
+    out["feed_force_err"] = means["feed_force_err"] / unit
+    f_t = out["target_force"]
+    out["feed_load_fraction_err"] = out["feed_force_err"] / f_t if f_t else math.nan
+    out["momentum_closure_err"] = (1 + out["momentum_closure"]) * math.hypot(
+        out["target_force_err"] / f_t if f_t else math.nan,
+        exit_speed_err * out["momentum_out"] / exit_speed / out["momentum_flux"])
+    return out

@@ -184,22 +184,24 @@ class Packing:
         )
 
 
-def _pairs(x, y, cutoff, width=None, period=None):
-    """Pairs of centres closer than ``cutoff``, with minimum-image separations.
+def pairs(pos, cutoff, periods):
+    """Pairs of centres closer than ``cutoff``, with minimum-image separations, in any
+    number of dimensions.
 
-    ``width``/``period``: periods in x/y, None for an open direction. cKDTree's
-    ``boxsize`` is periodic in every direction; an open direction gets a box three times
-    the extent of the points, so wrapped distances there exceed any cutoff used here.
+    ``pos`` has shape (N, dim); ``periods`` one period per axis, None for an open axis.
+    cKDTree's ``boxsize`` is periodic in every direction; an open direction gets a box
+    three times the extent of the points, so wrapped distances there exceed any cutoff
+    used here.
 
     Returns
     -------
-    i, j, dx, dy : ndarray
-        ``dx = x_i - x_j`` (and dy), reduced to the nearest image.
+    i, j : ndarray of int
+    sep : ndarray, shape (M, dim)
+        ``pos_i - pos_j``, reduced to the nearest image.
     """
-    x = np.asarray(x, float)
-    y = np.asarray(y, float)
+    pos = np.asarray(pos, float)
     pts, box = [], []
-    for c, per in ((x, width), (y, period)):
+    for c, per in zip(pos.T, periods):
         if per is None:
             span = float(c.max() - c.min()) + 2.0 * cutoff + 1.0
             pts.append(c - c.min() + span)
@@ -210,18 +212,30 @@ def _pairs(x, y, cutoff, width=None, period=None):
             pts.append(np.where(u >= per, 0.0, u))
             box.append(float(per))
     tree = cKDTree(np.column_stack(pts), boxsize=np.array(box))
-    pairs = tree.query_pairs(float(cutoff), output_type="ndarray")
-    if len(pairs) == 0:
-        e = np.zeros(0)
-        return e.astype(int), e.astype(int), e, e
-    i, j = pairs[:, 0], pairs[:, 1]
-    dx = x[i] - x[j]
-    dy = y[i] - y[j]
-    if width is not None:
-        dx -= width * np.round(dx / width)
-    if period is not None:
-        dy -= period * np.round(dy / period)
-    return i, j, dx, dy
+    found = tree.query_pairs(float(cutoff), output_type="ndarray")
+    if len(found) == 0:
+        return np.zeros(0, int), np.zeros(0, int), np.zeros((0, pos.shape[1]))
+    i, j = found[:, 0], found[:, 1]
+    sep = pos[i] - pos[j]
+    for k, per in enumerate(periods):
+        if per is not None:
+            sep[:, k] -= per * np.round(sep[:, k] / per)
+    return i, j, sep
+
+
+def _pairs(x, y, cutoff, width=None, period=None):
+    """Pairs of disks' centres closer than ``cutoff`` (:func:`pairs` in 2D).
+
+    ``width``/``period``: periods in x/y, None for an open direction.
+
+    Returns
+    -------
+    i, j, dx, dy : ndarray
+        ``dx = x_i - x_j`` (and dy), reduced to the nearest image.
+    """
+    i, j, sep = pairs(np.column_stack([np.asarray(x, float), np.asarray(y, float)]),
+                      cutoff, (width, period))
+    return i, j, sep[:, 0], sep[:, 1]
 
 
 def max_overlap(x, y, diameter, width=None, period=None) -> float:

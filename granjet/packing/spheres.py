@@ -29,13 +29,12 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from granjet.config import derived
 from granjet.errors import ConfigError, EngineError
 from granjet.files import atomic_file
 from granjet.packing import jamming as disks
-from granjet.packing.jamming import Packing
+from granjet.packing.jamming import Packing, pairs
 
 #: part of the cache key of sphere packings (bump when their protocol changes)
 ALGORITHM_VERSION = "lammps-fire-jam3d-1"
@@ -99,36 +98,12 @@ class SpherePacking(Packing):
                     contact_number=c["contact_number"], protocol=dict(self.protocol))
 
 
-def _pairs_3d(pos, cutoff, periods):
-    """Pairs closer than ``cutoff`` with minimum-image separations (None: an open axis)."""
-    pts, box = [], []
-    for c, per in zip(pos.T, periods):
-        if per is None:
-            span = float(c.max() - c.min()) + 2.0 * cutoff + 1.0
-            pts.append(c - c.min() + span)
-            box.append(3.0 * span)
-        else:
-            u = np.mod(c, per)
-            pts.append(np.where(u >= per, 0.0, u))
-            box.append(float(per))
-    tree = cKDTree(np.column_stack(pts), boxsize=np.array(box))
-    pairs = tree.query_pairs(float(cutoff), output_type="ndarray")
-    if len(pairs) == 0:
-        return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3))
-    i, j = pairs[:, 0], pairs[:, 1]
-    sep = pos[i] - pos[j]
-    for k, per in enumerate(periods):
-        if per is not None:
-            sep[:, k] -= per * np.round(sep[:, k] / per)
-    return i, j, sep
-
-
 def max_overlap_3d(pos, diameter, periods=(None, None, None)) -> float:
     """Largest overlap ``(d_i+d_j)/2 - r_ij`` of spheres, in d (0 if none)."""
     d = np.asarray(diameter, float)
     if d.size < 2:
         return 0.0
-    i, j, sep = _pairs_3d(np.asarray(pos, float), float(d.max()), periods)
+    i, j, sep = pairs(np.asarray(pos, float), float(d.max()), periods)
     if i.size == 0:
         return 0.0
     gap = np.linalg.norm(sep, axis=1) - 0.5 * (d[i] + d[j])
@@ -141,7 +116,7 @@ def contact_statistics_3d(pos, diameter, periods, min_overlap=0.0) -> dict:
     non-rattlers have ``z = 6`` (2 d) contacts on average."""
     d = np.asarray(diameter, float)
     n = d.size
-    i, j, sep = _pairs_3d(np.asarray(pos, float), float(d.max()), periods)
+    i, j, sep = pairs(np.asarray(pos, float), float(d.max()), periods)
     touch = np.linalg.norm(sep, axis=1) < 0.5 * (d[i] + d[j]) - min_overlap
     i, j = i[touch], j[touch]
     alive = np.ones(n, bool)
