@@ -14,7 +14,7 @@ import pytest
 
 from granjet import config
 from granjet.config.contact import contact
-from granjet.engines.contact_probe import COMPUTES
+from granjet.engines.contact_probe import COMPUTES, engine_contacts, engine_frame
 from granjet.fields.dissipation import CHANNELS, contact_powers, damping_factor
 from granjet.fields.dumps import Frame
 
@@ -44,34 +44,6 @@ timestep {c.dt}
 """ + "\n".join(COMPUTES) + "\n"
 
 
-def _frame(lmp, step: int, wall: bool) -> Frame:
-    n = lmp.get_natoms()
-    a = {k: np.array(lmp.numpy.extract_atom(k))[:n] for k in
-         ("id", "type", "radius", "rmass", "x", "v", "omega")}
-    order = np.argsort(a["id"])
-    a = {k: v[order] for k, v in a.items()}
-    wf = wp = None
-    if wall:
-        f = np.array(lmp.numpy.extract_fix("target", 1, 2))[:n][order]  # per-atom array
-        wf, wp = f[:, 1:3], f[:, 4:6]
-    return Frame(step=step, time=0.0, box=(-10, 10, -10, 10), ids=a["id"].astype(np.int64),
-                 types=a["type"].astype(np.int64), radius=a["radius"], mass=a["rmass"],
-                 pos=a["x"][:, :2], vel=a["v"][:, :2], omega=a["omega"][:, 2],
-                 virial=np.zeros((n, 3)), wall_force=wf, has_wall=wall, wall_point=wp)
-
-
-def _contacts(lmp, step: int) -> dict:
-    from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
-
-    f = lmp.numpy.extract_compute("cforce", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
-    ij = lmp.numpy.extract_compute("cpair", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
-    if f is None or len(np.atleast_2d(f)) == 0:
-        return {"step": step, "i": np.zeros(0, np.int64), "j": np.zeros(0, np.int64),
-                "fn": np.zeros(0), "ft": np.zeros((0, 2))}
-    f, ij = np.atleast_2d(f), np.atleast_2d(ij).astype(np.int64)
-    return {"step": step, "i": ij[:, 0], "j": ij[:, 1], "fn": f[:, 0], "ft": f[:, 1:3]}
-
-
 def _kinetic(frame: Frame) -> float:
     return float(np.sum(0.5 * frame.mass * np.sum(frame.vel**2, axis=1))
                  + np.sum(0.25 * frame.mass * frame.radius**2 * frame.omega**2))
@@ -86,14 +58,14 @@ def _collide(c, atoms: str, wall: bool = False):
     try:
         lmp.commands_string(_setup(c, wall) + atoms)
         lmp.command("run 0")
-        before = _kinetic(_frame(lmp, 0, wall))
+        before = _kinetic(engine_frame(lmp, 0, wall))
         lost = dict.fromkeys(CHANNELS, 0.0)
         for step in range(1, int(0.6 / c.dt)):  # 0.6 d at 1 U0: the gap, the collision
             lmp.command("run 1 pre no post no")
-            p = contact_powers(_frame(lmp, step, wall), _contacts(lmp, step), c)
+            p = contact_powers(engine_frame(lmp, step, wall), engine_contacts(lmp, step), c)
             for k in CHANNELS:
                 lost[k] += c.dt * p[k].sum()
-        after = _kinetic(_frame(lmp, step, wall))
+        after = _kinetic(engine_frame(lmp, step, wall))
     finally:
         lmp.close()
     return before - after, lost

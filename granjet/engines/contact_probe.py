@@ -52,21 +52,26 @@ COMPUTES = ("compute cforce all pair/local force p1 p2 cutoff radius",
             "compute cpair all property/local patom1 patom2 cutoff radius")
 
 
-def _frame(lmp, step: int) -> Frame:
+def engine_frame(lmp, step: int, wall: bool = True) -> Frame:
+    """The grains of the LAMMPS instance ``lmp`` now, as a frame (ordered by id), with the
+    target's contacts (``fix target``'s per-grain force and point) when ``wall``."""
     n = lmp.get_natoms()
     a = {k: np.array(lmp.numpy.extract_atom(k))[:n] for k in
          ("id", "type", "radius", "rmass", "x", "v", "omega")}
     order = np.argsort(a["id"])
     a = {k: v[order] for k, v in a.items()}
-    wall = np.array(lmp.numpy.extract_fix("target", 1, 2))[:n][order]
+    target = np.array(lmp.numpy.extract_fix("target", 1, 2))[:n][order] if wall else None
     return Frame(step=step, time=0.0, box=(0.0, 0.0, 0.0, 0.0),
                  ids=a["id"].astype(np.int64), types=a["type"].astype(np.int64),
                  radius=a["radius"], mass=a["rmass"], pos=a["x"][:, :2], vel=a["v"][:, :2],
-                 omega=a["omega"][:, 2], virial=np.zeros((n, 3)), wall_force=wall[:, 1:3],
-                 has_wall=True, wall_point=wall[:, 4:6])
+                 omega=a["omega"][:, 2], virial=np.zeros((n, 3)),
+                 wall_force=target[:, 1:3] if wall else None, has_wall=wall,
+                 wall_point=target[:, 4:6] if wall else None)
 
 
-def _contacts(lmp, step: int) -> dict:
+def engine_contacts(lmp, step: int) -> dict:
+    """The grain contacts of ``lmp`` now (the computes of :data:`COMPUTES`), as
+    :func:`granjet.fields.dissipation.contact_powers` takes them."""
     from lammps import LMP_STYLE_LOCAL, LMP_TYPE_ARRAY
 
     f = lmp.numpy.extract_compute("cforce", LMP_STYLE_LOCAL, LMP_TYPE_ARRAY)
@@ -131,7 +136,7 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
                 for _ in range(log_every // int(every)):
                     lmp.command(f"run {int(every)} pre no post no")
                     step = int(lmp.get_thermo("step"))
-                    p = contact_powers(_frame(lmp, step), _contacts(lmp, step), law)
+                    p = contact_powers(engine_frame(lmp, step), engine_contacts(lmp, step), law)
                     x, y = p["point"][:, 0], p["point"][:, 1]
                     inside = (np.abs(x) <= half) & (y >= -depth) & (y <= top)
                     for k in SUMS:

@@ -258,15 +258,15 @@ def sheet_thickness(density, ux, uy, grid, psi0_deg: float, target_width: float,
     sides = [points] if grid.folded else [points, points * np.array([-1.0, 1.0])]
     out = {"thickness": [], "flux": []}
     x, y = grid.x, grid.y
+    rho = np.nan_to_num(np.asarray(density, float))
+    fields = {"rho": rho, "mx": np.nan_to_num(rho * np.asarray(ux, float)),
+              "my": np.nan_to_num(rho * np.asarray(uy, float))}
+    interpolators = {name: RegularGridInterpolator((y, x), f) for name, f in fields.items()}
     for k, pts in enumerate(sides):
         if not (np.all((pts[:, 0] >= x[0]) & (pts[:, 0] <= x[-1]))
                 and np.all((pts[:, 1] >= y[0]) & (pts[:, 1] <= y[-1]))):
             return {"thickness": math.nan, "flux": math.nan}
-        rho = np.nan_to_num(np.asarray(density, float))
-        mx = np.nan_to_num(rho * np.asarray(ux, float))
-        my = np.nan_to_num(rho * np.asarray(uy, float))
-        read = {name: RegularGridInterpolator((y, x), field)(pts[:, ::-1])
-                for name, field in (("rho", rho), ("mx", mx), ("my", my))}
+        read = {name: f(pts[:, ::-1]) for name, f in interpolators.items()}
         sign = 1.0 if k == 0 else -1.0  # the left sheet's along-direction is mirrored
         along = sign * read["mx"] * t[0] + read["my"] * t[1]
         out["thickness"].append(np.trapezoid(read["rho"], s) / jet_width)

@@ -255,13 +255,25 @@ def max_overlap(x, y, diameter, width=None, period=None) -> float:
     float
         The largest overlap ``(d_i+d_j)/2 - r_ij`` in d (0 if nothing overlaps).
     """
+    return largest_overlap(np.column_stack([np.asarray(x, float), np.asarray(y, float)]),
+                           diameter, (width, period))
+
+
+def _distances(sep) -> np.ndarray:
+    # np.hypot in 2D: the disks' packings were made with it, bit for bit
+    return np.hypot(sep[:, 0], sep[:, 1]) if sep.shape[1] == 2 else np.linalg.norm(sep, axis=1)
+
+
+def largest_overlap(pos, diameter, periods) -> float:
+    """Largest overlap ``(d_i+d_j)/2 - r_ij`` of disks or spheres (``pos`` of shape (N, 2)
+    or (N, 3), ``periods`` as for :func:`pairs`), in d (0 if nothing overlaps)."""
     d = np.asarray(diameter, float)
     if d.size < 2:
         return 0.0
-    i, j, dx, dy = _pairs(x, y, float(d.max()), width, period)
+    i, j, sep = pairs(pos, float(d.max()), periods)
     if i.size == 0:
         return 0.0
-    gap = np.hypot(dx, dy) - 0.5 * (d[i] + d[j])
+    gap = _distances(sep) - 0.5 * (d[i] + d[j])
     return max(float(-gap.min()), 0.0)
 
 
@@ -290,16 +302,23 @@ def contact_statistics(x, y, diameter, width, period, min_overlap=0.0) -> dict:
         (mean contacts per non-rattler, 0 if every disk rattles), ``excess_contacts``
         (contacts among non-rattlers minus the isostatic ``2 (N' - 1)``).
     """
+    return contacts(np.column_stack([np.asarray(x, float), np.asarray(y, float)]), diameter,
+                    (width, period), min_overlap)
+
+
+def contacts(pos, diameter, periods, min_overlap=0.0) -> dict:
+    """:func:`contact_statistics` in any dimension D (``pos`` of shape (N, D)): rattlers
+    have fewer than D + 1 contacts, the isostatic count is ``D (N' - 1)``."""
     d = np.asarray(diameter, float)
-    n = d.size
-    i, j, dx, dy = _pairs(x, y, float(d.max()), width, period)
-    touch = np.hypot(dx, dy) < 0.5 * (d[i] + d[j]) - min_overlap
+    n, dim = d.size, np.shape(pos)[1]
+    i, j, sep = pairs(pos, float(d.max()), periods)
+    touch = _distances(sep) < 0.5 * (d[i] + d[j]) - min_overlap
     i, j = i[touch], j[touch]
     alive = np.ones(n, bool)
     while True:
         keep = alive[i] & alive[j]
         z = np.bincount(i[keep], minlength=n) + np.bincount(j[keep], minlength=n)
-        drop = alive & (z < 3)
+        drop = alive & (z < dim + 1)
         if not drop.any():
             break
         alive &= ~drop
@@ -309,7 +328,7 @@ def contact_statistics(x, y, diameter, width, period, min_overlap=0.0) -> dict:
         contacts=int(i.size),
         rattler_fraction=float(1.0 - n_alive / n) if n else 0.0,
         contact_number=float(2.0 * n_contacts / n_alive) if n_alive else 0.0,
-        excess_contacts=int(n_contacts - 2 * (n_alive - 1)) if n_alive else 0,
+        excess_contacts=int(n_contacts - dim * (n_alive - 1)) if n_alive else 0,
     )
 
 
@@ -710,12 +729,8 @@ class _Jammer:
     def contacts(self, min_overlap=0.0) -> dict:
         """:func:`contact_statistics` of the current state."""
         ly, pos = self.state()
-        if self.dims == 3:
-            from granjet.packing.spheres import contact_statistics_3d
-            return contact_statistics_3d(pos, self.diameters(), (self.width, ly, self.width),
-                                         min_overlap)
-        return contact_statistics(pos[:, 0], pos[:, 1], self.diameters(), self.width, ly,
-                                  min_overlap)
+        return contacts(pos, self.diameters(), (self.width, ly, self.width)[:self.dims],
+                        min_overlap)
 
     def jammed(self, r: _Relaxed, pressure: float) -> bool:
         """Whether relaxed state ``r`` is jammed: it converged keeping more than

@@ -34,7 +34,7 @@ from granjet.config import derived
 from granjet.errors import ConfigError, EngineError
 from granjet.files import atomic_file
 from granjet.packing import jamming as disks
-from granjet.packing.jamming import Packing, pairs
+from granjet.packing.jamming import Packing, contacts, largest_overlap
 
 #: part of the cache key of sphere packings (bump when their protocol changes)
 ALGORITHM_VERSION = "lammps-fire-jam3d-1"
@@ -79,13 +79,13 @@ class SpherePacking(Packing):
         return (w, self.length, w)
 
     def max_overlap(self) -> float:
-        return max_overlap_3d(self.positions(), self.diameter, self.periods())
+        return largest_overlap(self.positions(), self.diameter, self.periods())
 
     def hexatic_order(self) -> float:  # a 2D order parameter: not defined for spheres
         return float("nan")
 
     def contacts(self) -> dict:
-        return contact_statistics_3d(self.positions(), self.diameter, self.periods())
+        return contacts(self.positions(), self.diameter, self.periods())
 
     def stats(self) -> dict:
         c = self.contacts()
@@ -96,42 +96,6 @@ class SpherePacking(Packing):
                     jammed=bool(self.protocol.get("jammed", False)),
                     rattler_fraction=c["rattler_fraction"],
                     contact_number=c["contact_number"], protocol=dict(self.protocol))
-
-
-def max_overlap_3d(pos, diameter, periods=(None, None, None)) -> float:
-    """Largest overlap ``(d_i+d_j)/2 - r_ij`` of spheres, in d (0 if none)."""
-    d = np.asarray(diameter, float)
-    if d.size < 2:
-        return 0.0
-    i, j, sep = pairs(np.asarray(pos, float), float(d.max()), periods)
-    if i.size == 0:
-        return 0.0
-    gap = np.linalg.norm(sep, axis=1) - 0.5 * (d[i] + d[j])
-    return max(float(-gap.min()), 0.0)
-
-
-def contact_statistics_3d(pos, diameter, periods, min_overlap=0.0) -> dict:
-    """The disks' :func:`~granjet.packing.jamming.contact_statistics` for spheres:
-    rattlers have fewer than 4 contacts (d + 1), removed repeatedly; isostatic
-    non-rattlers have ``z = 6`` (2 d) contacts on average."""
-    d = np.asarray(diameter, float)
-    n = d.size
-    i, j, sep = pairs(np.asarray(pos, float), float(d.max()), periods)
-    touch = np.linalg.norm(sep, axis=1) < 0.5 * (d[i] + d[j]) - min_overlap
-    i, j = i[touch], j[touch]
-    alive = np.ones(n, bool)
-    while True:
-        keep = alive[i] & alive[j]
-        z = np.bincount(i[keep], minlength=n) + np.bincount(j[keep], minlength=n)
-        drop = alive & (z < 4)
-        if not drop.any():
-            break
-        alive &= ~drop
-    n_alive, n_contacts = int(alive.sum()), int(keep.sum())
-    return dict(contacts=int(i.size),
-                rattler_fraction=float(1.0 - n_alive / n) if n else 0.0,
-                contact_number=float(2.0 * n_contacts / n_alive) if n_alive else 0.0,
-                excess_contacts=int(n_contacts - 3 * (n_alive - 1)) if n_alive else 0)
 
 
 def draw_diameters_3d(volume, packing_fraction, polydispersity, rng) -> np.ndarray:
@@ -205,7 +169,7 @@ def _generate(width, length, polydispersity, seed, progress) -> SpherePacking:
     wrapped = np.column_stack([
         np.mod(xyz[:, 0] + width / 2, width) - width / 2, np.mod(xyz[:, 1], ly),
         np.mod(xyz[:, 2] + width / 2, width) - width / 2])
-    worst = max_overlap_3d(wrapped, diam, periods)
+    worst = largest_overlap(wrapped, diam, periods)
     if worst > PROTOCOL_MAX_OVERLAP:
         raise EngineError(stage="packing", command="approach to jamming",
                           message=f"the jammed sphere packing keeps an overlap of "
