@@ -18,7 +18,7 @@ from granjet import config
 from granjet.studies import figures as studies
 from granjet.analysis.pipeline import dead_zone_height
 from granjet.errors import ConfigError
-from granjet.studies.sweep import Point, average, grid, parse_set
+from granjet.studies.sweep import Point, average, grid, parse_set, run_order
 
 # A jet small and short enough for a test: D_jet = 10 d for 2 D_tar/U0 (about 20 s a run).
 TINY = """seed = 7
@@ -320,3 +320,21 @@ def test_a_point_whose_balance_does_not_close_is_flagged():
              "psi0_euler_deg": 54.24} for s in (1, 2)]
     (g,) = average(rows, ["k"])
     assert g["balance_closes"] is False and g["psi0_deg"] == 50.0
+
+
+def test_a_study_runs_alone_and_every_first_seed_runs_first(tmp_path):
+    from granjet.studies import paper
+
+    points = paper.all_points("full", ["rigidity"])
+    # the rigidity study at 20 d: four max_overlap values (the default's among them), 3 seeds
+    assert len(points) == 12 and {p.seed for p in points} == {1, 2, 3}
+    assert all(p.config(paper.base_config("full")).jet.width == 20.0 for p in points)
+    order = run_order(paper.base_config("full"), points)
+    assert [p.seed for p in order] == [1] * 4 + [2] * 4 + [3] * 4
+    # within a seed the stiffest grains (the smallest overlap: the shortest step) go first
+    first = [p.config(paper.base_config("full")).grains.max_overlap for p in order[:4]]
+    assert first == sorted(first)
+    proc = _granjet("paper", "--scale", "full", "--study", "rigidty", "--out", tmp_path / "P")
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "--study = 'rigidty'" in proc.stderr and "rigidity" in proc.stderr
+    assert not (tmp_path / "P").exists()

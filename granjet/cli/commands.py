@@ -400,7 +400,7 @@ def paper_submit_cli(args) -> int:
     out = Path(args.out or f"paper-{args.scale}").resolve()
     options = _slurm_options(args)
     table_args = ["paper", f"--scale={args.scale}", f"--out={out}", "--no-run"]
-    record = submit(paper.base_config(args.scale), paper.all_points(args.scale),
+    record = submit(paper.base_config(args.scale), paper.all_points(args.scale, args.study),
                     paper.pool(out), table_args, options, what=f"paper {args.scale} {out}",
                     name=f"granjet-paper-{args.scale}", throttle=args.jobs or 0)
     print_submitted(record, paper.pool(out))

@@ -33,7 +33,8 @@ FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "rank
          "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
          "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
          "plot": "--plot", "target_ratio": "--target-ratio", "chunks": "--chunks",
-         "every": "--every", "submit": "--submit", "status": "--status"}
+         "every": "--every", "submit": "--submit", "status": "--status",
+         "studies_to_run": "--study"}
 
 
 def _ratio(text: str) -> float:
@@ -142,9 +143,12 @@ def _cmd_paper(args) -> int:
 
         return commands.paper_submit_cli(args)
 
+    if args.study and args.scale == "paper":
+        raise ConfigError(f"--study = {args.study[0]!r}: the paper scale is one run, not "
+                          "studies; --study goes with --scale quick or full")
     result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
                         progress=log.info,
-                        run=not args.no_run)
+                        run=not args.no_run, studies_to_run=args.study)
     if args.scale != "paper":
         out = Path(args.out or f"paper-{args.scale}")
         print(f"{result['points_done']} runs, {result['engine_seconds'] / 60:.0f} core-min in "
@@ -297,6 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs at once, one core each (default: the machine's cores)")
     pp.add_argument("--no-run", action="store_true",
                     help="make the figures and the index from the runs already done")
+    pp.add_argument("--study", action="append", metavar="NAME", default=[],
+                    help="run only this study's points (repeatable; e.g. rigidity, "
+                         "time_step, window, grain_size); the figures and the index show "
+                         "every study with runs")
     _slurm_flags(pp)
     pp.set_defaults(func=_cmd_paper)
 

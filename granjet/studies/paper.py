@@ -143,10 +143,26 @@ def study_points(study: Study, base: config_mod.Config) -> list[Point]:
     return points
 
 
-def all_points(scale: str) -> list[Point]:
+def check_studies(scale: str, names) -> tuple[str, ...] | None:
+    """``names`` (``--study``) checked against the scale's studies; None for all of them."""
+    if not names:
+        return None
+    allowed = [s.name for s in SCALES[scale]["studies"]]
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"{arg('studies_to_run')} = {name!r}: the {scale!r} scale has no such "
+                              f"study; choose from {', '.join(allowed)}")
+    return tuple(dict.fromkeys(names))
+
+
+def all_points(scale: str, names=None) -> list[Point]:
+    """The points of the scale's studies (of those named in ``names`` if given)."""
     base = base_config(scale)
+    names = check_studies(scale, names)
     points: list[Point] = []
     for study in SCALES[scale]["studies"]:
+        if names is not None and study.name not in names:
+            continue
         for p in study_points(study, base):
             if p not in points:
                 points.append(p)
@@ -207,11 +223,12 @@ def _snapshot_point(scale: str, base, kind: str) -> Point:
 
 
 def make_paper(scale: str = "quick", out=None, jobs: int = 1,
-               progress=log.info, run: bool = True) -> dict:
+               progress=log.info, run: bool = True, studies_to_run=None) -> dict:
     """Run a scale's studies (resumable) and write every figure and ``index.html``.
 
     ``run = False`` makes the figures and the page from the runs already done (e.g. while
-    another process runs the rest).
+    another process runs the rest). ``studies_to_run`` (``--study``): run only these
+    studies' points; the figures and the page still show every study with runs.
 
     ``scale = "paper"`` writes the D_jet = 200 d cluster job instead (:func:`write_job`).
     Returns the numbers also written to ``OUT/paper.json``.
@@ -220,6 +237,7 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
         return write_job(Path(out or "paper-job"), progress)
     if scale not in SCALES:
         raise ConfigError(f"{arg('scale')} = {scale!r}: must be one of quick, full, paper")
+    to_run = all_points(scale, studies_to_run)
     out = Path(out or f"paper-{scale}")
     out.mkdir(parents=True, exist_ok=True)
     meta_path = out / "paper.json"
@@ -230,7 +248,7 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
     t0 = time.perf_counter()
     base = base_config(scale)
     points = all_points(scale)
-    failed = (sweep_mod.run_points(base, points, pool(out), jobs=jobs, progress=progress)
+    failed = (sweep_mod.run_points(base, to_run, pool(out), jobs=jobs, progress=progress)
               if run else [])
     figures = out / "figures"
     figures.mkdir(exist_ok=True)

@@ -229,20 +229,29 @@ def prepare_points(base: config_mod.Config, points: list[Point], out: Path,
     return todo
 
 
+def run_order(base: config_mod.Config, points: list[Point]) -> list[Point]:
+    """The points by seed (every point's first seed before any second seed), the costliest
+    first within a seed."""
+    return sorted(points, key=lambda p: (p.seed,
+                                         -plan_mod.estimate(p.config(base))["atom_steps"]))
+
+
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
                progress: Callable[[str], None] = log.info,
                label: str = "point", longest_first: bool = True) -> list[tuple[Point, str]]:
     """Run every point not yet analysed, up to ``jobs`` at once; see the module.
 
-    ``longest_first``: start the costliest points first (so the last to finish is a short
-    one); False keeps the order of ``points`` (a priority order).
+    ``longest_first``: in :func:`run_order` (a sweep stopped part-way has every point at
+    its first seeds; the last to finish is a short one); False keeps the order of
+    ``points`` (a priority order).
 
     Returns the points that failed with their log files (the others are done).
     """
     out = Path(out)
     todo = [(p, [*GRANJET, *cmd]) for p, cmd in prepare_points(base, points, out)]
     if longest_first:
-        todo.sort(key=lambda item: -plan_mod.estimate(item[0].config(base))["atom_steps"])
+        rank = {p: i for i, p in enumerate(run_order(base, [p for p, _ in todo]))}
+        todo.sort(key=lambda item: rank[item[0]])
     if todo:
         progress(f"{len(todo)} of {len(points)} {label}s to run, {min(jobs, len(todo))} at once")
     running: list[tuple[Point, subprocess.Popen, float]] = []
