@@ -13,6 +13,7 @@ from granjet.studies import figures as studies
 
 X_INF = 54.24                     # Euler's Psi0 at D_tar = D_jet: the truth of the synthetics
 DELTA = 1 / np.array([10, 14, 20, 28, 40, 56, 80.0])   # D_grain/D_tar of the points
+MU_S = 0.28                       # a yield friction, the truth of the mu_eff synthetic
 SIGMA = 0.05                      # deg, the noise of every point (and its quoted error)
 DRAWS = 400
 
@@ -112,7 +113,11 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
              "psi0_euler_deg": X_INF}
         for k, v in (("psi0_deg", X_INF - 30 * d ** 0.7), ("exit_speed", 1 - 2 * d),
                      ("temperature_warm", 0.1 * d), ("temperature_hot", 0.3 * d),
-                     ("euler_speed_rms", 0.5 * d ** 0.5), ("euler_pressure_rms", d)):
+                     ("euler_speed_rms", 0.5 * d ** 0.5), ("euler_pressure_rms", d),
+                     # a finite yield friction: mu_eff -> MU_S, the loss -> 0.3
+                     ("mu_eff_median", MU_S + 2 * d), ("budget_dissipation", 0.3 + 3 * d),
+                     ("inertial_number_median", 2.5 * d), ("axis_departure_height", 2 + 9 * d),
+                     ("axis_pressure_excess", 1.5 * d ** 0.8)):
             err = 0.01 * abs(v) + 1e-4
             p[k], p[k + "_err"] = v + rng.normal(0, err), err
         pts.append(p)
@@ -120,7 +125,7 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
     assert path.exists()
     for key in studies.EXTRAPOLATED:
         n = numbers[key]
-        assert {"values", "errors", "at_200", "continuum_fit", "continuum_fit_err",
+        assert {"values", "errors", "continuum_fit", "continuum_fit_err",
                 "at_200_fit", "at_200_fit_err", "model", "chi2", "fit"} <= set(n)
         fig = tmp_path / f"gs_{key}.png"
         assert n["figure"] == str(fig) and fig.read_bytes()[:4] == b"\x89PNG"
@@ -129,6 +134,9 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
     # Psi0's extrapolation recovers the truth it was made from, within its error
     p = numbers["psi0_deg"]
     assert abs(p["continuum_fit"] - X_INF) < 3 * p["continuum_fit_err"]
+    # and the yield friction its limit is made to have (3 sigma: a 0.3 % chance to fail)
+    m = numbers["mu_eff_median"]
+    assert abs(m["continuum_fit"] - MU_S) < 3 * m["continuum_fit_err"] < 0.05
 
 
 def _knob_table(psi0_shift: float) -> dict:

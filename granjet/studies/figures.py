@@ -474,6 +474,16 @@ EXTRAPOLATED = {
     "temperature_hot": ("T_G target edge / (rho_jet U0^2)", ()),
     "euler_speed_rms": ("|u| rms vs Euler (U0)", ((0.0, "Euler 0"),)),
     "euler_pressure_rms": ("p rms vs Euler (rho U0^2)", ((0.0, "Euler 0"),)),
+    # issue 20 items 4-6: does the loss, the friction and the early deceleration stay
+    # finite as the grains shrink (a yield friction mu_s), or vanish (the perfect fluid)?
+    "budget_dissipation": ("box: dissipated / energy in", ((0.0, "Euler (no loss) 0"),)),
+    "mu_eff_median": ("mu_eff = |tau|/p median near the target",
+                      ((0.0, "a fluid without yield stress 0"),)),
+    "inertial_number_median": ("inertial number I median near the target",
+                               ((0.0, "quasi-static 0"),)),
+    "axis_departure_height": ("height where the axis speed leaves Euler's (D_jet)", ()),
+    "axis_pressure_excess": ("axis pressure DEM - Euler at 1-1.6 D_jet (rho U0^2)",
+                             ((0.0, "Euler 0"),)),
 }
 
 
@@ -536,7 +546,8 @@ def grain_size_fits(table, path) -> dict:
         fig = _fit_figure(x, y, e, fit, label, refs,
                           path.with_name(f"{path.stem}_{key}{path.suffix or '.png'}"),
                           _prov(table, f"grain-size sweep, {key}"))
-        out[key] = {"fit": fit, "model": fit["model"], "chi2": fit["chi2"],
+        out[key] = {"values": y.tolist(), "errors": e.tolist(),
+                    "fit": fit, "model": fit["model"], "chi2": fit["chi2"],
                     "continuum_fit": fit["x_inf"], "continuum_fit_err": fit["x_inf_err"],
                     "at_200_fit": fit["at_eval"], "at_200_fit_err": fit["at_eval_err"],
                     "figure": str(fig)}
