@@ -151,3 +151,38 @@ def test_a_two_rank_point_under_srun_is_the_np_2_run(slurm_cluster, lammps_avail
     assert_same_run(Path(point["run_dir"]),
                     (reference, json.loads((reference / "summary.json").read_text())),
                     "(srun --mpi=pmi2 -n 2 in a job, against --np 2)")
+
+
+def test_the_paper_job_packs_on_one_task_then_runs(slurm_cluster, lammps_available, tmp_path,
+                                                    monkeypatch):
+    """``granjet paper --scale paper``'s scripts, on the tiny jet: submit.sh queues pack.sh
+    (one task: packing, tiles, decks, ``--prepare-only``) and job.sh after it (afterok),
+    which runs the prepared directory to the end and analyses it."""
+    from granjet.studies import paper
+
+    tiny = tmp_path / "tiny.toml"
+    tiny.write_text(config.load("small").replace(**TINY).to_toml())
+    job = tmp_path / "job"
+    paper.write_job(job, progress=lambda m: None, source=tiny)
+    assert "#SBATCH --ntasks=1" in (job / "pack.sh").read_text()
+    monkeypatch.setenv("GRANJET_VENV", sys.prefix)  # the jobs inherit the environment
+    submitted = subprocess.run(["bash", str(job / "submit.sh")], capture_output=True,
+                               text=True, timeout=60)
+    assert submitted.returncode == 0, submitted.stdout + submitted.stderr
+    pack_id, run_id = re.search(r"pack job (\d+), run job (\d+)", submitted.stdout).groups()
+    deadline = time.time() + PATIENCE
+    while time.time() < deadline:
+        queue = subprocess.run(["squeue", "-h", "-j", f"{pack_id},{run_id}"],
+                               capture_output=True, text=True).stdout
+        if not queue.strip():
+            break
+        time.sleep(3)
+    else:
+        pytest.fail(f"the paper's jobs did not end within {PATIENCE} s: {queue}")
+    pack_log = (job / f"granjet-pack-{pack_id}.log").read_text()
+    assert "prepared (packing, tiles, decks)" in pack_log, pack_log
+    run_log = (job / f"granjet-{run_id}.log").read_text()
+    meta = json.loads((job / "run" / "run.json").read_text())
+    assert meta["status"] == "complete", run_log
+    summary = json.loads((job / "run" / "summary.json").read_text())
+    assert summary["analysis"]["psi0_deg"] > 0 and summary["seed"] == config.load(tiny).seed

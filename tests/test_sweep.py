@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -255,7 +256,28 @@ def test_paper_scale_writes_a_cluster_job(tmp_path):
     assert 3e12 < plan["atom_steps"] < 2e13 and plan["predicted_seconds"] > 0
     script = (tmp_path / "job" / "job.sh").read_text()
     assert "granjet run --resume run" in script and "#SBATCH --ntasks=256" in script
+    # the packing (hours on one core) is a one-task job of its own, before the run's
+    pack = (tmp_path / "job" / "pack.sh").read_text()
+    assert "#SBATCH --ntasks=1" in pack and "--prepare-only" in pack
+    assert plan["packing_seconds"] > 3600
+    hours = int(re.search(r"#SBATCH --time=(\d+):00:00", pack).group(1))
+    assert hours * 3600 >= 1.5 * plan["packing_seconds"]
+    assert "--dependency=afterok" in (tmp_path / "job" / "submit.sh").read_text()
     assert not (tmp_path / "job" / "run").exists()
+
+
+def test_prepare_only_makes_the_run_directory_and_runs_nothing(tmp_path):
+    # (its resume, on the real Slurm: tests/test_slurm.py, the paper job's test)
+    out = tmp_path / "tiny"
+    proc = _granjet("run", "small", "--out", out, "--prepare-only", "--np", "2")
+    assert proc.returncode == 2 and "--prepare-only" in proc.stderr and "--np" in proc.stderr
+    assert not out.exists() and "Traceback" not in proc.stderr
+    proc = _granjet("run", "small", "--out", out, "--prepare-only")
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "prepared" and (out / "tile.0.data").exists()
+    assert not (out / "ledger.csv").exists() and not (out / "summary.json").exists()
+    assert "granjet run --resume" in proc.stderr
 
 
 def test_plan_predicts_the_small_jets_cost(small_run):

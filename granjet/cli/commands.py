@@ -117,7 +117,9 @@ def run_cli(args) -> int:
                           "for its MPI ranks)")
     run_dir = run(args.config, out=args.out, ranks=args.np, engine=args.engine,
                   resume=args.resume, overwrite=getattr(args, "overwrite", False),
-                  analyze=not args.no_analyze)
+                  analyze=not args.no_analyze, prepare_only=args.prepare_only)
+    if args.prepare_only:
+        return 0
     if launcher.world().rank != 0:  # under an MPI launcher rank 0 alone reports
         return 0
     print_summary(run_dir, rundir.read_summary(run_dir))
@@ -129,6 +131,7 @@ def _replicas_cli(args) -> int:
     given = [name for name, value in (("--resume", args.resume), ("--np", args.np),
                                       ("--engine", args.engine),
                                       ("--no-analyze", args.no_analyze),
+                                      ("--prepare-only", args.prepare_only),
                                       ("--overwrite", args.overwrite)) if value]
     if given:
         raise ConfigError(f"--replicas = {args.replicas}: must not be combined with "
@@ -393,7 +396,7 @@ def paper_submit_cli(args) -> int:
     if args.scale == "paper":
         raise ConfigError("--scale paper --submit slurm: the paper-scale job is one run on "
                           "many ranks; write it with `granjet paper --scale paper --out DIR` "
-                          "and submit DIR/job.sh with sbatch")
+                          "and run DIR/submit.sh (its packing job, then the run after it)")
     if args.no_run:
         raise ConfigError("--no-run: must not be combined with --submit (the figures job "
                           "that --submit queues runs `granjet paper --no-run` itself)")

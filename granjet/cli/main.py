@@ -34,7 +34,7 @@ FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "rank
          "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
          "plot": "--plot", "target_ratio": "--target-ratio", "chunks": "--chunks",
          "every": "--every", "submit": "--submit", "status": "--status",
-         "studies_to_run": "--study"}
+         "studies_to_run": "--study", "prepare_only": "--prepare-only"}
 
 
 def _ratio(text: str) -> float:
@@ -226,6 +226,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--engine", choices=engines, help="overrides run.engine")
     r.add_argument("--resume", metavar="RUN_DIR", help="continue a stopped run")
     r.add_argument("--no-analyze", action="store_true", help="skip the analysis at the end")
+    r.add_argument("--prepare-only", action="store_true", dest="prepare_only",
+                   help="make the packing, tiles and decks and stop (one core); `granjet run "
+                        "--resume DIR` runs it later on any ranks: a cluster's pack job")
     r.add_argument("--overwrite", action="store_true",
                    help="replace a finished or stopped run already in --out")
     r.add_argument("--replicas", type=_positive_int("--replicas"), metavar="N",

@@ -432,11 +432,14 @@ run in <code>runs/</code> with its config, seed and versions.</p>
     return path
 
 
-def write_job(out: Path, progress=log.info) -> dict:
+def write_job(out: Path, progress=log.info, source: Path | None = None) -> dict:
     """The paper-scale job: ``config.toml`` (inputs/examples/paper.toml), ``plan.json``
-    (grains, steps, atom-steps, predicted core-hours) and ``job.sh``; nothing runs."""
+    (grains, steps, atom-steps, predicted core-hours, the packing's seconds), ``pack.sh``
+    (one task: the packing and the run directory), ``job.sh`` (the run on its ranks) and
+    ``submit.sh`` (queues pack.sh, then job.sh after it); nothing runs. ``source``: another
+    config than the paper's (the tests' small jet)."""
     out.mkdir(parents=True, exist_ok=True)
-    src = config_mod.EXAMPLES / "paper.toml"
+    src = Path(source) if source is not None else config_mod.EXAMPLES / "paper.toml"
     cfg = config_mod.load(src)
     ranks = cfg.run.ranks
     est = plan_mod.estimate(cfg, ranks=ranks)
@@ -445,13 +448,23 @@ def write_job(out: Path, progress=log.info) -> dict:
     numbers = {"scale": "paper", **est, "core_hours": core_hours,
                "hours_at_ranks_ideal": core_hours / ranks, "hours_at_ranks": hours,
                "config": cfg.to_dict()}
+    # the packing (hours on one core at 200 d) is a job of its own, so that the ranks do
+    # not wait for it and its time does not count against the run's limit
+    pack_seconds = plan_mod.packing_seconds(cfg)
+    numbers["packing_seconds"] = pack_seconds
     write_text_atomic(out / "config.toml", src.read_text())
     write_json_atomic(out / "plan.json", numbers)
-    write_text_atomic(out / "job.sh", render(
-        "slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
-        limit=max(1, math.ceil(3 * hours)), **est))
-    (out / "job.sh").chmod(0o755)
+    scripts = {"job.sh": render("slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
+                                limit=max(1, math.ceil(3 * hours)), **est),
+               "pack.sh": render("slurm/paper_pack.sh.j2", ranks=ranks,
+                                 packing_minutes=pack_seconds / 60,
+                                 pack_limit=max(1, math.ceil(2 * pack_seconds / 3600))),
+               "submit.sh": render("slurm/paper_submit.sh.j2", ranks=ranks)}
+    for name, text in scripts.items():
+        write_text_atomic(out / name, text)
+        (out / name).chmod(0o755)
     progress(f"the paper's job (D_jet = {cfg.jet.width:g} d) is in {out}: {est['grains']} "
-             f"grains, {est['atom_steps']:.3g} atom-steps, about {core_hours:.0f} core-hours; "
-             f"submit it with `sbatch {out / 'job.sh'}`")
+             f"grains, {est['atom_steps']:.3g} atom-steps, about {core_hours:.0f} core-hours "
+             f"after a packing of about {pack_seconds / 3600:.1f} h on one core; submit it "
+             f"with `{out / 'submit.sh'}` (pack.sh, then job.sh after it)")
     return numbers

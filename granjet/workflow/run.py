@@ -35,7 +35,7 @@ from granjet.analysis.pipeline import analyze as run_analysis
 
 def run(config: str | Path | config_mod.Config | None = None, out: str | Path | None = None,
         ranks: int | None = None, engine: str | None = None, resume: str | Path | None = None,
-        overwrite: bool = False, analyze: bool = True) -> Path:
+        overwrite: bool = False, analyze: bool = True, prepare_only: bool = False) -> Path:
     """Simulate a jet end to end and return its run directory.
 
     Started by a site's MPI launcher (``srun granjet run``, ``mpiexec -n N granjet
@@ -52,8 +52,22 @@ def run(config: str | Path | config_mod.Config | None = None, out: str | Path | 
         Override ``run.ranks`` and ``run.engine``.
     resume : path, optional
         Continue the run in this directory from its last checkpoint instead.
+    prepare_only : bool
+        Make the packing (one core: hours for the largest jets), the tiles and the decks,
+        and stop; ``run(resume=run_dir)`` runs it later, on any number of ranks (a
+        cluster's pack job before its MPI job: the ranks do not wait for the packing).
     """
     world = launcher.world()
+    if prepare_only:
+        if resume is not None or (ranks or 1) > 1 or (world.launched and world.size > 1):
+            raise ConfigError(f"{arg('prepare_only')}: prepares a new run on one process; "
+                              f"not with {arg('resume')}, {arg('ranks')} > 1 or an MPI "
+                              "launcher's ranks (resume the prepared run on those)")
+        run_dir, _cfg, lock = _open(config, out, ranks, engine, None, overwrite)
+        lock.release()
+        log.info(f"{run_dir}: prepared (packing, tiles, decks); run it with `granjet run "
+                 f"--resume {run_dir}`, on any number of ranks")
+        return run_dir
     if world.launched:
         return _run_launched(world, config, out, ranks, engine, resume, overwrite, analyze)
     started = time.perf_counter()
