@@ -168,3 +168,22 @@ def test_convergence_verdict_follows_the_seed_errors(tmp_path, shift, converged)
     assert ("not converged" in text) is (not converged)
     if not converged:
         assert "psi0_deg at grains.steps_per_collision = 12.5" in text
+
+
+@pytest.mark.parametrize("signal, verdict", [(0.0, "noise"), (0.05, "signal")])
+def test_window_study_tells_a_median_that_is_noise_from_signal(tmp_path, signal, verdict):
+    """The divergence median of a field that is only noise falls with its floor as the
+    window grows (floor ~ 1/sqrt(T)); one with a true divergence of 0.05 stays above it."""
+    pts = []
+    for window in (8.0, 16.0, 30.0):
+        floor = 0.02 * (8.0 / window) ** 0.5
+        p = {"time.average": window, "jet.width": 20.0, "seeds": [1]}
+        for name, _ in studies.CONVERGENCE_NUMBERS:
+            p[name], p[name + "_err"] = 1.0, 0.1
+        p["divergence_median"] = math.hypot(signal, floor)  # noise adds to the signal
+        p["divergence_median_floor"] = floor
+        pts.append(p)
+    _, numbers = studies.convergence({"versions": {}, "points": pts}, "time.average",
+                                     tmp_path / "w.png", "window", 8.0)
+    text = studies.convergence_sentence("window", "time.average", "window", numbers)
+    assert "divergence median 0.0" in text and f": {verdict}" in text

@@ -167,6 +167,12 @@ NUMBERS = (
     Number("temperature_hot", "T_G hot", group="temperature"),
     Number("divergence_median", "divergence median", group="divergence"),
     Number("vorticity_median", "vorticity median", group="vorticity"),
+    # the medians of the same estimators on the frames' scatter alone (docs/method.md):
+    # a median at its floor is noise, above it signal
+    Number("divergence_median_floor", "divergence noise floor", group="divergence",
+           about="floor", err=None, tables=("sweep",)),
+    Number("vorticity_median_floor", "vorticity noise floor", group="vorticity",
+           about="floor", err=None, tables=("sweep",)),
     Number("euler_speed_rms", "DEM - Euler speed rms", group="euler_speed", about="euler"),
     Number("euler_p_rms", "DEM - Euler p/p_max rms", group="euler_p", about="euler"),
     Number("euler_pressure_rms", "DEM - Euler p rms", group="euler_pressure",

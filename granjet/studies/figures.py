@@ -564,6 +564,9 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
+#: a median is signal, not noise, when above this many times its noise floor (the
+#: floor's own scatter between seeds is ~10-20 %: docs/results.md)
+SIGNAL_OVER_FLOOR = 1.5
 
 
 def convergence(table, key, path, label, default) -> tuple[Path, dict]:
@@ -577,9 +580,16 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
     numbers: dict = {key: x.tolist(), "default": default, "changes": {}}
     fig, axes = plots.figure(2, 4, figsize=(14, 6))
     resolved = []
+    numbers["floors"] = {}
     for ax, (name, lab) in zip(np.ravel(axes), CONVERGENCE_NUMBERS):
         y, e = _col(pts, name), _col(pts, name + "_err")
         ax.errorbar(x, y, yerr=e, fmt="o", capsize=3, ms=6)
+        if pts and name + "_floor" in pts[0]:
+            # the median of pure noise with the same window: falls with it as 1/sqrt(T)
+            floor = _col(pts, name + "_floor")
+            ax.plot(x, floor, "x--", color="0.5", lw=1, label="noise floor")
+            ax.legend(fontsize=7)
+            numbers["floors"][name] = {"median": y.tolist(), "floor": floor.tolist()}
         if at.size:
             ax.axvline(default, color="0.7", lw=1, zorder=0)
         ax.set_title(lab, fontsize=9)
@@ -612,10 +622,35 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
         return f"{name} ({label}): not measured (no point at the default)"
     values = ", ".join(f"{v:g}" for v in numbers[key])
     if numbers["converged"]:
-        return (f"{name} ({label} = {values}): converged: no headline number moves by "
+        text = (f"{name} ({label} = {values}): converged: no headline number moves by "
                 f"more than {RESOLVED:g} of its errors from the default "
                 f"{numbers['default']:g}")
-    return (f"{name} ({label} = {values}): not converged: "
-            + "; ".join(numbers["resolved_changes"])
-            + f" move by more than {RESOLVED:g} errors from the default "
-              f"{numbers['default']:g}")
+    else:
+        text = (f"{name} ({label} = {values}): not converged: "
+                + "; ".join(numbers["resolved_changes"])
+                + f" move by more than {RESOLVED:g} errors from the default "
+                  f"{numbers['default']:g}")
+    return text + "".join(f"; {verdict}" for verdict in floor_verdicts(numbers))
+
+
+def floor_verdicts(numbers: dict) -> list[str]:
+    """For each median with a noise floor (divergence, vorticity), across the knob's
+    values: signal when it stays above :data:`SIGNAL_OVER_FLOOR` floors at every value,
+    noise when it is within that of its floor at the knob's largest value."""
+    out = []
+    for name, f in numbers.get("floors", {}).items():
+        med, floor = np.asarray(f["median"]), np.asarray(f["floor"])
+        ok = np.isfinite(med) & np.isfinite(floor) & (floor > 0)
+        if not ok.any():
+            continue
+        ratio = med[ok] / floor[ok]
+        kind = ("signal (it stays above its floor)" if ratio.min() > SIGNAL_OVER_FLOOR
+                else "noise (it is at its floor)" if ratio[-1] <= SIGNAL_OVER_FLOOR
+                else "partly noise")
+        out.append(f"{name.replace('_', ' ')} {_span(med[ok])} against its noise floor "
+                   f"{_span(floor[ok])}: {kind}")
+    return out
+
+
+def _span(v) -> str:
+    return f"{v[0]:.3g}" if len(v) == 1 else f"{v[0]:.3g} -> {v[-1]:.3g}"
