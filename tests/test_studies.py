@@ -187,3 +187,20 @@ def test_window_study_tells_a_median_that_is_noise_from_signal(tmp_path, signal,
                                      tmp_path / "w.png", "window", 8.0)
     text = studies.convergence_sentence("window", "time.average", "window", numbers)
     assert "divergence median 0.0" in text and f": {verdict}" in text
+
+
+def test_convergence_table_marks_what_moved(tmp_path):
+    _, converged = studies.convergence(_knob_table(0.2), "grains.steps_per_collision",
+                                       tmp_path / "a.png", "steps per collision", 25.0)
+    _, moved = studies.convergence(_knob_table(0.5), "grains.steps_per_collision",
+                                   tmp_path / "b.png", "steps per collision", 25.0)
+    for numbers in (converged, moved):
+        numbers["sentence"] = "a sentence"
+    text = studies.convergence_table(
+        {"a": converged, "b": moved},
+        {k: ("grains.steps_per_collision", "steps per collision") for k in "ab"})
+    lines = text.splitlines()
+    assert lines[0].startswith("| knob | value (default) | Psi0 (deg)")
+    rows = [ln for ln in lines if ln.startswith("| steps per collision | 12.5 (25)")]
+    assert len(rows) == 2 and "+0.2 ± 0.14 |" in rows[0] and "**+0.5 ± 0.14**" in rows[1]
+    assert sum(ln == "- a sentence" for ln in lines) == 2

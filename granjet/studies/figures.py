@@ -633,6 +633,37 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
     return text + "".join(f"; {verdict}" for verdict in floor_verdicts(numbers))
 
 
+def convergence_table(knobs: dict, labels: dict) -> str:
+    """The knob studies as one markdown table: a row per knob value away from the default,
+    each headline number's change from the default with its error (bold when resolved:
+    more than :data:`RESOLVED` errors), and per knob its verdict sentence below.
+
+    ``knobs``: study name -> :func:`convergence`'s numbers (with ``sentence``); ``labels``:
+    study name -> (key, label)."""
+    names = [n for n, _ in CONVERGENCE_NUMBERS]
+    head = ("| knob | value (default) | " + " | ".join(lab for _, lab in CONVERGENCE_NUMBERS)
+            + " |\n|" + " --- |" * (len(names) + 2))
+    rows, sentences = [], []
+    for study, numbers in knobs.items():
+        if not numbers.get("changes"):
+            continue
+        key, label = labels[study]
+        values = sorted({r[key] for rows_ in numbers["changes"].values() for r in rows_})
+        for v in values:
+            cells = []
+            for name in names:
+                r = next((r for r in numbers["changes"].get(name, []) if r[key] == v), None)
+                if r is None or not math.isfinite(r["change"]):
+                    cells.append("-")
+                    continue
+                cell = f"{r['change']:+.2g} ± {r['change_err']:.2g}"
+                cells.append(f"**{cell}**" if r["resolved"] else cell)
+            rows.append(f"| {label} | {v:g} ({numbers['default']:g}) | " + " | ".join(cells)
+                        + " |")
+        sentences.append(f"- {numbers.get('sentence', study)}")
+    return "\n".join([head, *rows, "", *sentences]) + "\n"
+
+
 def floor_verdicts(numbers: dict) -> list[str]:
     """For each median with a noise floor (divergence, vorticity), across the knob's
     values: signal when it stays above :data:`SIGNAL_OVER_FLOOR` floors at every value,

@@ -278,6 +278,10 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
                 table, study.key, path, {"friction": "grain friction mu",
                                          "restitution": "restitution e"}[study.name])
         made[study.name] = str(path.relative_to(out))
+    knobs = {name: numbers[name] for name in KNOBS if name in numbers}
+    if knobs:
+        write_text_atomic(out / "convergence.md", studies.convergence_table(
+            knobs, {name: KNOBS[name][:2] for name in knobs}))
     if (figures / "study_grain_size.png").exists():
         made["2b"] = made["grain_size"]
     sources = {"1b": _snapshot_point(scale, base, "stick"),
