@@ -470,3 +470,53 @@ def test_seed_12345_of_the_default_jet_converges(tmp_path):
     # phi_J at W = 20, L = 160 is 0.841 +- 0.001 (module docstring): 4 sd
     assert abs(p.packing_fraction - 0.841) < 0.004
     assert abs(s["contact_number"] - 4.0) < 0.03
+
+
+def _disks(cache_dir, progress=None):
+    return pk.make_packing(W, L, None, A, SEED, cache_dir=cache_dir, progress=progress)
+
+
+def _spheres(cache_dir, progress=None):
+    from granjet.packing.spheres import make_sphere_packing
+
+    return make_sphere_packing(5.0, 10.0, A, SEED, cache_dir=cache_dir, progress=progress)
+
+
+@pytest.mark.lammps
+@pytest.mark.parametrize("make", [_disks, _spheres], ids=["disks", "spheres"])
+def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
+    """Killed half-way (here: an interrupt after a relaxation, its checkpoint saved), the
+    next call resumes from ``<key>.partial.npz`` and makes the packing never interrupted,
+    bit for bit; the checkpoint goes once the packing is cached."""
+    _lammps_or_skip()
+    from granjet.packing import jamming
+
+    reference = make(tmp_path / "reference")
+    half = reference.protocol["relaxations"] // 2
+    assert half >= 3  # an approach with several relaxations to replay
+    monkeypatch.setattr(jamming, "CHECKPOINT_SECONDS", 0.0)  # save after every relaxation
+    live = jamming._Jammer.relax
+
+    def killed_after_half(self, *args, **kwargs):
+        r = live(self, *args, **kwargs)
+        if self.relaxations == half:
+            raise KeyboardInterrupt  # as a kill would, after the save
+        return r
+
+    monkeypatch.setattr(jamming._Jammer, "relax", killed_after_half)
+    with pytest.raises(KeyboardInterrupt):
+        make(tmp_path / "killed")
+    partial = list((tmp_path / "killed").glob("*.partial.npz"))
+    assert len(partial) == 1 and not list((tmp_path / "killed").glob("*[0-9a-f].npz"))
+    monkeypatch.setattr(jamming._Jammer, "relax", live)
+    said = []
+    resumed = make(tmp_path / "killed", progress=said.append)
+    assert any(f"resumed from {partial[0]} after {half} relaxations" in m for m in said), said
+    for name in ("x", "y", "z", "diameter"):
+        if hasattr(reference, name):
+            assert np.array_equal(getattr(resumed, name), getattr(reference, name)), name
+    assert resumed.length == reference.length
+    drop = {"wall_time"}
+    assert ({k: v for k, v in resumed.protocol.items() if k not in drop}
+            == {k: v for k, v in reference.protocol.items() if k not in drop})
+    assert not partial[0].exists()

@@ -73,6 +73,11 @@ ALGORITHM_VERSION = "lammps-fire-jam-1"
 
 TEMPLATE = "lammps/packing.lmp.j2"
 
+#: A packing being made saves its progress at most this often (wall seconds; after a
+#: relaxation): killed, it loses at most this much and the next call resumes it, to the
+#: same bits (:class:`_Checkpoint`).
+CHECKPOINT_SECONDS = 300.0
+
 
 #: Pressure, in units of kn (2D: force per length over kn), the approach to jamming aims
 #: at. The largest overlap of a jammed state is a few times p/kn in d.
@@ -646,6 +651,11 @@ class _Jammer:
         self.dims = dims
         self.iterations = 0
         self.relaxations = 0
+        #: every relaxation's outcome and every state read, in order (:class:`_Checkpoint`)
+        self.journal: list[tuple[str, object]] = []
+        #: a resumed packing's journal, replayed without LAMMPS until it runs out
+        self.replay: list[tuple[str, object]] = []
+        self.checkpoint: _Checkpoint | None = None
         try:
             self.lmp = open_lammps(("-log", str(run_dir / "log.lammps"), "-screen", "none",
                                     "-nocite"))
@@ -687,6 +697,13 @@ class _Jammer:
         state: relaxing it to the end is slow near jamming and tells nothing more); or
         after ``maxiter`` steps.
         """
+        if self.replay:
+            kind, r = self.replay.pop(0)
+            assert kind == "relax", kind
+            self.iterations += r.iterations
+            self.relaxations += 1
+            self.journal.append(("relax", r))
+            return r
         if phi is not None:
             ly = self.area / (self.width * phi)
             if self.dims == 3:
@@ -705,11 +722,24 @@ class _Jammer:
                 break
         self.iterations += steps
         self.relaxations += 1
-        return _Relaxed(phi=self.phi(), pressure=pressure, fmax=fmax, iterations=steps,
-                        converged=converged)
+        r = _Relaxed(phi=self.phi(), pressure=pressure, fmax=fmax, iterations=steps,
+                     converged=converged)
+        self.journal.append(("relax", r))
+        if self.checkpoint is not None:
+            self.checkpoint.maybe_save(self)
+        return r
 
     def state(self):
-        """(period, ids, positions): enough to restore the disks exactly."""
+        """(period, positions by atom id): enough to restore the disks exactly."""
+        if self.replay:
+            kind, st = self.replay.pop(0)
+            assert kind == "state", kind
+        else:
+            st = self._read_state()
+        self.journal.append(("state", st))
+        return st
+
+    def _read_state(self):
         nlocal = int(self.lmp.extract_global("nlocal"))
         ids = np.array(self.lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()[:nlocal]
         pos = np.array(self.lmp.numpy.extract_atom("x"), dtype=float)[:nlocal, :self.dims]
@@ -719,6 +749,8 @@ class _Jammer:
     def restore(self, state):
         """Put the disks back where :meth:`state` found them (LAMMPS may have resorted
         them in memory since, so positions are matched by atom id)."""
+        if self.replay:  # LAMMPS already holds the checkpoint's state, which came later
+            return
         ly, pos = state
         self.command(f"change_box all y final 0.0 {float(ly)!r} units box")
         nlocal = int(self.lmp.extract_global("nlocal"))
@@ -728,9 +760,15 @@ class _Jammer:
 
     def contacts(self, min_overlap=0.0) -> dict:
         """:func:`contact_statistics` of the current state."""
-        ly, pos = self.state()
-        return contacts(pos, self.diameters(), (self.width, ly, self.width)[:self.dims],
-                        min_overlap)
+        if self.replay:
+            kind, c = self.replay.pop(0)
+            assert kind == "contacts", kind
+        else:
+            ly, pos = self._read_state()
+            c = contacts(pos, self.diameters(), (self.width, ly, self.width)[:self.dims],
+                         min_overlap)
+        self.journal.append(("contacts", c))
+        return c
 
     def jammed(self, r: _Relaxed, pressure: float) -> bool:
         """Whether relaxed state ``r`` is jammed: it converged keeping more than
@@ -751,11 +789,115 @@ class _Jammer:
         return 2.0 * rad[np.argsort(ids)]
 
 
-def _setup(x, y, d, width, height, polydispersity, seed, run_dir, p):
-    _write_start(run_dir / "start.data", x, y, d, width, height)
+class _Checkpoint:
+    """A packing's progress on disk, ``<cache key>.partial.npz`` beside the cached ones.
+
+    Saved after a relaxation (at most every :data:`CHECKPOINT_SECONDS`): the journal of
+    the protocol so far (each relaxation's outcome and each state it read) and LAMMPS's
+    atoms as they are in its memory (ids, positions, radii in memory order, the step and
+    the period). It only reads LAMMPS, so the packing does not depend on when it saved.
+    Resumed (:meth:`resume`), LAMMPS starts from those atoms in that order, at that step,
+    and the protocol replays its journal without LAMMPS up to the saved relaxation: what
+    follows is the computation never interrupted, bit for bit (the minimiser keeps no
+    state between relaxations, and the atoms' order sets the order of the force sums).
+    """
+
+    def __init__(self, path: Path, key: str):
+        self.path, self.key = Path(path), key
+        self.saved = time.monotonic()
+
+    def maybe_save(self, jam: "_Jammer") -> None:
+        if time.monotonic() - self.saved < CHECKPOINT_SECONDS:
+            return
+        lmp = jam.lmp
+        nlocal = int(lmp.extract_global("nlocal"))
+        arrays = {
+            "ids": np.array(lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()[:nlocal],
+            "x": np.array(lmp.numpy.extract_atom("x"), dtype=float)[:nlocal].copy(),
+            "radius": np.array(lmp.numpy.extract_atom("radius"), dtype=float).ravel()[:nlocal],
+            "step": np.int64(lmp.extract_global("ntimestep")),
+            "period": np.float64(jam.period()),
+            "kinds": np.array([k for k, _ in jam.journal]),
+            "relaxed": np.array([[r.phi, r.pressure, r.fmax, r.iterations, r.converged]
+                                 for k, r in jam.journal if k == "relax"], dtype=float),
+            "contacts": np.array(json.dumps([c for k, c in jam.journal if k == "contacts"])),
+            "key": np.array(self.key)}
+        states = [st for k, st in jam.journal if k == "state"]
+        for i, (ly, pos) in enumerate(states):
+            arrays[f"state{i}_ly"], arrays[f"state{i}_pos"] = np.float64(ly), pos
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        with atomic_file(self.path) as tmp, open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+        self.saved = time.monotonic()
+
+    def load(self) -> dict | None:
+        """The saved progress, or None (none, or not this packing's, or unreadable)."""
+        if not self.path.exists():
+            return None
+        try:
+            with np.load(self.path, allow_pickle=False) as f:
+                data = {k: f[k] for k in f.files}
+            if str(data["key"]) != self.key:
+                return None
+        except Exception:  # a half-written or foreign file: start afresh
+            return None
+        relaxed, counted = iter(data["relaxed"]), iter(json.loads(str(data["contacts"])))
+        journal, n_state = [], 0
+        for kind in data["kinds"]:
+            if kind == "relax":
+                phi, pressure, fmax, iterations, converged = next(relaxed)
+                journal.append(("relax", _Relaxed(float(phi), float(pressure), float(fmax),
+                                                  int(iterations), bool(converged))))
+            elif kind == "contacts":
+                journal.append(("contacts", next(counted)))
+            else:
+                journal.append(("state", (float(data[f"state{n_state}_ly"]),
+                                          np.array(data[f"state{n_state}_pos"]))))
+                n_state += 1
+        data["journal"] = journal
+        return data
+
+    def remove(self) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _resume_lammps(jam: _Jammer, saved: dict) -> None:
+    """Put LAMMPS where the checkpoint left it: the atoms (read from a data file written
+    in the saved memory order) at their exact positions, and the step."""
+    ids = np.array(jam.lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()
+    nlocal = int(jam.lmp.extract_global("nlocal"))
+    if not np.array_equal(ids[:nlocal], saved["ids"]):
+        raise EngineError(stage="packing", command="resume from checkpoint",
+                          message="the atoms did not come back in their saved order",
+                          run_dir=jam.run_dir)
+    x = jam.lmp.numpy.extract_atom("x")
+    x[:nlocal] = saved["x"]  # read_data wrapped the atoms outside the box: not this run
+    jam.command(f"reset_timestep {int(saved['step'])}")
+    jam.replay = list(saved["journal"])
+
+
+def _write_saved(path, saved: dict, width: float, dims: int) -> None:
+    """The checkpoint's atoms as a LAMMPS data file, in their saved memory order."""
+    ly = float(saved["period"])
+    zlo, zhi = (-width / 2, width / 2) if dims == 3 else (-0.5, 0.5)
+    lines = ["granjet packing checkpoint", "", f"{saved['ids'].size} atoms", "1 atom types",
+             "", f"{-width / 2:.17g} {width / 2:.17g} xlo xhi", f"0 {ly:.17g} ylo yhi",
+             f"{zlo:.17g} {zhi:.17g} zlo zhi", "", "Atoms # sphere", ""]
+    pos = np.zeros((saved["ids"].size, 3))
+    pos[:, :saved["x"].shape[1]] = saved["x"]
+    lines += [f"{i} 1 {2 * r:.17g} 1 {p[0]:.17g} {p[1]:.17g} {p[2]:.17g}"
+              for i, r, p in zip(saved["ids"], saved["radius"], pos)]
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def _setup(x, y, d, width, height, polydispersity, seed, run_dir, p, data=None):
+    """The LAMMPS instance, from the random start (or from ``data``, a checkpoint's)."""
+    if data is None:
+        data = run_dir / "start.data"
+        _write_start(data, x, y, d, width, height)
     deck = render_deck(xlo=-width / 2, xhi=width / 2, n=d.size,
                        polydispersity=polydispersity, seed=seed, version=ALGORITHM_VERSION,
-                       start_data=str(run_dir / "start.data"), **_deck_params(p))
+                       start_data=str(data), **_deck_params(p))
     deck_path = run_dir / "packing.lmp"
     deck_path.write_text(deck)
     area = float(np.sum(np.pi * d**2 / 4.0))
@@ -902,7 +1044,8 @@ def _wrapped(width, ly, pos):
     return x, y
 
 
-def _generate(width, length, packing_fraction, polydispersity, seed, progress, run_dir=None):
+def _generate(width, length, packing_fraction, polydispersity, seed, progress, run_dir=None,
+              checkpoint: _Checkpoint | None = None):
     rng = np.random.default_rng(seed)
     phi_n = PHI_JAMMED if packing_fraction is None else packing_fraction
     d = draw_diameters(width, length, phi_n, polydispersity, rng)
@@ -918,8 +1061,18 @@ def _generate(width, length, packing_fraction, polydispersity, seed, progress, r
         if progress:
             progress(f"packing: {msg}")
 
-    say(f"{d.size} disks in {width:g} x {length:g} d, running LAMMPS")
-    jam = _setup(x0, y0, d, width, height, polydispersity, seed, run_dir, p)
+    saved = checkpoint.load() if checkpoint is not None else None
+    if saved is None:
+        say(f"{d.size} disks in {width:g} x {length:g} d, running LAMMPS")
+        jam = _setup(x0, y0, d, width, height, polydispersity, seed, run_dir, p)
+    else:
+        data = run_dir / "checkpoint.data"
+        _write_saved(data, saved, width, dims=2)
+        jam = _setup(x0, y0, d, width, height, polydispersity, seed, run_dir, p, data=data)
+        _resume_lammps(jam, saved)
+        say(f"{d.size} disks in {width:g} x {length:g} d, resumed from {checkpoint.path} "
+            f"after {int(np.sum(saved['kinds'] == 'relax'))} relaxations")
+    jam.checkpoint = checkpoint
     try:
         final, jammed, info = _run_protocol(jam, p, packing_fraction, say)
         ly, pos = jam.state()
@@ -1002,7 +1155,9 @@ def make_packing(width, length, packing_fraction=None, polydispersity=0.2, seed=
             return packing
 
     t0 = time.perf_counter()
-    packing = _generate(width, length, packing_fraction, polydispersity, seed, progress)
+    checkpoint = _Checkpoint(path.with_name(path.stem + ".partial.npz"), path.stem)
+    packing = _generate(width, length, packing_fraction, polydispersity, seed, progress,
+                        checkpoint=checkpoint)
     elapsed = time.perf_counter() - t0
     if packing_fraction is not None and packing.protocol["jammed"]:
         raise ConfigError(
@@ -1015,6 +1170,7 @@ def make_packing(width, length, packing_fraction=None, polydispersity=0.2, seed=
     meta = dict(version=ALGORITHM_VERSION, target_packing_fraction=packing_fraction,
                 wall_time=elapsed, **stats)
     _save(packing, path, meta)
+    checkpoint.remove()
     if progress:
         progress(f"packing: {packing.n} disks, {'jammed at ' if stats['jammed'] else ''}phi "
                  f"{stats['packing_fraction']:.4f}, L {packing.length:.2f} d, max overlap "

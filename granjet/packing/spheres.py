@@ -134,7 +134,8 @@ def _start_data(path: Path, pos, d, width, height) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
-def _generate(width, length, polydispersity, seed, progress) -> SpherePacking:
+def _generate(width, length, polydispersity, seed, progress,
+              checkpoint: disks._Checkpoint | None = None) -> SpherePacking:
     rng = np.random.default_rng(seed)
     d = draw_diameters_3d(width * width * length, PHI_JAMMED_3D, polydispersity, rng)
     p = _protocol_3d(polydispersity)
@@ -148,15 +149,25 @@ def _generate(width, length, polydispersity, seed, progress) -> SpherePacking:
         if progress:
             progress(f"packing: {msg}")
 
-    say(f"{d.size} spheres in {width:g} x {length:g} x {width:g} d, running LAMMPS")
-    _start_data(run_dir / "start.data", pos, d, width, height)
+    saved = checkpoint.load() if checkpoint is not None else None
+    data = run_dir / ("start.data" if saved is None else "checkpoint.data")
+    if saved is None:
+        say(f"{d.size} spheres in {width:g} x {length:g} x {width:g} d, running LAMMPS")
+        _start_data(data, pos, d, width, height)
+    else:
+        disks._write_saved(data, saved, width, dims=3)
     deck = disks.render_deck(xlo=-width / 2, xhi=width / 2, n=d.size,
                              polydispersity=polydispersity, seed=seed,
                              version=ALGORITHM_VERSION, dimension=3,
-                             start_data=str(run_dir / "start.data"), **disks._deck_params(p))
+                             start_data=str(data), **disks._deck_params(p))
     (run_dir / "packing.lmp").write_text(deck)
     volume = float(np.sum(np.pi * d**3 / 6.0))
     jam = disks._Jammer(run_dir / "packing.lmp", run_dir, width, volume, p["kn"], dims=3)
+    if saved is not None:
+        disks._resume_lammps(jam, saved)
+        say(f"{d.size} spheres in {width:g} x {length:g} x {width:g} d, resumed from "
+            f"{checkpoint.path} after {int(np.sum(saved['kinds'] == 'relax'))} relaxations")
+    jam.checkpoint = checkpoint
     try:
         final, jammed, info = disks._run_protocol(jam, p, None, say)
         ly, xyz = jam.state()
@@ -219,7 +230,8 @@ def make_sphere_packing(width, length, polydispersity=0.2, seed=12345, *, cache_
                 progress(f"packing: {packing.n} spheres from cache {path}")
             return packing
     t0 = time.perf_counter()
-    packing = _generate(width, length, polydispersity, seed, progress)
+    checkpoint = disks._Checkpoint(path.with_name(path.stem + ".partial.npz"), path.stem)
+    packing = _generate(width, length, polydispersity, seed, progress, checkpoint=checkpoint)
     packing.protocol["wall_time"] = round(time.perf_counter() - t0, 3)
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic_file(path) as tmp, open(tmp, "wb") as fh:
@@ -227,6 +239,7 @@ def make_sphere_packing(width, length, polydispersity=0.2, seed=12345, *, cache_
                  width=packing.width, length=packing.length,
                  polydispersity=packing.polydispersity, seed=packing.seed,
                  protocol=json.dumps(packing.protocol))
+    checkpoint.remove()
     if progress:
         s = packing.stats()
         progress(f"packing: {packing.n} spheres, jammed at phi {s['packing_fraction']:.4f}, "
