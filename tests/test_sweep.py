@@ -360,3 +360,33 @@ def test_a_study_runs_alone_and_every_first_seed_runs_first(tmp_path):
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "--study = 'rigidty'" in proc.stderr and "rigidity" in proc.stderr
     assert not (tmp_path / "P").exists()
+
+
+def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path):
+    """A point that changes only the analysis (a bin-size study) is not simulated again:
+    its dumps are the default point's (hard links), its fields are binned its own way,
+    and its files say its own config."""
+    import h5py
+
+    from granjet import config as config_mod
+    from granjet.studies.sweep import run_points
+
+    (tmp_path / "tiny.toml").write_text(TINY)
+    base = config_mod.load(tmp_path / "tiny.toml")
+    points = grid({"analysis.bin_size": [2.5, 5.0]}, (7,))
+    points = [p.canonical(base) for p in points]
+    out = tmp_path / "S"
+    assert run_points(base, points, out, jobs=2, progress=lambda m: None) == []
+    coarse = next(p for p in points if p.values).run_dir(out)
+    fine = next(p for p in points if not p.values).run_dir(out)
+    frame = sorted((fine / "dumps").iterdir())[-1]
+    assert (coarse / "dumps" / frame.name).stat().st_ino == frame.stat().st_ino
+    assert "engine:" not in (coarse.parent / "seed-7.log").read_text()  # no engine ran
+    summary = json.loads((coarse / "summary.json").read_text())
+    assert summary["config"]["analysis"]["bin_size"] == 5.0
+    assert summary["trajectory_of"] == str(fine.resolve())
+    meta = json.loads((coarse / "run.json").read_text())
+    assert meta["provenance"]["config"]["analysis"]["bin_size"] == 5.0
+    with h5py.File(coarse / "fields.h5") as f, h5py.File(fine / "fields.h5") as g:
+        ny = [h["y"].size for h in (f, g)]
+    assert abs(ny[1] / ny[0] - 2) < 0.2  # bins twice as tall

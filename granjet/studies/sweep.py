@@ -24,6 +24,7 @@ import io
 import itertools
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -37,7 +38,7 @@ from granjet import log
 from granjet.config import plan as plan_mod
 from granjet import rundir
 from granjet.errors import ConfigError, EngineError, arg
-from granjet.files import write_json_atomic, write_text_atomic
+from granjet.files import read_json, write_json_atomic, write_text_atomic
 from granjet.analysis.numbers import as_float, in_table
 from granjet.rundir import provenance
 from granjet.rundir.lock import die_with_parent
@@ -236,6 +237,48 @@ def run_order(base: config_mod.Config, points: list[Point]) -> list[Point]:
                                          -plan_mod.estimate(p.config(base))["atom_steps"]))
 
 
+def trajectory_of(point: Point, base: config_mod.Config) -> Point | None:
+    """The point whose run is ``point``'s trajectory when ``point`` changes only how the
+    dumps are analysed (``analysis.*``: the deck, the packing and every step are the
+    same): ``point`` without those changes. None if it changes none of them, or if the
+    fields are binned during the run (``output.fields`` other than dumps)."""
+    kept = tuple((k, v) for k, v in point.values if not k.startswith("analysis."))
+    if len(kept) == len(point.values) or point.config(base).output.fields != "dumps":
+        return None
+    return Point(kept, point.seed).canonical(base)
+
+
+def share_trajectory(point: Point, source: Point, base: config_mod.Config, out: Path) -> None:
+    """``point``'s run directory from ``source``'s finished run: its dumps, ledger, target
+    record, energy probe and tiles hard-linked (copied across file systems), its config,
+    run.json and summary (without the analysis) saying ``point``'s config and the run they
+    came from. Then ``granjet run --resume`` only analyses it."""
+    src, dst = source.run_dir(out), point.run_dir(out)
+    cfg = point.config(base)
+    skip = {rundir.CONFIG_FILE, rundir.SUMMARY_FILE, rundir.RUN_FILE, rundir.FIELDS_FILE}
+    for f in sorted(src.rglob("*")):
+        rel = f.relative_to(src)
+        if f.is_dir() or rel.parts[0] in ("figures", rundir.CHECKPOINTS_DIR) or \
+                str(rel) in skip or f.name.startswith("."):
+            continue
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(f, dst / rel)
+        except OSError:
+            shutil.copy2(f, dst / rel)
+    record = provenance.record(cfg)
+    meta = read_json(src / rundir.RUN_FILE, "run file")
+    meta["provenance"] = {**meta.get("provenance", {}), **{k: record[k] for k in
+                                                           ("config", "config_toml", "seed")}}
+    summary = rundir.read_summary(src)
+    summary.pop(rundir.ANALYSIS, None)
+    summary.update({k: record[k] for k in ("config", "config_toml", "seed")},
+                   trajectory_of=str(src.resolve()))
+    write_text_atomic(dst / rundir.CONFIG_FILE, cfg.to_toml())
+    write_json_atomic(dst / rundir.SUMMARY_FILE, summary)
+    write_json_atomic(dst / rundir.RUN_FILE, meta)  # last: the run directory is whole
+
+
 def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: int = 1,
                progress: Callable[[str], None] = log.info,
                label: str = "point", longest_first: bool = True) -> list[tuple[Point, str]]:
@@ -243,11 +286,35 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
 
     ``longest_first``: in :func:`run_order` (a sweep stopped part-way has every point at
     its first seeds; the last to finish is a short one); False keeps the order of
-    ``points`` (a priority order).
+    ``points`` (a priority order). A point that changes only the analysis of another
+    point's run (:func:`trajectory_of`; a bin-size study) is not simulated again: once
+    that run is done, it is analysed from its dumps (:func:`share_trajectory`).
 
     Returns the points that failed with their log files (the others are done).
     """
     out = Path(out)
+    later = {}
+    for p in points:
+        source = trajectory_of(p, base)
+        if source is not None and (source in points or status(source, out) == "done"):
+            later[p] = source
+    failed = _run_queue(base, [p for p in points if p not in later], out, jobs, progress,
+                        label, longest_first)
+    ready = []
+    for p, source in later.items():
+        if status(p, out) != "done" and not (p.run_dir(out) / rundir.RUN_FILE).exists():
+            if status(source, out) != "done":
+                failed_file(p, out).write_text(f"its trajectory's run ({source.slug} seed "
+                                               f"{source.seed}) did not finish\n")
+                failed.append((p, str(log_file(source, out))))
+                continue
+            share_trajectory(p, source, base, out)
+        ready.append(p)
+    return failed + _run_queue(base, ready, out, jobs, progress, label, longest_first)
+
+
+def _run_queue(base, points, out, jobs, progress, label, longest_first):
+    """:func:`run_points` for points that each need a ``granjet run`` of their own."""
     todo = [(p, [*GRANJET, *cmd]) for p, cmd in prepare_points(base, points, out)]
     if longest_first:
         rank = {p: i for i, p in enumerate(run_order(base, [p for p, _ in todo]))}
