@@ -146,3 +146,50 @@ def test_sheet_thickness_of_a_synthetic_sheet(folded):
     # a cut that leaves the grid gives no number
     assert math.isnan(sheet_thickness(density, ux, uy, grid, 50.0, 20.0, D,
                                       distance=5.0)["thickness"])
+
+
+def _fan(psi_lo=40.0, psi_hi=60.0, rays=11, spacing=0.01, length=150.0, seed=3):
+    """Two fanning sheets from the target's edges: straight rays at angles psi_lo..psi_hi
+    from -y, the faster the steeper (u = 1 - 0.01 (psi - psi_lo)), grains evenly spaced
+    along each ray (a random phase a ray), so every ray carries the same grains per unit
+    length. Returns (pos, vel, the exact flux angle in deg, the exact flux speed)."""
+    rng = np.random.default_rng(seed)
+    pos, vel, fx, fy, mdot = [], [], 0.0, 0.0, 0.0
+    for psi_deg in np.linspace(psi_lo, psi_hi, rays):
+        psi, u = math.radians(psi_deg), 1.0 - 0.01 * (psi_deg - psi_lo)
+        d = np.array([math.sin(psi), -math.cos(psi)])
+        s = np.arange(rng.uniform(0, spacing), length, spacing)
+        for side in (1.0, -1.0):
+            p = np.array([0.5 * D_TAR, 0.0]) + s[:, None] * d
+            v = np.tile(u * d, (s.size, 1))
+            p[:, 0] *= side
+            v[:, 0] *= side
+            pos.append(p)
+            vel.append(v)
+        # a ray's fluxes per grain per unit length: mass u, momentum u^2 (sin, -cos)
+        mdot, fx, fy = mdot + u, fx + u * u * math.sin(psi), fy - u * u * math.cos(psi)
+    return (np.concatenate(pos), np.concatenate(vel), math.degrees(math.atan2(fx, -fy)),
+            math.hypot(fx, fy) / mdot)
+
+
+def test_flux_angle_is_the_fans_and_does_not_depend_on_the_box():
+    """The sheets' momentum flux out of any box around the target gives the fan's
+    momentum-weighted angle and speed, whatever the box; the region estimator, which
+    weights a grain by its time in a region, moves with the box (why granjet's Psi0 used
+    to depend on domain.side by 5 deg at D_jet = 10 d)."""
+    from granjet.fields.ejecta import angle_from_sums, flux_sums, speed_from_sums
+
+    pos, vel, psi_exact, speed_exact = _fan()
+    mass, types, virial = np.ones(len(pos)), np.ones(len(pos), int), np.zeros((len(pos), 3))
+    flux, region = [], []
+    for half, depth in ((25.0, 15.0), (40.0, 15.0), (25.0, 35.0)):
+        s = flux_sums(pos, vel, mass, types, virial, half, depth, 40.0).sum(axis=0)
+        flux.append((math.degrees(angle_from_sums(s)), speed_from_sums(s)))
+        inside = (np.abs(pos[:, 0]) < half) & (pos[:, 1] > -depth)
+        r = stream_sums(pos[inside], vel[inside], mass[inside], types[inside], D_TAR, 5.0)
+        region.append(math.degrees(angle_from_sums(r.sum(axis=0))))
+    for psi, speed in flux:
+        # the strip count's discreteness: a spacing of 0.01 d in a 2 d strip, 0.5 %
+        assert psi == pytest.approx(psi_exact, abs=0.05)
+        assert speed == pytest.approx(speed_exact, rel=5e-3)
+    assert max(region) - min(region) > 1.0  # the region estimator moves with the box

@@ -144,10 +144,13 @@ def test_small_run_is_unchanged(before, tmp_path):
                 compared += 1
         assert compared >= 20
     numbers = [json.loads((d / "summary.json").read_text())["analysis"] for d in (old, new)]
+    # Psi0 and the exit speed come from the sheets' momentum flux now; the estimator that
+    # gave them before is psi0_region (and the momentum closure's formula takes the new)
+    renamed = {"psi0_deg": "psi0_region_deg", "psi0_err_deg": "psi0_region_err_deg",
+               "exit_speed": "exit_speed_region"}
     for key in ("psi0_deg", "psi0_err_deg", "exit_speed", "temperature_warm",
-                "momentum_closure", "feed_load_fraction", "euler_speed_rms",
-                "budget_dissipation"):
-        assert numbers[0][key] == numbers[1][key], key
+                "feed_load_fraction", "euler_speed_rms", "budget_dissipation"):
+        assert numbers[0][key] == numbers[1][renamed.get(key, key)], key
 
 
 def test_default_deck_directory_is_unchanged(before, tmp_path):

@@ -42,7 +42,9 @@ DEFINITIONS = {
     "p_max": "pressure on the target at its centre, from the target's contact forces on "
              "the strip |x| < bin_size (without wall columns in the dumps: the mean "
              "pressure of the bins beside x = 0 in the first row above the target)",
-    "exit_speed": "speed of the mean velocity of the ejecta grains (those of psi0), in U0",
+    "exit_speed": "the sheets' momentum flux out of the control box over their mass flux "
+                  "(|F| / Mdot, the flux of psi0), in U0",
+    "exit_speed_region": "speed of the mean velocity of the grains of psi0_region, in U0",
     "target_force": "mean y force of the grains on the target over the window, from the "
                     "ledger (averaged over steps), in rho_jet U0^2 D_jet; _euler: 1 - cos Psi0; "
                     "target_face_force: the sum of target_profile's strips (target.csv)",
@@ -58,8 +60,15 @@ DEFINITIONS = {
              "balanced sign flips of the block fields about their mean",
     "centreline_packing": "packing fraction at heights (D_jet) above the target, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
-    "psi0": "direction of the mean velocity of mobile grains beyond the target edge and "
-            "below its surface by D_jet/4, moving away from the axis",
+    "psi0": "direction of the momentum the two sheets carry out of the control box "
+            "(its sides and bottom, the contact stress across them counted): atan2(F_x, "
+            "-F_y), the left sheet mirrored; the same through any box in a steady flow "
+            "(granjet.fields.ejecta); psi0_method says which estimator gave it (region "
+            "where the fields were binned in the run)",
+    "psi0_region": "direction of the mean velocity of mobile grains beyond the target edge "
+                   "and below its surface by D_jet/4, moving away from the axis: weighted "
+                   "by their time in that region, so it depends on the box (granjet's psi0 "
+                   "before 2026-12-18)",
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
                            "1.5 D_jet of the target (and more than one bin from it, where "
                            "the contour traces the wall) to the Euler free streamlines",
@@ -163,6 +172,9 @@ class Number:
 NUMBERS = (
     Number("psi0_deg", "ejecta angle Psi0", group="psi0", err="psi0_err_deg"),
     Number("exit_speed", "exit speed"),
+    Number("psi0_region_deg", "Psi0, region estimator", group="psi0",
+           err="psi0_region_err_deg"),
+    Number("exit_speed_region", "exit speed, region estimator", group="exit_speed"),
     Number("temperature_warm", "T_G warm", group="temperature"),
     Number("temperature_hot", "T_G hot", group="temperature"),
     Number("divergence_median", "divergence median", group="divergence"),

@@ -323,10 +323,11 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
     cg = CoarseGrain(series, info.box, bin_size=an.bin_size, fold=an.fold, blocks=blocks,
                      min_samples=an.min_samples, rho_jet=info.jet_density,
                      target_width=D_tar, wall=cfg.target.kind)
-    ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
+    ej = EjectaAngle(series, D_tar, D_jet, blocks=blocks, box=info.box)  # the flux
+    ej_region = EjectaAngle(series, D_tar, D_jet, blocks=blocks)
     budget = ControlBudget(series, D_tar, D_jet, info.box, blocks=blocks)
     try:
-        run_together([cg, ej, budget])
+        run_together([cg, ej, ej_region, budget])
     except GranjetError:
         if series.dropped and len(series.dropped) == len(series):
             step, why = next(iter(series.dropped.items()))
@@ -336,7 +337,7 @@ def _from_dumps(run_dir: Path, info: dict, cfg, complete_frames: bool, reader: s
         raise
     first = series.files[0][1]
     read = dict(reader=resolve_reader(reader, first), dump_format=parse_name(first.name)[1],
-                budget=budget.results)
+                budget=budget.results, ejecta_region=ej_region.results)
     return cg.results, ej.results, blocks, len(series), dict(series.dropped), read
 
 
@@ -407,7 +408,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
                exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
-               **_independent_errors(e),
+               psi0_method=e.method, **_independent_errors(e), **_region_numbers(read),
                euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["axis"] & euler["euler_inside"].astype(bool),
@@ -582,6 +583,16 @@ def _mean_flow_numbers(b, fields, grid, info: RunRecord) -> dict:
     translation = b.energy_out_over_in - b.energy_out_rotation - b.energy_out_stress
     return {"budget_energy_out_mean": mean / b.inflow_energy,
             "budget_energy_out_fluctuation": translation - mean / b.inflow_energy}
+
+
+def _region_numbers(read: dict) -> dict:
+    """The region estimator's Psi0 and exit speed (granjet.fields.ejecta) beside the
+    flux's: how much the old definition differed; {} where only one was measured."""
+    e = read.get("ejecta_region")
+    if e is None:
+        return {}
+    return dict(psi0_region_deg=e.psi0_deg, psi0_region_err_deg=e.psi0_err_deg,
+                exit_speed_region=e.exit_speed, exit_speed_region_err=e.exit_speed_err)
 
 
 def _independent_errors(e) -> dict:

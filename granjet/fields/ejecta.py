@@ -1,6 +1,22 @@
 """The ejecta angle Psi0: the direction of the two outgoing streams.
 
-The streams are the grains that have passed the target: beyond its edge by a margin
+Two estimators. **Flux** (the headline, :func:`flux_sums`): the momentum the two sheets
+carry out of the control box around the target (:func:`granjet.fields.budget.control_box`:
+its sides and bottom, half a jet width inside the simulation box), per unit time, the
+contact stress across the box's sides counted: ``Psi0 = atan2(F_x, -F_y)`` with ``F_x``
+the outward x-momentum flux (left sheet mirrored) and ``F_y`` the y-momentum flux through
+the sides and the bottom, and the exit speed ``|F| / Mdot``. In a steady flow with no
+force outside the target these fluxes are the same through any such box (what the
+target's force balances), so the estimate does not depend on where the box is: measured
+on the D_jet = 10 d jet, 50.95, 51.06 and 50.85 deg with the box's side at 1.25 and 2.5
+D_jet and its bottom at 2.5 (2026-12-17; docs/results.md).
+
+**Region** (:func:`stream_sums`, ``psi0_region_deg``): the direction of the mean
+velocity of the grains inside a region past the target. It weights each grain by how
+long it stays in the region, not by what it carries out, so it depends on the region:
+45.3, 50.2 and 46.3 deg on the same three boxes. It was granjet's Psi0 before.
+
+The region's streams are the grains that have passed the target: beyond its edge by a margin
 (``|x| > D_tar/2 + margin``), below its surface by the same margin (``y < -margin``),
 mobile (type 1) and moving away from the axis (``sign(x) vx > 0``). Without gravity they
 fly straight once there, so the direction of their mean velocity (mass-weighted) is the
@@ -19,6 +35,7 @@ import math
 
 import numpy as np
 
+from granjet.fields.budget import control_box
 from granjet.fields.coarse import FrameAnalysis, Results, block_error, correlated_error
 
 #: the streams' margin beyond the target's edge and below its surface, in D_jet
@@ -64,6 +81,35 @@ def stream_sums(pos, vel, mass, types, target_width, margin) -> np.ndarray:
         k = sel & (side == s)
         m = mass[k]
         out[row] = (k.sum(), m.sum(), (m * vx_out[k]).sum(), (m * vel[k, 1]).sum())
+    return out
+
+
+def flux_sums(pos, vel, mass, types, virial, half_width: float, depth: float, top: float,
+              strip: float = 2.0) -> np.ndarray:
+    """The two sheets' outflow from the control box ``|x| <= half_width``, ``-depth <= y
+    <= top`` in one frame, per unit time, shaped like :func:`stream_sums` (row 0 the right
+    sheet: the right side and the bottom's x > 0; row 1 the left): grains in the strips,
+    mass flux, outward x-momentum flux ``sign(x) (m v_x v_n - S_xn)`` and y-momentum flux
+    ``m v_y v_n - S_yn``. A grain within ``strip/2`` of a side carries across it ``m v_n /
+    strip`` (as :func:`granjet.fields.budget.side_sums`); ``virial`` is ``(sxx, syy,
+    sxy)``, pressure x area, negative in compression; mobile grains (type 1) only."""
+    x, y = pos[:, 0], pos[:, 1]
+    vx, vy = vel[:, 0], vel[:, 1]
+    sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
+    mobile = np.asarray(types) == 1
+    h = 0.5 * strip
+    sides = (((np.abs(np.abs(x) - half_width) < h) & (y >= -depth) & (y <= top), "side"),
+             ((np.abs(y + depth) < h) & (np.abs(x) <= half_width), "bottom"))
+    out = np.zeros((2, len(STREAM_SUMS)))
+    for at, kind in sides:
+        for row, sign in enumerate((1.0, -1.0)):
+            k = at & mobile & (np.sign(x) == sign)
+            m = mass[k]
+            nx, ny = (sign, 0.0) if kind == "side" else (0.0, -1.0)
+            vn = vx[k] * nx + vy[k] * ny
+            fx = sign * (m * vx[k] * vn - (sxx[k] * nx + sxy[k] * ny))
+            fy = m * vy[k] * vn - (sxy[k] * nx + syy[k] * ny)
+            out[row] += (k.sum(), np.sum(m * vn) / strip, fx.sum() / strip, fy.sum() / strip)
     return out
 
 
@@ -119,10 +165,12 @@ class EjectaAngle(FrameAnalysis):
     results.sums : ndarray, shape (blocks, 2, len(STREAM_SUMS))
     """
 
-    def __init__(self, frames, target_width, jet_width, margin=None, blocks=4):
+    def __init__(self, frames, target_width, jet_width, margin=None, blocks=4, box=None):
         super().__init__(frames, blocks)
         self.target_width = float(target_width)
         self.margin = ejecta_margin(jet_width) if margin is None else float(margin)
+        #: with the simulation box: the flux estimator through the control box inside it
+        self.control = None if box is None else control_box(target_width, jet_width, box)
 
     def _prepare(self):
         self._sums = np.zeros((self.n_blocks, 2, len(STREAM_SUMS)))
@@ -130,13 +178,17 @@ class EjectaAngle(FrameAnalysis):
 
     def _single_frame(self):
         f = self._frame
-        s = stream_sums(f.pos, f.vel, f.mass, f.types, self.target_width, self.margin)
+        if self.control is None:
+            s = stream_sums(f.pos, f.vel, f.mass, f.types, self.target_width, self.margin)
+        else:
+            s = flux_sums(f.pos, f.vel, f.mass, f.types, f.virial, *self.control)
         self._sums[self._block] += s
         self._frame_sums.append(s)
 
     def _conclude(self):
         self._results = ejecta_results(self._sums, self.margin, self.n_frames,
-                                       frame_sums=np.array(self._frame_sums))
+                                       frame_sums=np.array(self._frame_sums),
+                                       method="region" if self.control is None else "flux")
 
 
 #: How the quoted errors of Psi0 and the exit speed are made (summary.json's
@@ -193,7 +245,8 @@ def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
     return out
 
 
-def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None) -> Results:
+def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None,
+                   method: str = "region") -> Results:
     """:class:`EjectaAngle`'s results from per-block stream sums, shape (blocks, 2,
     len(STREAM_SUMS)), however they were summed (over dump frames, or in the engine:
     :mod:`granjet.fields.insitu`); ``margin`` in d. ``frame_sums``, shape (frames, 2,
@@ -211,7 +264,7 @@ def ejecta_results(sums, margin: float, n_frames: int, frame_sums=None) -> Resul
         psi0_right_deg=math.degrees(angle_from_sums(total[0])),
         psi0_left_deg=math.degrees(angle_from_sums(total[1])),
         block_psi0_deg=blocks, samples=int(total[:, 0].sum()), margin=float(margin),
-        sums=sums.copy(), n_frames=int(n_frames))
+        sums=sums.copy(), n_frames=int(n_frames), method=method)
 
 
 def sheet_thickness(density, ux, uy, grid, psi0_deg: float, target_width: float,
