@@ -210,16 +210,21 @@ def test_analysis_from_insitu_matches_analysis_from_dumps(both):
     b = analysis.analyze(both, figures=False, source="dumps")
     assert a["fields_source"] == "insitu" and b["fields_source"] == "dumps"
     assert a["frames_used"] == b["frames_used"] == 7 and a["unavailable"] == {}
+    # the in-situ sums hold the region estimator's streams only (no per-grain stresses at
+    # the control box's sides): its psi0 is the dumps' psi0_region, and it says so
+    assert a["psi0_method"] == "region" and b["psi0_method"] == "flux"
+    same = {"psi0_deg": "psi0_region_deg", "exit_speed": "exit_speed_region"}
     for key in ("psi0_deg", "exit_speed", "temperature_warm", "euler_speed_rms",
                 "divergence_median", "centreline_packing"):
         # fields from the two sums agree to ~1e-9 (tests above); statistics of them
         # (means, medians, fits) move by as little
-        if isinstance(b[key], dict):
-            for k in b[key]:
-                assert a[key][k] == pytest.approx(b[key][k], rel=1e-6, nan_ok=True), key
+        other = same.get(key, key)
+        if isinstance(b[other], dict):
+            for k in b[other]:
+                assert a[key][k] == pytest.approx(b[other][k], rel=1e-6, nan_ok=True), key
         else:
-            assert a[key] == pytest.approx(b[key], rel=1e-6, nan_ok=True), key
-    assert np.isfinite(a["psi0_deg"]) and a["psi0_samples"] == b["psi0_samples"] > 0
+            assert a[key] == pytest.approx(b[other], rel=1e-6, nan_ok=True), key
+    assert np.isfinite(a["psi0_deg"]) and a["psi0_samples"] == b["psi0_region_samples"] > 0
 
 
 def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed_and_resumed):

@@ -592,7 +592,8 @@ def _region_numbers(read: dict) -> dict:
     if e is None:
         return {}
     return dict(psi0_region_deg=e.psi0_deg, psi0_region_err_deg=e.psi0_err_deg,
-                exit_speed_region=e.exit_speed, exit_speed_region_err=e.exit_speed_err)
+                psi0_region_samples=e.samples, exit_speed_region=e.exit_speed,
+                exit_speed_region_err=e.exit_speed_err)
 
 
 def _independent_errors(e) -> dict:
