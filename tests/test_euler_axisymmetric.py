@@ -237,3 +237,56 @@ def test_to_dict_is_json_ready():
     assert back["geometry"] == "planar" and isinstance(back["iterations"], int)
     with pytest.raises(dataclasses.FrozenInstanceError):
         s.psi0_deg = 0.0
+
+
+# ------------------------------------------------------------------ 4. the interior field
+def test_interior_field_planar_matches_the_exact_field():
+    """The field inside the fluid (representation formula, central differences) against
+    the conformal map's, on a grid over the whole right half near the plate."""
+    s = solved(1.0, "planar")
+    x, y = np.meshgrid(np.linspace(0.02, 1.4, 40), np.linspace(0.02, 2.9, 50))
+    speed, pressure = s.interior.speed_pressure(x, y)
+    exact, _ = JetImpact(1.0).speed_pressure(x, y)
+    exact = np.asarray(exact, float)
+    both = np.isfinite(speed) & np.isfinite(exact)
+    # the two agree on which points are in the fluid (measured: 1 of 901 differs, a point
+    # within 1e-3 D_jet of the free surface, where the stencil leaves the fluid)
+    assert np.count_nonzero(np.isfinite(speed) != np.isfinite(exact)) <= 3
+    assert both.sum() > 800
+    pts = np.column_stack([x[both], y[both]])
+    dist = bi._segment_distance(pts, s.interior.a, s.interior.b).min(axis=1)
+    err = np.abs(speed[both] - exact[both])
+    # constant panels: O(panel) accurate within a panel of the boundary (measured max
+    # 0.012 within 0.01 D_jet of it); beyond 0.03 D_jet measured max 1.2e-3, rms 1.0e-4
+    # beyond 0.1 D_jet, rms 5.7e-4 over all
+    assert np.max(err[dist > 0.03]) < 2e-3
+    assert np.sqrt(np.mean(err ** 2)) < 1e-3
+    assert np.allclose(pressure[both], 0.5 * (1 - speed[both] ** 2))
+
+
+def test_interior_field_axisymmetric_stagnation_and_free_surface():
+    s = solved(1.0, "axisymmetric")
+    fld = s.interior
+    # stagnation point: p = 1/2 rho U0^2 (Bernoulli with u = 0); measured 0.49988 at
+    # y = 0.003 D_jet above the disk's centre
+    _, p = fld.speed_pressure(np.array([0.0]), np.array([0.003]))
+    assert p[0] == pytest.approx(0.5, abs=1e-3)
+    # |u| -> U0 on the free surface: points 0.005 D_jet inside the outer streamline along
+    # its normal. |u| - 1 there is the curvature times the distance plus the constant
+    # panels' O(panel) error next to the boundary: measured max 0.0056 (where the jet
+    # turns, curvature ~ 3/D_jet), median 1.3e-5 (0.015 and 8e-5 at 0.01 D_jet)
+    fx, fy = s.free_surface_x, s.free_surface_y
+    tx, ty = np.gradient(fx), np.gradient(fy)
+    n = np.hypot(tx, ty)
+    nx, ny = ty / n, -tx / n            # towards the fluid (the outer line runs downstream)
+    near = fld.speed_pressure(fx + 0.005 * nx, fy + 0.005 * ny)[0]
+    ok = np.isfinite(near)
+    assert ok.sum() >= fx.size - 2     # the last point is on the downstream cut
+    assert np.max(np.abs(near[ok] - 1.0)) < 0.01
+    assert np.median(np.abs(near[ok] - 1.0)) < 1e-4
+    # on the axis it is the solution's own centre-line speed (one formula, two paths)
+    yc = s.centerline_y[5:40]
+    assert np.allclose(fld.speed_pressure(np.zeros_like(yc), yc)[0],
+                       s.centerline_speed[5:40], atol=2e-3)
+    # above the upstream cut: the uniform stream
+    assert fld.speed_pressure(np.array([0.2]), np.array([5.0]))[0][0] == 1.0

@@ -49,7 +49,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field as dc_field, fields
 
 import numpy as np
 from scipy import special
@@ -82,6 +82,72 @@ _PLATE, _INNER, _EXIT, _OUTER, _TOP = range(5)
 
 
 # ---------------------------------------------------------------------------- result
+class Interior:
+    """The converged flow inside the fluid, from the boundary solution by the
+    representation formula with the same kernels (ring kernels for the round jet).
+
+    ``speed_pressure(x, y)`` (D_jet; x is r for the round jet, ``|x|`` is taken) gives
+    ``|u|`` (U0) and ``p = (1 - |u|^2)/2`` (rho U0^2), NaN outside the fluid: the velocity
+    is the gradient of the potential by central differences of step :attr:`STEP`. Above the
+    upstream cut (``y >= jet_height``) the jet is the uniform stream (speed 1, p = 0) for
+    ``|x| <= 1/2``: its disturbance decays like ``exp(-pi y)`` up the jet. Within
+    :attr:`STEP` of the boundary (where the stencil leaves the fluid) the values are NaN.
+    """
+
+    #: D_jet: the finite-difference step. The representation formula's quadrature error
+    #: changes where a panel's near-field rule switches (its number of subpanels), so the
+    #: step is not made smaller than the ~1e-8 potential error allows
+    STEP = 1e-3
+
+    def __init__(self, geometry, a, b, phi, q, slope, height):
+        self.geometry, self.height = geometry, float(height)
+        self.a, self.b, self.phi, self.q, self.slope = a, b, phi, q, slope
+        # the closed contour's vertices (the axis closes it: top cut's end to the plate's start)
+        self._poly = np.concatenate([a, b[-1:]])
+
+    def potential(self, pts):
+        g, h, h1 = _influence(self.geometry, pts, self.a, self.b)
+        return g @ self.q - h @ self.phi - h1 @ self.slope
+
+    def inside(self, x, y):
+        """True where ``(|x|, y)`` is inside the closed boundary (even-odd rule)."""
+        x, y = np.abs(np.asarray(x, float)).ravel(), np.asarray(y, float).ravel()
+        px, py = self._poly[:, 0], self._poly[:, 1]
+        qx, qy = np.roll(px, -1), np.roll(py, -1)
+        crosses = (py[None, :] > y[:, None]) != (qy[None, :] > y[:, None])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xc = px[None, :] + (y[:, None] - py[None, :]) * (qx - px)[None, :] / (qy - py)[None, :]
+        inside = np.count_nonzero(crosses & (x[:, None] < xc), axis=1) % 2 == 1
+        return inside
+
+    def velocity(self, x, y):
+        """``(u_x, u_y)`` (U0) at points inside the fluid (D_jet), NaN elsewhere."""
+        x, y = np.broadcast_arrays(np.abs(np.asarray(x, float)), np.asarray(y, float))
+        shape = x.shape
+        x, y = x.ravel(), y.ravel()
+        h = self.STEP
+        ok = (self.inside(np.maximum(x - h, 0.0), y) & self.inside(x + h, y)
+              & self.inside(x, y - h) & self.inside(x, y + h) & (y + h < self.height))
+        ux, uy = np.full(x.size, np.nan), np.full(x.size, np.nan)
+        if ok.any():
+            xs, ys = x[ok], y[ok]
+            # on (or within h of) the axis the radial derivative is one-sided by symmetry:
+            # phi is even in x, so u_x = (phi(x + h) - phi(|x - h|)) / 2h still holds
+            pts = np.concatenate([np.stack([xs + h, ys], 1), np.stack([np.abs(xs - h), ys], 1),
+                                  np.stack([xs, ys + h], 1), np.stack([xs, ys - h], 1)])
+            pot = self.potential(pts).reshape(4, -1)
+            ux[ok] = (pot[0] - pot[1]) / (2 * h)
+            uy[ok] = (pot[2] - pot[3]) / (2 * h)
+        jet = (y + h >= self.height) & (x <= 0.5)   # the uniform stream above the cut
+        ux[jet], uy[jet] = 0.0, -1.0
+        return ux.reshape(shape), uy.reshape(shape)
+
+    def speed_pressure(self, x, y):
+        ux, uy = self.velocity(x, y)
+        speed = np.hypot(ux, uy)
+        return speed, 0.5 * (1.0 - speed * speed)
+
+
 @dataclass(frozen=True)
 class Solution:
     """Converged free-streamline flow (all quantities in D_jet, U0, rho units).
@@ -157,11 +223,15 @@ class Solution:
     jet_height: float
     sheet_length: float
     runtime_s: float
+    #: the flow inside the fluid (:class:`Interior`); not in :meth:`to_dict`
+    interior: Interior | None = dc_field(default=None, repr=False, compare=False)
 
     def to_dict(self) -> dict:
         """JSON-ready dict: arrays as lists of floats, numpy scalars as Python scalars."""
         out = {}
         for f in fields(self):
+            if f.name == "interior":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, np.ndarray):
                 out[f.name] = [float(e) for e in v]
@@ -1015,4 +1085,5 @@ def _postprocess(mesh, fld, iterations, residual, tol, elapsed):
         sheet_thickness=thick, sheet_flux=float(flux), iterations=int(iterations),
         residual=float(residual), converged=bool(residual <= tol),
         n_panels=int(fld.a.shape[0]), jet_height=mesh.height,
-        sheet_length=mesh.sheet_length, runtime_s=elapsed)
+        sheet_length=mesh.sheet_length, runtime_s=elapsed,
+        interior=Interior(geometry, fld.a, fld.b, fld.phi, fld.q, fld.slope, mesh.height))
