@@ -29,10 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from granjet.analysis.numbers import DEFINITIONS, UNITS
-from granjet.analysis.pipeline import _jsonable
+from granjet.analysis.pipeline import _jsonable, dead_zone_height
 from granjet.config import load as load_config
 from granjet.errors import InputFileError
 from granjet.euler import axisymmetric as ideal
+from granjet.euler import compare
 from granjet.fields import axisym
 from granjet.fields.coarse import block_error
 from granjet.fields.dumps import list_dumps, read_columns
@@ -91,7 +92,10 @@ def _frame(path: Path):
     if "wfx" in d:  # the disk's contact: -(x - x_c) . F_wall, as a pair contact's virial
         wf = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
         wc = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
-        touching = np.any(wf != 0.0, axis=1)
+        # a grain stuck to a stick disk (type 2) is frozen in its overlap: its disk force
+        # is a constant spring, not a load, so it gets no disk term (the planar rule,
+        # granjet.fields.dumps)
+        touching = np.any(wf != 0.0, axis=1) & (d["type"] != 2)
         trace = trace - np.where(touching, np.sum((pos - wc) * wf, axis=1), 0.0)
     return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1
 
@@ -130,7 +134,9 @@ def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing
         warm=(rr < R) & (yy > 0) & (yy < 0.25 * D_tar),
         hot=(np.hypot(rr - R, yy) < D_tar / 8) & (yy > 0),
         near=(yy > 0) & (yy < D_jet) & (rr < R + D_jet) & inside,
-        axis=rr < 0.25 * D_jet)
+        axis=rr < 0.25 * D_jet,
+        # the planar dead zone's axis: within D_tar/8 of it (at least the first annulus)
+        dead_axis=(rr < max(0.125 * D_tar, 0.5 * grid.bin_size + 1e-9)) & (yy > 0))
 
 
 def _stat(values, how):
@@ -140,19 +146,41 @@ def _stat(values, how):
     return float(np.median(v)) if how == "median" else float(np.percentile(v, 90))
 
 
-def headline(f: dict, regions: dict) -> dict:
+def headline(f: dict, regions: dict, grid: axisym.Grid, D_tar: float, euler=None,
+             compare_region=None) -> dict:
+    """The numbers of one set of fields (the window's or one block's); with ``euler`` (the
+    ideal fluid on the bins) its rms and max differences over ``compare_region``."""
     def mean(field, region):
         v = field[region & f["valid"]]
         v = v[np.isfinite(v)]
         return float(v.mean()) if v.size else math.nan
 
     near = regions["near"] & f["valid"]
-    return dict(temperature_warm=mean(f["temperature"], regions["warm"]),
-                temperature_hot=mean(f["temperature"], regions["hot"]),
-                divergence_median=_stat(f["divergence"][near], "median"),
-                divergence_p90=_stat(f["divergence"][near], "p90"),
-                vorticity_median=_stat(f["vorticity"][near], "median"),
-                vorticity_p90=_stat(f["vorticity"][near], "p90"))
+    out = dict(temperature_warm=mean(f["temperature"], regions["warm"]),
+               temperature_hot=mean(f["temperature"], regions["hot"]),
+               divergence_median=_stat(f["divergence"][near], "median"),
+               divergence_p90=_stat(f["divergence"][near], "p90"),
+               vorticity_median=_stat(f["vorticity"][near], "median"),
+               vorticity_p90=_stat(f["vorticity"][near], "p90"),
+               dead_zone_height=dead_zone_height(f["speed"], regions["dead_axis"] & f["valid"],
+                                                 grid.y, D_tar))
+    if euler is not None:
+        region = (compare_region & np.isfinite(f["speed"]) & np.isfinite(f["p_over_pmax"]))
+        for key, value in compare.error_norms(f, euler, region).items():
+            if key != "bins":
+                out[f"euler_{key}"] = value
+    return out
+
+
+def centreline_errors(block_fields: list[dict], euler: dict, grid: axisym.Grid,
+                      D_jet: float) -> dict:
+    """Block errors of the centre-line profiles (speed, p/p_max) of
+    :func:`granjet.euler.compare.centerline`; ``euler`` the ideal fluid on the bins."""
+    if len(block_fields) < 2:
+        return {}
+    profiles = [compare.centerline(b, euler, grid, D_jet) for b in block_fields]
+    return {key: np.array([block_error(v) for v in np.array([p[key] for p in profiles]).T])
+            for key in ("speed", "p_over_pmax")}
 
 
 def centreline_packing(packing, grid: axisym.Grid, D_jet: float, feed: float) -> dict:
@@ -205,8 +233,19 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     fields = fields_of(sums.sum(axis=0), int(frames.sum()))
     block_fields = [fields_of(sums[b], int(frames[b])) for b in range(blocks)]
     regions = _regions(grid, D_tar, D_jet, fields["packing_fraction"], info.packing_fraction)
-    numbers = headline(fields, regions)
-    per_block = [headline(b, regions) for b in block_fields]
+    # the ideal fluid of the same ratio, inside the fluid on the bins (paper Fig. 4 in
+    # (r, y)); p/p_max with the disk's p_max (its central annulus, target.csv) for the DEM
+    sol = ideal.solve(D_tar / D_jet, "axisymmetric")
+    euler = compare.euler_on_grid(sol.interior, grid, D_jet)
+    profile = disk_profile(run_dir, info, blocks)
+    p_max = float(profile["pressure"][0]) if profile is not None else math.nan
+    for f in [fields] + block_fields:
+        f["p_over_pmax"] = f["pressure"] / p_max
+    region = compare.comparison_region(
+        fields, euler, grid, jet_width=D_jet, target_width=D_tar,
+        target_thickness=info.target_thickness, jet_packing=info.packing_fraction)
+    numbers = headline(fields, regions, grid, D_tar, euler, region)
+    per_block = [headline(b, regions, grid, D_tar, euler, region) for b in block_fields]
     out = {}
     for key, value in numbers.items():
         out[key] = value
@@ -222,7 +261,10 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                vorticity_p90_floor=_stat(vort0[near] * D_tar, "p90"))
 
     cone = axisym.cone_from_blocks(cone_blocks, samples)
-    sol = ideal.solve(D_tar / D_jet, "axisymmetric")
+    out.update(euler_bins=int(region.sum()),
+               dead_zone_height_euler=dead_zone_height(
+                   euler["euler_speed"], regions["dead_axis"] & euler["euler_inside"], grid.y,
+                   D_tar))
     out.update(psi0_deg=cone.psi0_deg, psi0_err_deg=cone.psi0_err_deg,
                psi0_samples=cone.samples, psi0_euler_deg=sol.psi0_deg,
                exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
@@ -230,7 +272,6 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
     out["packing_fraction_jet"] = info.packing_fraction
-    profile = disk_profile(run_dir, info, blocks)
     section = jet_section(info)
     unit = rho * section  # rho_jet U0^2 A
     if profile is not None:
@@ -276,9 +317,16 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
         "pressure": ("trace of the stress / 3 (contact + kinetic)", "rho_jet U0^2"),
         "divergence": ("(1/r) d(r u_r)/dr + du_y/dy", "U0/D_tar"),
         "vorticity": ("du_r/dy - du_y/dr", "U0/D_tar"),
-        "valid": ("bin has >= min_samples grain samples", "1")}
+        "valid": ("bin has >= min_samples grain samples", "1"),
+        "p_over_pmax": ("pressure over the disk's p_max (its central annulus)", "p_max"),
+        "euler_speed": ("ideal fluid |u|/U0 at the bin centre", "U0"),
+        "euler_pressure": ("ideal fluid pressure", "rho U0^2"),
+        "euler_p_over_pmax": ("ideal fluid p/p_max (p_max = 1/2)", "p_max"),
+        "euler_inside": ("bin centre inside the ideal fluid", "1"),
+        "compare_region": ("bins where DEM and the ideal fluid are compared", "1")}
+    store = dict(fields, **euler, compare_region=region)
     h5 = write_fields(
-        run_dir / FIELDS_FILE, grid.r, grid.y, fields,
+        run_dir / FIELDS_FILE, grid.r, grid.y, store,
         block_sums={name: sums[:, k] for k, name in enumerate(axisym.SUMS)},
         frames_per_block=frames, field_attrs=field_units,
         attrs={"config_toml": prov["config_toml"], "config": prov["config"],
@@ -289,10 +337,32 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                "steps": steps, "analysis": _jsonable(out)})
     out["fields_file"] = str(Path(h5).resolve())
     if figures:
-        from granjet.analysis.plots import axisymmetric_figure
-        out["figures"] = [str(Path(axisymmetric_figure(run_dir, grid, fields, D_jet,
-                                                       out)).resolve())]
+        out["figures"] = [str(Path(p).resolve()) for p in _figures(
+            run_dir, grid, store, block_fields, sol, info, out, prov)]
     out = _jsonable(out)
     merge_summary_file(run_dir / SUMMARY_FILE, {"analysis": out})
     return out
 
+
+
+def _figures(run_dir: Path, grid: axisym.Grid, f: dict, block_fields, sol, info, numbers,
+             prov) -> list[Path]:
+    """fields_rz.png, and paper Fig. 4 in (r, y): speed_contours.png and
+    pressure_contours.png against the axisymmetric ideal fluid (analysis.report's)."""
+    from granjet.analysis import plots, report
+    D_jet = info.jet_width
+    paths = [plots.axisymmetric_figure(run_dir, grid, f, D_jet, numbers)]
+    line = plots.provenance_line(run_dir.name, prov["seed"], prov["versions"])
+
+    def save(fig, name):
+        paths.append(plots.save(fig, run_dir / "figures" / f"{name}.png", line))
+
+    surfaces = [(sol.free_surface_x, sol.free_surface_y),
+                (sol.inner_surface_x, sol.inner_surface_y)]
+    prof = compare.centerline(f, f, grid, D_jet)
+    report.contour_figures(save, {"speed_contours", "pressure_contours"}, grid.r / D_jet,
+                           grid.y / D_jet, f, prof, centreline_errors(block_fields, f, grid, D_jet),
+                           feed=info.flux_line / D_jet, half=True, surfaces=surfaces,
+                           target_ratio=info.target_width / D_jet,
+                           thickness_ratio=info.target_thickness / D_jet, r_axis=True)
+    return paths

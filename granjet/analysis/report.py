@@ -152,23 +152,8 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
     # fields.h5 holds the DEM fields and the Euler ones (euler_*) side by side
     prof = compare.centerline(f, f, grid, D_jet)
     prof_err = _centreline_errors(run_dir, f, grid, info, attrs)
-    for key, levels, label, name in (
-            ("speed", plots.SPEED_LEVELS, "|u| / U0", "speed_contours"),
-            ("p_over_pmax", plots.PRESSURE_LEVELS, "p / p_max", "pressure_contours")):
-        if name in wanted:
-            fig, (a1, a2) = _map_and_profile(xs, ys, f[key], feed, ratio, thick, half)
-            plots.contours(xs, ys, f[key], f[f"euler_{key}"], levels=levels, half=half,
-                           free_surface=surfaces, flux_line=feed, ax=a1,
-                           title=f"{label}: DEM solid, Euler dashed", **geo)
-            plots.centreline({"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"],
-                              "dem_err": prof_err.get(key)}, label=label, flux_line=feed,
-                             ax=a2)
-            _match_heights(a1, a2)
-            if key == "p_over_pmax":
-                a2.text(0.97, 0.62, textwrap.fill(PRESSURE_NOTE, 40), transform=a2.transAxes,
-                        fontsize=6.5, ha="right", va="center",
-                        bbox=dict(facecolor="white", edgecolor="0.8", alpha=0.9))
-            save(fig, name)
+    contour_figures(save, wanted, xs, ys, f, prof, prof_err, feed=feed, half=half,
+                    surfaces=surfaces, **geo)
     if "free_surface" in wanted:
         dem_lines = compare.dem_free_surface(f["packing_fraction"], grid,
                                              info.packing_fraction, D_jet, D_tar,
@@ -182,6 +167,37 @@ def report(run_dir, complete_frames: bool = False, only=None) -> list[Path]:
                                 title="free surface within 1.5 D_jet of the target"),
              "free_surface")
     return paths
+
+
+def contour_figures(save, wanted, xs, ys, f, prof, prof_err, *, feed, half, surfaces,
+                    target_ratio, thickness_ratio, r_axis=False) -> None:
+    """Paper Fig. 4: speed_contours and pressure_contours, each a map of DEM contours
+    against Euler's (``f[key]``, ``f["euler_" + key]``, shape (ny, nx), in D_jet units
+    ``xs``, ``ys``) beside the centre-line profiles ``prof`` (:func:`compare.centerline`)
+    with their block errors ``prof_err``; ``save(fig, name)`` writes each. ``r_axis``: a
+    round jet's (r, y) section, mirrored to -r, beside the axisymmetric ideal fluid."""
+    geo = dict(target_ratio=target_ratio, thickness_ratio=thickness_ratio)
+    other = "ideal fluid" if r_axis else "Euler"
+    for key, levels, label, name in (
+            ("speed", plots.SPEED_LEVELS, "|u| / U0", "speed_contours"),
+            ("p_over_pmax", plots.PRESSURE_LEVELS, "p / p_max", "pressure_contours")):
+        if name in wanted:
+            fig, (a1, a2) = _map_and_profile(xs, ys, f[key], feed, target_ratio,
+                                             thickness_ratio, half)
+            plots.contours(xs, ys, f[key], f[f"euler_{key}"], levels=levels, half=half,
+                           free_surface=surfaces, flux_line=feed, ax=a1,
+                           title=f"{label}: DEM solid, {other} dashed", **geo)
+            plots.centreline({"y": prof["y"], "dem": prof[key], "euler": prof[f"euler_{key}"],
+                              "dem_err": prof_err.get(key)}, label=label, flux_line=feed,
+                             ax=a2)
+            _match_heights(a1, a2)
+            if r_axis:
+                a1.set_xlabel("r / D_jet (mirrored: a meridian section)")
+            if key == "p_over_pmax":
+                a2.text(0.97, 0.62, textwrap.fill(PRESSURE_NOTE, 40), transform=a2.transAxes,
+                        fontsize=6.5, ha="right", va="center",
+                        bbox=dict(facecolor="white", edgecolor="0.8", alpha=0.9))
+            save(fig, name)
 
 
 def _match_heights(map_ax, profile_ax) -> None:

@@ -78,6 +78,22 @@ class Grid:
     def y(self) -> np.ndarray:
         return 0.5 * (self.y_edges[1:] + self.y_edges[:-1])
 
+    # the planar Grid's interface, for the comparisons of granjet.euler.compare: r is x,
+    # and the axis is a symmetry line as a folded grid's x = 0 is
+    @property
+    def x(self) -> np.ndarray:
+        return self.r
+
+    folded = True
+
+    @property
+    def bin_size(self) -> float:
+        return float(self.r_edges[1] - self.r_edges[0])
+
+    def mesh(self):
+        """(R, Y) of the bin centres, each shape (ny, nr)."""
+        return np.meshgrid(self.r, self.y)
+
     @property
     def shape(self) -> tuple[int, int]:
         """(ny, nr): fields are indexed [y, r], as the planar ones [y, x]."""
