@@ -24,6 +24,7 @@ from scipy.optimize import minimize_scalar
 from scipy.stats import chi2 as chi2_dist
 
 from granjet.analysis import plots
+from granjet.analysis.numbers import fmt
 from granjet.files import read_json
 from granjet.euler import JetImpact
 
@@ -186,6 +187,68 @@ def target_width(table, path) -> tuple[Path, dict]:
     numbers = {"ratio": r.tolist(), "psi0_deg": y.tolist(), "psi0_err_deg": e.tolist(),
                "psi0_euler_deg": euler, "deficit_deg": (np.array(euler) - y).tolist()}
     return plots.save(fig, path, _prov(table, "target-width sweep")), numbers
+
+
+#: Clanet's water bells (J. Fluid Mech. 2001), large Weber number, X = D_tar/D_jet < 1
+CLANET_COEFFICIENT = 0.352
+
+
+def clanet_psi0_deg(x):
+    """Clanet's fit cos Psi0 = 1 - 0.352 X^2 (deg), NaN for X >= 1 (outside the fit)."""
+    x = np.asarray(x, float)
+    with np.errstate(invalid="ignore"):
+        return np.where(x < 1, np.degrees(np.arccos(1 - CLANET_COEFFICIENT * x ** 2)), np.nan)
+
+
+#: the round jet's numbers the axisymmetric study reports per point (with their errors)
+ROUND_NUMBERS = ("psi0_deg", "exit_speed", "target_force", "momentum_closure",
+                 "feed_load_fraction", "temperature_warm", "dead_zone_height",
+                 "euler_speed_rms", "euler_pressure_rms")
+
+
+def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
+    """The round jet (issue 24): Psi0 against D_tar/D_jet for the 3D DEM, the axisymmetric
+    ideal fluid (each point's own solve, granjet.euler.axisymmetric), Clanet's water-bell
+    fit and, from ``planar`` (the target_width study's numbers, if the pool has them), the
+    planar DEM beside the exact planar Euler curve."""
+    pts = _points(table, "target.width_ratio")
+    r = _col(pts, "target.width_ratio")
+    y, e = _col(pts, "psi0_deg"), _col(pts, "psi0_deg_err")
+    ideal = _col(pts, "psi0_euler_deg")
+    fig, ax = plots.figure(figsize=(6.5, 4.8))
+    rr = np.geomspace(0.25, 4, 80)
+    ax.plot(rr, [math.degrees(JetImpact(v).ejecta_angle) for v in rr], "-", color="0.6",
+            lw=1, label="planar Euler (exact)")
+    if planar and planar.get("ratio"):
+        ax.errorbar(planar["ratio"], planar["psi0_deg"], yerr=planar.get("psi0_err_deg"),
+                    fmt="s", mfc="none", color="0.4", capsize=3, label="planar DEM")
+    xc = np.linspace(0.25, 0.999, 60)
+    ax.plot(xc, clanet_psi0_deg(xc), ":", color="tab:green", lw=1.5,
+            label="Clanet's water bells, cos Psi0 = 1 - 0.352 X^2")
+    ax.plot(r, ideal, "D--", color="k", ms=5, lw=1, label="axisymmetric ideal fluid")
+    widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
+    ax.errorbar(r, y, yerr=e, fmt="o", capsize=3, color="tab:red",
+                label="round DEM" + (f", D_jet = {', '.join(f'{w:g}' for w in widths)} d"
+                                     if widths else ""))
+    ax.set_xscale("log")
+    ax.set_xlabel("D_tar / D_jet")
+    ax.set_ylabel("Psi0 (deg from the jet axis)")
+    ax.set_title(f"the round jet's cone angle against the disk's width; {_seeds_note(pts)}",
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    numbers = {"ratio": r.tolist(), "psi0_ideal_deg": ideal.tolist(),
+               "psi0_clanet_deg": clanet_psi0_deg(r).tolist(),
+               "deficit_deg": (ideal - y).tolist(), "jet_width": widths,
+               "engine_seconds": _col(pts, "engine_seconds").tolist(),
+               "atom_steps": _col(pts, "atom_steps").tolist()}
+    for name in ROUND_NUMBERS:
+        numbers[name] = _col(pts, name).tolist()
+        numbers[f"{name}_err"] = _col(pts, f"{name}_err").tolist()
+    numbers["sentence"] = "; ".join(
+        f"X = {x:g}: Psi0 {fmt(p, pe)} deg (ideal fluid {i:.1f}"
+        + (f", Clanet {c:.1f}" if math.isfinite(c) else "") + ")"
+        for x, p, pe, i, c in zip(r, y, e, ideal, numbers["psi0_clanet_deg"]))
+    return plots.save(fig, path, _prov(table, "round-jet sweep")), numbers
 
 
 def parameter(table, key, path, label) -> tuple[Path, dict]:

@@ -80,6 +80,27 @@ def knob_default(name: str, base: config_mod.Config) -> float:
     return float(getattr(getattr(base, section), setting))
 
 
+#: the round jet (issue 24): small3d's settings (D_jet = 6 d of spheres, bins 1 d), at
+#: D_tar/D_jet = 0.5 with small3d's longer window there (10 + 6 D_tar/U0, the disk 3 d
+#: across), and default3d's (D_jet = 20 d, a 60 d period) at the full scale
+ROUND_QUICK = {"jet.geometry": ["axisymmetric"], "jet.width": [6.0], "jet.tile_length": [12.0],
+               "target.thickness": [3.0], "domain.upstream": [3.0], "domain.side": [1.0],
+               "domain.below": [0.75], "output.dump_format": ["binary"],
+               "analysis.bin_size": [1.0]}
+ROUND_FULL = {"jet.geometry": ["axisymmetric"], "jet.width": [20.0],
+              "jet.repeat_length": [60.0], "output.dump_format": ["binary"],
+              "analysis.bin_size": [1.0]}
+AXISYMMETRIC = {
+    "quick": Study("axisymmetric", (
+        (dict(ROUND_QUICK, **{"target.width_ratio": [0.5], "time.transient": [10.0],
+                              "time.average": [6.0]}), (1,)),
+        (dict(ROUND_QUICK, **{"target.width_ratio": [1.0, 2.0]}), (1,))),
+        "target.width_ratio"),
+    "full": Study("axisymmetric", ((dict(ROUND_FULL, **{"target.width_ratio": [0.5, 1.0, 2.0]}),
+                                    (1,)),), "target.width_ratio"),
+}
+
+
 SCALES: dict[str, dict] = {
     "quick": {
         "about": "D_jet = 10-16 d, 10 D_tar/U0 per run (transient 6, window 4)",
@@ -97,7 +118,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [13.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ) + _knob_studies(10.0, (1,), full=False),
+        ) + _knob_studies(10.0, (1,), full=False) + (AXISYMMETRIC["quick"],),
         "snapshot_width": 13.0,
     },
     "full": {
@@ -120,7 +141,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [20.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ) + _knob_studies(20.0, (1, 2, 3), full=True),
+        ) + _knob_studies(20.0, (1, 2, 3), full=True) + (AXISYMMETRIC["full"],),
         "snapshot_width": 20.0,
     },
 }
@@ -249,6 +270,9 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
             _, numbers[study.name] = studies.target_width(table, path)
         elif study.name == "stick":
             _, numbers[study.name] = studies.stick_slip(table, path)
+        elif study.name == "axisymmetric":
+            _, numbers[study.name] = studies.axisymmetric(table, path,
+                                                          numbers.get("target_width"))
         elif study.name in KNOBS:
             label = KNOBS[study.name][1]
             _, numbers[study.name] = studies.convergence(
@@ -379,7 +403,7 @@ def write_index(out: Path, result: dict) -> Path:
             f"{esc(source)}</small></td><td>{esc(claim)}</td><td>{esc(number)}</td>"
             f"<td>{esc(text.get(fig, '-'))}</td></tr>")
     extra = []
-    for name in ("target_width", "friction", "restitution", "stick", *KNOBS):
+    for name in ("target_width", "friction", "restitution", "stick", *KNOBS, "axisymmetric"):
         img = result["figures"].get(name)
         if img:
             sentence = result["numbers"].get(name, {}).get("sentence", "")

@@ -66,12 +66,10 @@ class Point:
     def canonical(self, base: config_mod.Config) -> "Point":
         """The same run named by what it changes from ``base`` only, keys sorted: points
         of several studies that are one config share one run directory."""
-        data = base.to_dict()
-
-        def at(key):
-            node = data
+        def at(key):  # the attribute, not to_dict: a setting at its default may be left out
+            node = base
             for part in key.split("."):
-                node = node[part]
+                node = getattr(node, part)
             return node
 
         kept = tuple(sorted((k, v) for k, v in self.values if at(k) != v))
