@@ -160,3 +160,27 @@ def test_convergence_verdict_follows_the_seed_errors(tmp_path, shift, converged)
     assert ("not converged" in text) is (not converged)
     if not converged:
         assert "psi0_deg at grains.steps_per_collision = 12.5" in text
+
+
+def test_axisymmetric_study_draws_the_round_jet_beside_its_references(tmp_path):
+    # Clanet's fit: 49.6 deg at X = 1 (issue 24 quotes it), none beyond its range X <= 1
+    assert float(studies.clanet_psi0_deg(1.0)) == pytest.approx(49.61, abs=0.01)
+    assert math.isnan(float(studies.clanet_psi0_deg(2.0)))
+    pts = []
+    for x, psi, ideal in ((0.5, 28.4, 26.0), (1.0, 43.3, 51.8), (2.0, 61.2, 84.9)):
+        p = {"seeds": [1], "target.width_ratio": x, "jet.width": 6.0, "psi0_deg": psi,
+             "psi0_deg_err": 0.4, "psi0_euler_deg": ideal}
+        for name in studies.ROUND_NUMBERS[1:]:
+            p[name], p[name + "_err"] = 0.5, 0.01
+        pts.append(p)
+    planar = {"ratio": [0.5, 1.0, 2.0], "psi0_deg": [30.0, 41.0, 60.0],
+              "psi0_err_deg": [1.0, 1.0, 1.0]}
+    path, numbers = studies.axisymmetric({"versions": {}, "points": pts},
+                                         tmp_path / "axi.png", planar)
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    assert numbers["ratio"] == [0.5, 1.0, 2.0] and numbers["psi0_deg"][1] == 43.3
+    assert numbers["deficit_deg"][1] == pytest.approx(51.8 - 43.3)
+    assert numbers["psi0_clanet_deg"][0] == pytest.approx(24.2, abs=0.1)
+    assert "X = 1: Psi0 43.3" in numbers["sentence"] and "Clanet 49.6" in numbers["sentence"]
+    # without the planar study in the pool the figure is made all the same
+    assert studies.axisymmetric({"versions": {}, "points": pts}, tmp_path / "b.png")[0].exists()

@@ -320,3 +320,22 @@ def test_a_point_whose_balance_does_not_close_is_flagged():
              "psi0_euler_deg": 54.24} for s in (1, 2)]
     (g,) = average(rows, ["k"])
     assert g["balance_closes"] is False and g["psi0_deg"] == 50.0
+
+
+def test_the_axisymmetric_study_is_a_round_jet_at_three_ratios_within_the_quick_budget():
+    from granjet.config import plan
+    from granjet.studies import paper
+
+    for scale, width in (("quick", 6.0), ("full", 20.0)):
+        base = paper.base_config(scale)
+        points = paper.study_points(paper._study(scale, "axisymmetric"), base)
+        cfgs = [p.config(base) for p in points]
+        assert all(c.jet.geometry == "axisymmetric" and c.jet.width == width for c in cfgs)
+        assert sorted(c.target.width_ratio for c in cfgs) == [0.5, 1.0, 2.0]
+    # the quick scale's budget is minutes per run: the three round jets predicted (at the
+    # round jet's measured 11 M atom-steps per CPU s, docs/round-jet.md) under 10 min
+    # (estimated 1.6e9 atom-steps: 2.4 min)
+    quick = paper.base_config("quick")
+    seconds = sum(plan.estimate(p.config(quick))["atom_steps"] / 1.1e7
+                  for p in paper.study_points(paper._study("quick", "axisymmetric"), quick))
+    assert seconds < 600

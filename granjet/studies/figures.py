@@ -189,15 +189,15 @@ def target_width(table, path) -> tuple[Path, dict]:
     return plots.save(fig, path, _prov(table, "target-width sweep")), numbers
 
 
-#: Clanet's water bells (J. Fluid Mech. 2001), large Weber number, X = D_tar/D_jet < 1
+#: Clanet's water bells (J. Fluid Mech. 2001), large Weber number, X = D_tar/D_jet <= 1
 CLANET_COEFFICIENT = 0.352
 
 
 def clanet_psi0_deg(x):
-    """Clanet's fit cos Psi0 = 1 - 0.352 X^2 (deg), NaN for X >= 1 (outside the fit)."""
+    """Clanet's fit cos Psi0 = 1 - 0.352 X^2 (deg), NaN for X > 1 (outside the fit)."""
     x = np.asarray(x, float)
     with np.errstate(invalid="ignore"):
-        return np.where(x < 1, np.degrees(np.arccos(1 - CLANET_COEFFICIENT * x ** 2)), np.nan)
+        return np.where(x <= 1, np.degrees(np.arccos(1 - CLANET_COEFFICIENT * x ** 2)), np.nan)
 
 
 #: the round jet's numbers the axisymmetric study reports per point (with their errors)
@@ -222,7 +222,7 @@ def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
     if planar and planar.get("ratio"):
         ax.errorbar(planar["ratio"], planar["psi0_deg"], yerr=planar.get("psi0_err_deg"),
                     fmt="s", mfc="none", color="0.4", capsize=3, label="planar DEM")
-    xc = np.linspace(0.25, 0.999, 60)
+    xc = np.linspace(0.25, 1.0, 60)
     ax.plot(xc, clanet_psi0_deg(xc), ":", color="tab:green", lw=1.5,
             label="Clanet's water bells, cos Psi0 = 1 - 0.352 X^2")
     ax.plot(r, ideal, "D--", color="k", ms=5, lw=1, label="axisymmetric ideal fluid")
