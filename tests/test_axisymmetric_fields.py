@@ -168,6 +168,37 @@ def test_a_cone_of_grains_has_its_angle(psi0):
     assert 0 < cone.psi0_err_deg < 0.5
 
 
+@pytest.mark.parametrize("psi0", [25.0, 50.0, 85.0, 90.0])
+def test_the_flux_through_a_closed_surface_has_the_sheets_angle_up_to_flat(psi0):
+    # the same sheet, from a cone to a flat one in the disk's plane (where the cone rule,
+    # below the disk by D_jet/4, sees nothing): 4000 grains uniform along the sheet, speed
+    # 0.8 with 0.05 of noise. The flux-weighted direction is psi0 to the noise over the
+    # ~350 grains a shell holds, 0.05 / 0.8 / sqrt(350) rad = 0.2 deg; the mass flux is
+    # the sheet's, 0.8 U0 x 4000 grains / 11.5 d, to that count's Poisson noise (5 %)
+    rng = np.random.default_rng(6)
+    n, R_disk, D_jet = 4000, 3.0, 6.0
+    s = rng.uniform(0.5, 12.0, n)
+    th = rng.uniform(0, 2 * math.pi, n)
+    a = math.radians(psi0)
+    r, y = R_disk + s * math.sin(a), -s * math.cos(a) - 0.01
+    pos = np.column_stack([r * np.cos(th), y, r * np.sin(th)])
+    ur, uy = 0.8 * math.sin(a), -0.8 * math.cos(a)
+    vel = np.column_stack([ur * np.cos(th), np.full(n, uy), ur * np.sin(th)])
+    vel += rng.normal(0, 0.05, vel.shape)
+    jet = np.column_stack([rng.uniform(-2, 2, 500), rng.uniform(0, 5, 500),
+                           rng.uniform(-2, 2, 500)])
+    pos, vel = np.vstack([pos, jet]), np.vstack([vel, np.tile([0, -1.0, 0], (500, 1))])
+    sums = [axisym.flux_sums(pos[k::4], vel[k::4], np.ones(len(pos[k::4])), 2 * R_disk,
+                             D_jet, top=20.0) for k in range(4)]
+    flux = axisym.cone_from_blocks(sums)
+    assert flux.psi0_deg == pytest.approx(psi0, abs=0.6)
+    assert flux.exit_speed == pytest.approx(0.8, abs=0.01)
+    assert np.sum(sums, axis=0)[0] == pytest.approx(0.8 * n / 11.5, rel=0.1)
+    if psi0 == 90.0:  # the cone rule's limit that this one lifts
+        assert math.isnan(axisym.cone_from_blocks(
+            [axisym.cone_sums(pos, vel, np.ones(len(pos)), 2 * R_disk, D_jet)]).psi0_deg)
+
+
 def test_noise_floor_field_has_no_signal():
     rng = np.random.default_rng(7)
     signal = np.full((5, 5), 3.0)

@@ -1,6 +1,8 @@
 """The round jet end to end: ``granjet run small3d`` (a jammed cylinder of spheres on a
 coaxial disk, LAMMPS, then the (r, y) analysis), and its sphere packing. About 2.5 min on
-one core shared with another run (packing 35 s, engine 90 s, analysis 40 s)."""
+one core shared with another run (packing 35 s, engine 90 s, analysis 40 s); the stick
+disk's short run (3 D_tar/U0, the same packing) about 1.5 min more (engine 35 s, analysis
+40 s, measured 30 CPU s in all on the loaded machine)."""
 
 from __future__ import annotations
 
@@ -22,6 +24,19 @@ def small3d(tmp_path_factory, lammps_available):
 
     out = tmp_path_factory.mktemp("runs") / "small3d"
     run_dir = run.run(config.EXAMPLES / "small3d.toml", out=out)
+    return run_dir, json.loads((run_dir / "summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def small3d_stick(tmp_path_factory, lammps_available):
+    """small3d on a stick disk, 2 + 1 D_tar/U0: the dead zone forms within the transient
+    (measured 0.307 D_tar over this window, 0.327 +- 0.007 over small3d's 5 + 3)."""
+    from granjet.workflow import run
+
+    cfg = config.load("small3d").replace(**{"target.kind": "stick", "time.transient": 2.0,
+                                            "time.average": 1.0})
+    out = tmp_path_factory.mktemp("runs") / "small3d-stick"
+    run_dir = run.run(cfg, out=out)
     return run_dir, json.loads((run_dir / "summary.json").read_text())
 
 
@@ -96,3 +111,42 @@ def test_the_plan_counts_the_round_jet(small3d):
     assert est["grains"] == pytest.approx(summary["simulation"]["grains_steady_mean"],
                                           rel=0.1)
     assert math.isclose(est["steps"], summary["simulation"]["steps"], rel_tol=0.01)
+
+
+def test_fig4_in_rz_against_the_axisymmetric_ideal_fluid(small3d):
+    run_dir, summary = small3d
+    a = summary["analysis"]
+    for name in ("speed_contours", "pressure_contours"):
+        assert (run_dir / "figures" / f"{name}.png").stat().st_size > 10_000
+    with h5py.File(run_dir / "fields.h5") as f:
+        euler, inside = f["euler_speed"][()], f["euler_inside"][()].astype(bool)
+        y, region = f["y"][()], f["compare_region"][()].astype(bool)
+    # up the jet, above the ideal fluid's upstream cut (3 D_jet), it is the uniform stream
+    assert np.all(euler[(y > 3.2 * 6.0)[:, None] & inside] == 1.0)
+    # the stagnation point: |u| -> 0 on the axis just above the disk (first bin centre,
+    # 0.083 D_jet up: a stagnation flow's speed there, measured 0.17 U0 in the ideal fluid)
+    assert euler[np.argmin(np.abs(y - 0.5)), 0] < 0.25
+    # a 6-sphere jet decelerates well above the disk (the paper's early deceleration at
+    # coarse grains): measured rms 0.19 U0 in speed, 0.25 in p/p_max over 0.8 of the bins
+    assert a["euler_bins"] >= 10 and region.sum() == a["euler_bins"]
+    assert 0.02 < a["euler_speed_rms"] < 0.4 and a["euler_speed_rms_err"] < 0.05
+    assert 0.0 < a["euler_p_rms"] < 0.6
+    # the slip disk's stagnation region: the axis speed reaches 0.1 U0 within the first
+    # row of bins (measured 0.048 +- 0.006 D_tar, the ideal fluid 0.043)
+    assert a["dead_zone_height"] < 0.15 and a["dead_zone_height_euler"] < 0.1
+
+
+def test_a_stick_disk_holds_a_dead_zone(small3d, small3d_stick):
+    _, slip = small3d
+    run_dir, stick = small3d_stick
+    a, b = stick["analysis"], slip["analysis"]
+    assert "variable        touch atom" in (run_dir / "in.jet.lmp").read_text()  # the stick rule
+    # grains that touch a stick disk stop: a cap of immobile grains over it, the axis speed
+    # below 0.1 U0 up to 0.31 D_tar (measured; slip 0.048): at least 3 times the slip's
+    assert a["dead_zone_height"] > 3 * b["dead_zone_height"]
+    assert 0.15 < a["dead_zone_height"] < 0.6
+    # the frozen grains carry no disk term in the pressure: p_max on the disk stays of the
+    # order of the stagnation pressure (measured 0.70 +- 0.06 rho_jet U0^2 over 5 + 3)
+    assert 0.2 < a["p_max"] < 1.5
+    # the cone leaves the dead zone's rim: still a cone below the ideal fluid's angle
+    assert 30.0 < a["psi0_deg"] < a["psi0_euler_deg"]

@@ -101,18 +101,20 @@ def _frame(path: Path):
 
 
 def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
-                 jet_width: float):
+                 jet_width: float, top: float):
     """Two passes over the frames: (sums per block (blocks, SUMS, ny, nr), cone sums per
-    block (blocks, 3), frames per block, cone samples)."""
+    block (blocks, 3), frames per block, cone samples, flux sums per block (blocks, 3))."""
     parts = np.array_split(np.arange(len(files)), blocks)
     sums = np.zeros((blocks, len(axisym.SUMS)) + grid.shape)
     cone = np.zeros((blocks, 3))
+    flux = np.zeros((blocks, 3))
     samples = 0
     for b, idx in enumerate(parts):
         for k in idx:
             pos, vel, m, rad, trace, mobile = _frame(files[k][1])
             sums[b] += axisym.frame_sums(grid, pos, vel, m, rad, trace)
             cone[b] += axisym.cone_sums(pos, vel, m, target_width, jet_width, mobile)
+            flux[b] += axisym.flux_sums(pos, vel, m, target_width, jet_width, top, mobile)
             samples += int(np.count_nonzero(mobile))
     total = sums.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -123,7 +125,7 @@ def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
             pos, vel, m, rad, _, _ = _frame(files[k][1])
             sums[b, k_dv2] = sums[b, k_dv2] + axisym.frame_sums(
                 grid, pos, vel, m, rad, mean_field=mean)[k_dv2]
-    return sums, cone, np.array([len(i) for i in parts]), samples
+    return sums, cone, np.array([len(i) for i in parts]), samples, flux
 
 
 def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing) -> dict:
@@ -224,7 +226,8 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     blocks = min(an.blocks, len(files))
     xlo, xhi, ylo, yhi = info.box
     grid = axisym.Grid.make(xhi, ylo, min(yhi, info.flux_line + D_jet), an.bin_size)
-    sums, cone_blocks, frames, samples = coarse_grain(files, grid, blocks, D_tar, D_jet)
+    sums, cone_blocks, frames, samples, flux_blocks = coarse_grain(
+        files, grid, blocks, D_tar, D_jet, info.flux_line)
     rho = info.jet_density
 
     def fields_of(s, n):
@@ -261,6 +264,13 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                vorticity_p90_floor=_stat(vort0[near] * D_tar, "p90"))
 
     cone = axisym.cone_from_blocks(cone_blocks, samples)
+    # the flux-weighted angle through a closed surface around the disk (any sheet angle)
+    flux = axisym.cone_from_blocks(flux_blocks)
+    per_frame = flux_blocks[:, 0] / frames
+    out.update(psi0_flux_deg=flux.psi0_deg, psi0_flux_err_deg=flux.psi0_err_deg,
+               exit_speed_flux=flux.exit_speed, exit_speed_flux_err=flux.exit_speed_err,
+               flux_out=float(flux_blocks[:, 0].sum() / frames.sum() / (rho * jet_section(info))),
+               flux_out_err=block_error(per_frame) / (rho * jet_section(info)))
     out.update(euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["dead_axis"] & euler["euler_inside"], grid.y,

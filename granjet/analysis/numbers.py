@@ -58,6 +58,11 @@ DEFINITIONS = {
              "balanced sign flips of the block fields about their mean",
     "centreline_packing": "packing fraction at heights (D_jet) above the target, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
+    "psi0_flux": "round jet only: direction in the meridian plane of the mass-flux-"
+                 "weighted mean velocity out of the closed surface r = D_tar/2 + D_jet/2 "
+                 "(y > -D_jet/4) and y = -D_jet/4 (D_tar/2 < r < D_tar/2 + D_jet/2), each "
+                 "in a shell D_jet/4 thick (granjet.fields.axisym.flux_sums); flux_out: "
+                 "that mass flux over rho_jet U0 pi D_jet^2/4",
     "psi0": "direction of the mean velocity of mobile grains beyond the target edge and "
             "below its surface by D_jet/4, moving away from the axis",
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
@@ -163,6 +168,9 @@ class Number:
 NUMBERS = (
     Number("psi0_deg", "ejecta angle Psi0", group="psi0", err="psi0_err_deg"),
     Number("exit_speed", "exit speed"),
+    # the round jet's flux-weighted angle through a closed surface (none for a planar run)
+    Number("psi0_flux_deg", "Psi0 through a closed surface", group="psi0", about="psi0_flux",
+           err="psi0_flux_err_deg"),
     Number("temperature_warm", "T_G warm", group="temperature"),
     Number("temperature_hot", "T_G hot", group="temperature"),
     Number("divergence_median", "divergence median", group="divergence"),

@@ -238,6 +238,31 @@ def cone_sums(pos, vel, mass, target_width: float, jet_width: float, mobile=None
     return np.array([m.sum(), (m * ur[sel]).sum(), (m * uy[sel]).sum()])
 
 
+#: the closed surface of :func:`flux_sums`: a cylinder D_jet/2 beyond the disk's edge and
+#: a plane D_jet/4 below its surface, each sampled in a shell D_jet/4 thick (in D_jet)
+FLUX_RADIUS, FLUX_DEPTH, FLUX_SHELL = 0.5, 0.25, 0.25
+
+
+def flux_sums(pos, vel, mass, target_width: float, jet_width: float, top: float,
+              mobile=None):
+    """(sum w, sum w u_r, sum w u_y) with w = m u_n / h: the mass flux out of the closed
+    surface around the disk (the cylinder r = R_c = D_tar/2 + FLUX_RADIUS D_jet for
+    y > -FLUX_DEPTH D_jet, up to ``top``, and the plane y = -FLUX_DEPTH D_jet for D_tar/2 <
+    r < R_c) estimated in shells of thickness h = FLUX_SHELL D_jet, each grain weighted by
+    its outward normal velocity u_n > 0. Its mean velocity is the flux-weighted one, the
+    momentum balance's; whatever the sheet's angle, from a cone to a flat sheet, it
+    crosses the surface."""
+    r, y, ur, _, uy = cylindrical(np.asarray(pos, float), np.asarray(vel, float))
+    rc, yb, h = (0.5 * target_width + FLUX_RADIUS * jet_width, -FLUX_DEPTH * jet_width,
+                 FLUX_SHELL * jet_width)
+    side = (np.abs(r - rc) < 0.5 * h) & (y > yb) & (y < top) & (ur > 0)
+    bottom = (np.abs(y - yb) < 0.5 * h) & (r > 0.5 * target_width) & (r < rc) & (uy < 0)
+    if mobile is not None:
+        side, bottom = side & mobile, bottom & mobile
+    w = np.asarray(mass, float) * np.where(side, ur, np.where(bottom, -uy, 0.0)) / h
+    return np.array([w.sum(), (w * ur).sum(), (w * uy).sum()])
+
+
 def cone_angle(sums) -> tuple[float, float]:
     """(Psi0 in degrees from the downward axis, exit speed in U0) of :func:`cone_sums`."""
     m, mur, muy = sums
