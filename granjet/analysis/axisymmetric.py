@@ -68,7 +68,9 @@ DEFINITIONS_3D = {
             "grains beyond the disk's edge (r > D_tar/2 + D_jet/4) and below its surface by "
             "D_jet/4, moving away from the axis; _euler: the axisymmetric ideal fluid's",
     "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
-                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4",
+                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4; _flux: with "
+                        "the measured axial momentum flux out of psi0_flux's closed surface "
+                        "(momentum_out_flux) in place of flux_out exit_speed cos Psi0",
     "centreline_packing": "packing fraction at heights (D_jet) above the disk, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
 }
@@ -301,6 +303,13 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
         out.update(balance_with_errors(
             means, sim, exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
             psi0=math.radians(cone.psi0_deg), jet_density=rho, jet_width=section))
+        if "momentum_in" in out:
+            # the same balance with the measured momentum flux out of the closed surface
+            # (flux_sums) in place of Mdot_out u_exit cos Psi0
+            m_out = -float(flux_blocks[:, 2].sum()) / frames.sum() / unit
+            m_flux = out["momentum_in"] - m_out + out["feed_force"]
+            out.update(momentum_out_flux=m_out,
+                       momentum_closure_flux=out["target_force"] / m_flux - 1.0)
     steps = [s for s, _ in files]
     units = dict(UNITS, **UNITS_3D)
     definitions = dict(DEFINITIONS, **DEFINITIONS_3D)
