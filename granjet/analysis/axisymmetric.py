@@ -29,10 +29,11 @@ from pathlib import Path
 import numpy as np
 
 from granjet.analysis.numbers import DEFINITIONS, UNITS
-from granjet.analysis.pipeline import _jsonable
+from granjet.analysis.pipeline import _jsonable, dead_zone_height
 from granjet.config import load as load_config
 from granjet.errors import InputFileError
 from granjet.euler import axisymmetric as ideal
+from granjet.euler import compare
 from granjet.fields import axisym
 from granjet.fields.coarse import block_error
 from granjet.fields.dumps import list_dumps, read_columns
@@ -67,7 +68,9 @@ DEFINITIONS_3D = {
             "grains beyond the disk's edge (r > D_tar/2 + D_jet/4) and below its surface by "
             "D_jet/4, moving away from the axis; _euler: the axisymmetric ideal fluid's",
     "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
-                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4",
+                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4; _flux: with "
+                        "the measured axial momentum flux out of psi0_flux's closed surface "
+                        "(momentum_out_flux) in place of flux_out exit_speed cos Psi0",
     "centreline_packing": "packing fraction at heights (D_jet) above the disk, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
 }
@@ -91,24 +94,29 @@ def _frame(path: Path):
     if "wfx" in d:  # the disk's contact: -(x - x_c) . F_wall, as a pair contact's virial
         wf = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
         wc = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
-        touching = np.any(wf != 0.0, axis=1)
+        # a grain stuck to a stick disk (type 2) is frozen in its overlap: its disk force
+        # is a constant spring, not a load, so it gets no disk term (the planar rule,
+        # granjet.fields.dumps)
+        touching = np.any(wf != 0.0, axis=1) & (d["type"] != 2)
         trace = trace - np.where(touching, np.sum((pos - wc) * wf, axis=1), 0.0)
     return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1
 
 
 def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
-                 jet_width: float):
+                 jet_width: float, top: float):
     """Two passes over the frames: (sums per block (blocks, SUMS, ny, nr), cone sums per
-    block (blocks, 3), frames per block, cone samples)."""
+    block (blocks, 3), frames per block, cone samples, flux sums per block (blocks, 3))."""
     parts = np.array_split(np.arange(len(files)), blocks)
     sums = np.zeros((blocks, len(axisym.SUMS)) + grid.shape)
     cone = np.zeros((blocks, 3))
+    flux = np.zeros((blocks, 3))
     samples = 0
     for b, idx in enumerate(parts):
         for k in idx:
             pos, vel, m, rad, trace, mobile = _frame(files[k][1])
             sums[b] += axisym.frame_sums(grid, pos, vel, m, rad, trace)
             cone[b] += axisym.cone_sums(pos, vel, m, target_width, jet_width, mobile)
+            flux[b] += axisym.flux_sums(pos, vel, m, target_width, jet_width, top, mobile)
             samples += int(np.count_nonzero(mobile))
     total = sums.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -119,7 +127,7 @@ def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
             pos, vel, m, rad, _, _ = _frame(files[k][1])
             sums[b, k_dv2] = sums[b, k_dv2] + axisym.frame_sums(
                 grid, pos, vel, m, rad, mean_field=mean)[k_dv2]
-    return sums, cone, np.array([len(i) for i in parts]), samples
+    return sums, cone, np.array([len(i) for i in parts]), samples, flux
 
 
 def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing) -> dict:
@@ -130,7 +138,9 @@ def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing
         warm=(rr < R) & (yy > 0) & (yy < 0.25 * D_tar),
         hot=(np.hypot(rr - R, yy) < D_tar / 8) & (yy > 0),
         near=(yy > 0) & (yy < D_jet) & (rr < R + D_jet) & inside,
-        axis=rr < 0.25 * D_jet)
+        axis=rr < 0.25 * D_jet,
+        # the planar dead zone's axis: within D_tar/8 of it (at least the first annulus)
+        dead_axis=(rr < max(0.125 * D_tar, 0.5 * grid.bin_size + 1e-9)) & (yy > 0))
 
 
 def _stat(values, how):
@@ -140,19 +150,41 @@ def _stat(values, how):
     return float(np.median(v)) if how == "median" else float(np.percentile(v, 90))
 
 
-def headline(f: dict, regions: dict) -> dict:
+def headline(f: dict, regions: dict, grid: axisym.Grid, D_tar: float, euler=None,
+             compare_region=None) -> dict:
+    """The numbers of one set of fields (the window's or one block's); with ``euler`` (the
+    ideal fluid on the bins) its rms and max differences over ``compare_region``."""
     def mean(field, region):
         v = field[region & f["valid"]]
         v = v[np.isfinite(v)]
         return float(v.mean()) if v.size else math.nan
 
     near = regions["near"] & f["valid"]
-    return dict(temperature_warm=mean(f["temperature"], regions["warm"]),
-                temperature_hot=mean(f["temperature"], regions["hot"]),
-                divergence_median=_stat(f["divergence"][near], "median"),
-                divergence_p90=_stat(f["divergence"][near], "p90"),
-                vorticity_median=_stat(f["vorticity"][near], "median"),
-                vorticity_p90=_stat(f["vorticity"][near], "p90"))
+    out = dict(temperature_warm=mean(f["temperature"], regions["warm"]),
+               temperature_hot=mean(f["temperature"], regions["hot"]),
+               divergence_median=_stat(f["divergence"][near], "median"),
+               divergence_p90=_stat(f["divergence"][near], "p90"),
+               vorticity_median=_stat(f["vorticity"][near], "median"),
+               vorticity_p90=_stat(f["vorticity"][near], "p90"),
+               dead_zone_height=dead_zone_height(f["speed"], regions["dead_axis"] & f["valid"],
+                                                 grid.y, D_tar))
+    if euler is not None:
+        region = (compare_region & np.isfinite(f["speed"]) & np.isfinite(f["p_over_pmax"]))
+        for key, value in compare.error_norms(f, euler, region).items():
+            if key != "bins":
+                out[f"euler_{key}"] = value
+    return out
+
+
+def centreline_errors(block_fields: list[dict], euler: dict, grid: axisym.Grid,
+                      D_jet: float) -> dict:
+    """Block errors of the centre-line profiles (speed, p/p_max) of
+    :func:`granjet.euler.compare.centerline`; ``euler`` the ideal fluid on the bins."""
+    if len(block_fields) < 2:
+        return {}
+    profiles = [compare.centerline(b, euler, grid, D_jet) for b in block_fields]
+    return {key: np.array([block_error(v) for v in np.array([p[key] for p in profiles]).T])
+            for key in ("speed", "p_over_pmax")}
 
 
 def centreline_packing(packing, grid: axisym.Grid, D_jet: float, feed: float) -> dict:
@@ -196,7 +228,8 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     blocks = min(an.blocks, len(files))
     xlo, xhi, ylo, yhi = info.box
     grid = axisym.Grid.make(xhi, ylo, min(yhi, info.flux_line + D_jet), an.bin_size)
-    sums, cone_blocks, frames, samples = coarse_grain(files, grid, blocks, D_tar, D_jet)
+    sums, cone_blocks, frames, samples, flux_blocks = coarse_grain(
+        files, grid, blocks, D_tar, D_jet, info.flux_line)
     rho = info.jet_density
 
     def fields_of(s, n):
@@ -205,8 +238,19 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     fields = fields_of(sums.sum(axis=0), int(frames.sum()))
     block_fields = [fields_of(sums[b], int(frames[b])) for b in range(blocks)]
     regions = _regions(grid, D_tar, D_jet, fields["packing_fraction"], info.packing_fraction)
-    numbers = headline(fields, regions)
-    per_block = [headline(b, regions) for b in block_fields]
+    # the ideal fluid of the same ratio, inside the fluid on the bins (paper Fig. 4 in
+    # (r, y)); p/p_max with the disk's p_max (its central annulus, target.csv) for the DEM
+    sol = ideal.solve(D_tar / D_jet, "axisymmetric")
+    euler = compare.euler_on_grid(sol.interior, grid, D_jet)
+    profile = disk_profile(run_dir, info, blocks)
+    p_max = float(profile["pressure"][0]) if profile is not None else math.nan
+    for f in [fields] + block_fields:
+        f["p_over_pmax"] = f["pressure"] / p_max
+    region = compare.comparison_region(
+        fields, euler, grid, jet_width=D_jet, target_width=D_tar,
+        target_thickness=info.target_thickness, jet_packing=info.packing_fraction)
+    numbers = headline(fields, regions, grid, D_tar, euler, region)
+    per_block = [headline(b, regions, grid, D_tar, euler, region) for b in block_fields]
     out = {}
     for key, value in numbers.items():
         out[key] = value
@@ -222,7 +266,17 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                vorticity_p90_floor=_stat(vort0[near] * D_tar, "p90"))
 
     cone = axisym.cone_from_blocks(cone_blocks, samples)
-    sol = ideal.solve(D_tar / D_jet, "axisymmetric")
+    # the flux-weighted angle through a closed surface around the disk (any sheet angle)
+    flux = axisym.cone_from_blocks(flux_blocks)
+    per_frame = flux_blocks[:, 0] / frames
+    out.update(psi0_flux_deg=flux.psi0_deg, psi0_flux_err_deg=flux.psi0_err_deg,
+               exit_speed_flux=flux.exit_speed, exit_speed_flux_err=flux.exit_speed_err,
+               flux_out=float(flux_blocks[:, 0].sum() / frames.sum() / (rho * jet_section(info))),
+               flux_out_err=block_error(per_frame) / (rho * jet_section(info)))
+    out.update(euler_bins=int(region.sum()),
+               dead_zone_height_euler=dead_zone_height(
+                   euler["euler_speed"], regions["dead_axis"] & euler["euler_inside"], grid.y,
+                   D_tar))
     out.update(psi0_deg=cone.psi0_deg, psi0_err_deg=cone.psi0_err_deg,
                psi0_samples=cone.samples, psi0_euler_deg=sol.psi0_deg,
                exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
@@ -230,7 +284,6 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
     out["packing_fraction_jet"] = info.packing_fraction
-    profile = disk_profile(run_dir, info, blocks)
     section = jet_section(info)
     unit = rho * section  # rho_jet U0^2 A
     if profile is not None:
@@ -250,6 +303,13 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
         out.update(balance_with_errors(
             means, sim, exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
             psi0=math.radians(cone.psi0_deg), jet_density=rho, jet_width=section))
+        if "momentum_in" in out:
+            # the same balance with the measured momentum flux out of the closed surface
+            # (flux_sums) in place of Mdot_out u_exit cos Psi0
+            m_out = -float(flux_blocks[:, 2].sum()) / frames.sum() / unit
+            m_flux = out["momentum_in"] - m_out + out["feed_force"]
+            out.update(momentum_out_flux=m_out,
+                       momentum_closure_flux=out["target_force"] / m_flux - 1.0)
     steps = [s for s, _ in files]
     units = dict(UNITS, **UNITS_3D)
     definitions = dict(DEFINITIONS, **DEFINITIONS_3D)
@@ -276,9 +336,16 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
         "pressure": ("trace of the stress / 3 (contact + kinetic)", "rho_jet U0^2"),
         "divergence": ("(1/r) d(r u_r)/dr + du_y/dy", "U0/D_tar"),
         "vorticity": ("du_r/dy - du_y/dr", "U0/D_tar"),
-        "valid": ("bin has >= min_samples grain samples", "1")}
+        "valid": ("bin has >= min_samples grain samples", "1"),
+        "p_over_pmax": ("pressure over the disk's p_max (its central annulus)", "p_max"),
+        "euler_speed": ("ideal fluid |u|/U0 at the bin centre", "U0"),
+        "euler_pressure": ("ideal fluid pressure", "rho U0^2"),
+        "euler_p_over_pmax": ("ideal fluid p/p_max (p_max = 1/2)", "p_max"),
+        "euler_inside": ("bin centre inside the ideal fluid", "1"),
+        "compare_region": ("bins where DEM and the ideal fluid are compared", "1")}
+    store = dict(fields, **euler, compare_region=region)
     h5 = write_fields(
-        run_dir / FIELDS_FILE, grid.r, grid.y, fields,
+        run_dir / FIELDS_FILE, grid.r, grid.y, store,
         block_sums={name: sums[:, k] for k, name in enumerate(axisym.SUMS)},
         frames_per_block=frames, field_attrs=field_units,
         attrs={"config_toml": prov["config_toml"], "config": prov["config"],
@@ -289,10 +356,32 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                "steps": steps, "analysis": _jsonable(out)})
     out["fields_file"] = str(Path(h5).resolve())
     if figures:
-        from granjet.analysis.plots import axisymmetric_figure
-        out["figures"] = [str(Path(axisymmetric_figure(run_dir, grid, fields, D_jet,
-                                                       out)).resolve())]
+        out["figures"] = [str(Path(p).resolve()) for p in _figures(
+            run_dir, grid, store, block_fields, sol, info, out, prov)]
     out = _jsonable(out)
     merge_summary_file(run_dir / SUMMARY_FILE, {"analysis": out})
     return out
 
+
+
+def _figures(run_dir: Path, grid: axisym.Grid, f: dict, block_fields, sol, info, numbers,
+             prov) -> list[Path]:
+    """fields_rz.png, and paper Fig. 4 in (r, y): speed_contours.png and
+    pressure_contours.png against the axisymmetric ideal fluid (analysis.report's)."""
+    from granjet.analysis import plots, report
+    D_jet = info.jet_width
+    paths = [plots.axisymmetric_figure(run_dir, grid, f, D_jet, numbers)]
+    line = plots.provenance_line(run_dir.name, prov["seed"], prov["versions"])
+
+    def save(fig, name):
+        paths.append(plots.save(fig, run_dir / "figures" / f"{name}.png", line))
+
+    surfaces = [(sol.free_surface_x, sol.free_surface_y),
+                (sol.inner_surface_x, sol.inner_surface_y)]
+    prof = compare.centerline(f, f, grid, D_jet)
+    report.contour_figures(save, {"speed_contours", "pressure_contours"}, grid.r / D_jet,
+                           grid.y / D_jet, f, prof, centreline_errors(block_fields, f, grid, D_jet),
+                           feed=info.flux_line / D_jet, half=True, surfaces=surfaces,
+                           target_ratio=info.target_width / D_jet,
+                           thickness_ratio=info.target_thickness / D_jet, r_axis=True)
+    return paths
