@@ -108,6 +108,21 @@ RENEW_GROUPS = ("group rigid clear", "group rigid region rigidzone",
                 "group far clear", "group far subtract all near")
 
 
+#: what runs just before every ``write_restart`` (driver and deck alike): a full set-up, no
+#: step. LAMMPS's write_restart first moves the grains that left their rank's domain to
+#: their new owner (an exchange, and new ghosts), and then the contact-history fix copies the
+#: histories into the file from the neighbour list of the last build
+#: (FixNeighHistory::write_restart calls pre_exchange). Its indices must still name the same
+#: grains; they do not after the exchange moved a grain, after a grain was deleted (the
+#: strays, grains lost through the box) or after a tile was added where ghosts were kept:
+#: then histories go to the wrong pairs, in the file and in the running LAMMPS alike. On 2
+#: ranks that happened at most checkpoints, so a run stopped off the checkpoint cadence (a
+#: SIGTERM) and resumed differed from the unstopped one (2026-12-17, docs/cluster.md). After
+#: this set-up the list is new, the exchange moves nothing and the ghosts are rebuilt in the
+#: same order, so the file holds the histories the running LAMMPS has; and the set-up
+#: changes nothing of the dynamics (the next chunk starts with the same one).
+RESTART_SETUP = "run 0 pre yes post no"
+
 #: ranks from which the box is cut by recursive bisection of the load (`balance rcb`);
 #: below it, the cut at the jet's axis (``processors 2 * 1``, jet.lmp.j2), which balances 2
 #: ranks exactly by the jet's symmetry

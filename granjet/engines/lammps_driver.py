@@ -338,6 +338,9 @@ class LammpsDriver:
         step = state["step"]
         name = f"restart.{step}.bin"
         try:
+            # A set-up first (see RESTART_SETUP): write_restart stores contact histories
+            # from a neighbour list that must match the atoms as they are now
+            self.command(decks.RESTART_SETUP, "checkpoint")
             self.command(f"write_restart {CHECKPOINTS_DIR}/{name}", "checkpoint")
         except EngineError:
             if self.rank == 0:  # a half-written restart is no checkpoint
