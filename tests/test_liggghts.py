@@ -262,8 +262,12 @@ def test_mpi_is_refused_with_the_reason(tmp_path):
 
 @pytest.mark.liggghts
 def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
-    """Kill LIGGGHTS after the first checkpoint, resume: the ledger equals the
-    uninterrupted run's (the restart carries positions, velocities and contact history)."""
+    """Kill LIGGGHTS a chunk after its last checkpoint in the averaging window, resume:
+    the ledger equals the uninterrupted run's (the restart carries positions, velocities
+    and contact history), and so does every dump frame, byte for byte, the one at the
+    checkpoint's step too: LIGGGHTS writes that frame again at the resumed run's set-up,
+    after the step's feed (it had 135015 bytes where the original has 120184), and the
+    runner puts the original back (LiggghtsRun._keep_frame)."""
     import signal
 
     from granjet.rundir import read_ledger
@@ -271,8 +275,13 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     run_dir = tmp_path / "res"
     shutil.copytree(small_run, run_dir, ignore=shutil.ignore_patterns(
         "dumps", "checkpoints", "ledger.csv", "*.liggghts", "log.liggghts", "liggghts.out"))
-    sched = lg.schedule(small_config(), rundir.read_run(run_dir))
-    kill_after = sched.checkpoints[0] + 5 * sched.log_every
+    meta = rundir.read_run(run_dir)
+    sched = lg.schedule(small_config(), meta)
+    steps = meta.steps
+    at_frames = [c for c in sched.checkpoints if steps["avg_start"] <= c < steps["end"]
+                 and c % steps["dump_every"] == 0]
+    assert at_frames, sched.checkpoints  # the case this test is about
+    kill_after = at_frames[-1] + sched.log_every
     original = lg._read_lines
 
     def killer(master, proc, on_line, out):
@@ -286,10 +295,15 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     with pytest.raises(EngineError):
         lg.run_liggghts(run_dir, progress=False)
     monkeypatch.setattr(lg.runner, "_read_lines", original)
+    state = json.loads((run_dir / "checkpoints" / "state.json").read_text())
+    assert state["step"] == at_frames[-1]
     lg.run_liggghts(run_dir, resume=True, progress=False)
+    assert not list((run_dir / "checkpoints").glob("frame.*"))
     ref, led = read_ledger(small_run), read_ledger(run_dir)
     np.testing.assert_array_equal(led["step"], ref["step"])
     for key in ("atoms", "mass", "mass_above", "inserted_mass", "in_target"):
         np.testing.assert_array_equal(led[key], ref[key], err_msg=key)
-    assert sorted(p.name for p in (run_dir / "dumps").iterdir()) == \
-        sorted(p.name for p in (small_run / "dumps").iterdir())
+    names = sorted(p.name for p in (run_dir / "dumps").iterdir())
+    assert names == sorted(p.name for p in (small_run / "dumps").iterdir())
+    assert [n for n in names if (run_dir / "dumps" / n).read_bytes()
+            != (small_run / "dumps" / n).read_bytes()] == []

@@ -91,6 +91,7 @@ class LiggghtsRun:
         ckdir.mkdir(exist_ok=True)
         (self.run_dir / DUMPS_DIR).mkdir(exist_ok=True)
         s = self.meta.steps
+        kept = None  # the frame at the checkpoint's step, kept from LIGGGHTS's rewrite
         if state is None:
             start, restart = 0, None
             truncate_after(self.run_dir, -1)  # left by a run killed before its 1st checkpoint
@@ -102,6 +103,7 @@ class LiggghtsRun:
             truncate_after(self.run_dir, start)
             if start >= s["end"]:
                 return state  # the run had finished
+            kept = self._keep_frame(start)
         deck = write_inputs(self.run_dir, self.cfg, self.meta, start=start, restart=restart)
         argv = self.argv(deck)
         command = " ".join(shlex.quote(a) for a in argv)
@@ -118,6 +120,7 @@ class LiggghtsRun:
             del self._out_tail[:-200]
             m = _LEDGER.match(line)
             if m:
+                self._restore_frame(kept)  # the first chunk's set-up has rewritten it
                 step, atoms = int(float(m.group(1))), int(float(m.group(2)))
                 mass, above, nin, wall, stray, f_target, f_feed = (
                     float(m.group(i)) for i in range(3, 10))
@@ -182,6 +185,7 @@ class LiggghtsRun:
                     os.close(master)
         finally:
             ledger_fh.close()
+            self._restore_frame(kept)
             if bar is not None:
                 bar.close()
         finish_dumps(self.run_dir, self.meta.avg_start_step,
@@ -197,6 +201,36 @@ class LiggghtsRun:
             full = full_disk_error(self.run_dir, error, state if state.get("restart") else None)
             raise full or error
         return state
+
+    # -- the frame at a resumed run's first step ------------------------------------------
+    def _keep_frame(self, start: int) -> tuple[Path, Path] | None:
+        """Put the dump frame at ``start`` (a checkpoint's step) aside before LIGGGHTS
+        resumes there; return (frame, copy), or None if there is no such frame.
+
+        A resumed deck defines the dump before its first run, and LIGGGHTS 3.8 writes a
+        frame at a run's set-up when its step is a multiple of the dump's interval (its
+        dump_modify has no ``delay``). That frame would replace the one the stopped run
+        wrote, and it is not the same: the checkpoint comes after that step's feed and
+        stray removal, the frame before them. :meth:`_restore_frame` puts the original
+        back once the first chunk has run. A copy left by a resume killed in between is the
+        original (the rewrite is never copied), so it wins over the frame in dumps/.
+        """
+        frame = self.run_dir / DUMPS_DIR / f"dump.{start}.txt"
+        copy = self.run_dir / CHECKPOINTS_DIR / f"frame.{start}.txt"
+        for other in copy.parent.glob("frame.*.txt"):  # of an older checkpoint: stale
+            if other != copy:
+                other.unlink()
+        if copy.exists():
+            return frame, copy
+        if not frame.exists():
+            return None
+        os.replace(frame, copy)
+        return frame, copy
+
+    @staticmethod
+    def _restore_frame(kept: tuple[Path, Path] | None) -> None:
+        if kept is not None and kept[1].exists():
+            os.replace(kept[1], kept[0])
 
     def _log_error(self) -> str | None:
         log = self.run_dir / "log.liggghts"
