@@ -116,8 +116,13 @@ def test_launched_run_is_one_run_on_two_ranks(launched, own_ranks):
 def test_sigterm_stops_every_rank_and_the_launcher_resumes(tiny_toml, own_ranks, tmp_path):
     """SIGTERM (what a scheduler sends at its time limit) after the first checkpoint: the
     ranks stop together with a checkpoint, exit 143, and ``mpiexec -n 2 granjet run
-    --resume`` finishes the run. (Not byte-equal to the unstopped run: a 2-rank run
-    resumed from a restart file is not, with ``--np 2`` either; a serial one is.)"""
+    --resume`` finishes the run, byte-equal to the unstopped 2-rank run: every dump frame,
+    the ledger (but for its timings) and target.csv. The stop falls off the checkpoint
+    cadence (the chunk after the first checkpoint, or a later one), where the stop's own
+    checkpoint used to store some contact histories on the wrong pairs
+    (granjet.deck.render.RESTART_SETUP): before that fix the frames differed from the
+    first one after the stop on (seen stopped at step 8450, the chunk after the first
+    checkpoint)."""
     out, log = tmp_path / "stopped", tmp_path / "first.log"
     with open(log, "w") as fh:
         proc = subprocess.Popen([mpiexec(), "-n", "2", sys.executable, "-m", "granjet.cli",
@@ -144,7 +149,15 @@ def test_sigterm_stops_every_rank_and_the_launcher_resumes(tiny_toml, own_ranks,
     assert "on 2 rank(s)" in resumed.stdout
     meta = json.loads((out / "run.json").read_text())
     assert meta["status"] == "complete" and meta["ranks"] == 2
-    assert frames(out).keys() == frames(own_ranks).keys()
+    ours, theirs = frames(out), frames(own_ranks)
+    assert ours.keys() == theirs.keys()
+    assert [name for name in ours if ours[name] != theirs[name]] == [], \
+        f"frames differ from the unstopped run's (stopped at step {stopped_at})"
+    a, b = rundir.read_ledger(out), rundir.read_ledger(own_ranks)
+    for column in a:
+        if column not in COST:
+            np.testing.assert_array_equal(a[column], b[column], err_msg=column)
+    assert (out / "target.csv").read_bytes() == (own_ranks / "target.csv").read_bytes()
 
 
 def test_launched_resume_of_a_complete_run_only_says_so(launched):
