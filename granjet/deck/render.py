@@ -108,19 +108,22 @@ RENEW_GROUPS = ("group rigid clear", "group rigid region rigidzone",
                 "group far clear", "group far subtract all near")
 
 
-#: what runs just before every ``write_restart`` (driver and deck alike): a full set-up, no
-#: step. LAMMPS's write_restart first moves the grains that left their rank's domain to
-#: their new owner (an exchange, and new ghosts), and then the contact-history fix copies the
-#: histories into the file from the neighbour list of the last build
-#: (FixNeighHistory::write_restart calls pre_exchange). Its indices must still name the same
-#: grains; they do not after the exchange moved a grain, after a grain was deleted (the
-#: strays, grains lost through the box) or after a tile was added where ghosts were kept:
-#: then histories go to the wrong pairs, in the file and in the running LAMMPS alike. On 2
+#: what a run on more than one rank does at the end of every chunk, after its feed and
+#: stray removal and before any checkpoint: a full set-up, no step. LAMMPS's write_restart
+#: first moves the grains that left their rank's domain to their new owner (an exchange,
+#: and new ghosts), and then the contact-history fix copies the histories into the file
+#: from the neighbour list of the last build (FixNeighHistory::write_restart calls
+#: pre_exchange), whose indices no longer name the same grains once the exchange moved
+#: one: histories go to the wrong pairs, in the file and in the running LAMMPS alike. On 2
 #: ranks that happened at most checkpoints, so a run stopped off the checkpoint cadence (a
-#: SIGTERM) and resumed differed from the unstopped one (2026-12-17, docs/cluster.md). After
-#: this set-up the list is new, the exchange moves nothing and the ghosts are rebuilt in the
-#: same order, so the file holds the histories the running LAMMPS has; and the set-up
-#: changes nothing of the dynamics (the next chunk starts with the same one).
+#: SIGTERM: one checkpoint more) and resumed differed from the unstopped one (2026-12-17,
+#: docs/run-directory.md). After the set-up the list is new, the exchange moves nothing
+#: and the ghosts come back in the same order. It runs on every chunk, not only before a
+#: checkpoint, because a set-up is not a no-op: its force evaluation rescales the history
+#: of a sliding contact to the Coulomb limit again (LAMMPS's linear_history does that even
+#: when it does not update histories), which moves it by round-off; a stop must not add
+#: one. A serial run skips it (its write_restart moves no grain but those lost through the
+#: box), so serial runs are what they were, bit for bit.
 RESTART_SETUP = "run 0 pre yes post no"
 
 #: ranks from which the box is cut by recursive bisection of the load (`balance rcb`);

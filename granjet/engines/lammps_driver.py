@@ -231,6 +231,10 @@ class LammpsDriver:
                 if self.scalar("nstray") > 0:
                     self.command("delete_atoms variable stray compress no", "feed")
                 self._log(step, state)
+                if int(self.lmp.extract_setting("world_size")) > 1:
+                    # on every chunk, so that a checkpoint off the cadence (a stop) adds
+                    # nothing to the run: decks.RESTART_SETUP
+                    self.command(decks.RESTART_SETUP, "checkpoint")
                 if bar is not None:
                     bar.update(n)
                     bar.set_postfix_str(
@@ -338,9 +342,6 @@ class LammpsDriver:
         step = state["step"]
         name = f"restart.{step}.bin"
         try:
-            # A set-up first (see RESTART_SETUP): write_restart stores contact histories
-            # from a neighbour list that must match the atoms as they are now
-            self.command(decks.RESTART_SETUP, "checkpoint")
             self.command(f"write_restart {CHECKPOINTS_DIR}/{name}", "checkpoint")
         except EngineError:
             if self.rank == 0:  # a half-written restart is no checkpoint
