@@ -151,3 +151,90 @@ def test_a_two_rank_point_under_srun_is_the_np_2_run(slurm_cluster, lammps_avail
     assert_same_run(Path(point["run_dir"]),
                     (reference, json.loads((reference / "summary.json").read_text())),
                     "(srun --mpi=pmi2 -n 2 in a job, against --np 2)")
+
+
+#: docs/cluster.md's single-run batch script, as the doc gives it
+DOC = Path(__file__).resolve().parent.parent / "docs" / "cluster.md"
+DOC_SECTION = "## A Slurm batch script that resumes when resubmitted"
+
+
+def doc_job_script() -> str:
+    """The first ``bash`` block under :data:`DOC_SECTION` of docs/cluster.md."""
+    text = DOC.read_text()
+    section = text[text.index(DOC_SECTION):]
+    body = section[section.index("```bash\n") + len("```bash\n"):]
+    return body[:body.index("\n```")] + "\n"
+
+
+def test_the_docs_single_run_script_resubmits_itself_until_the_run_is_done(
+        slurm_cluster, lammps_available, tmp_path):
+    """docs/cluster.md's batch script for one long run, submitted as the doc says
+    (``sbatch job.sh``), with only what this machine needs changed: 1 task (not 64), a
+    one-minute limit whose warning (``--signal=TERM@50``, not B:, so Slurm signals srun's
+    task, the run) comes at Slurm's first look at the limits 10 s into the job, no
+    ``module load``, this venv. The jet (the small example averaged 6 D_tar/U0, about
+    40 s in the engine on a free core) outlasts its first allocation: SIGTERM stops it
+    with a checkpoint, exit 143, the script submits itself again (a new job), and the next
+    job resumes it, until it is complete. Its dumps, ledger, summary and fields equal those
+    of the same config run here without a stop. (A warning that comes in the analysis
+    stops that too, exit 143, and the next job redoes it; one that comes after the run has
+    ended costs one more job, which says the run is complete. Once the run is simulated
+    the test raises the jobs' limit to 15 min, so that the analysis ends on a loaded
+    machine too.)"""
+    script = doc_job_script()
+    changes = {"#SBATCH --ntasks=64": "#SBATCH --ntasks=1",
+               "#SBATCH --time=12:00:00": "#SBATCH --time=1",
+               "#SBATCH --signal=TERM@300": "#SBATCH --signal=TERM@50",
+               'source "$HOME/granjet/.venv/bin/activate"':
+                   f'source "{Path(sys.prefix) / "bin" / "activate"}"'}
+    for old, new in changes.items():
+        assert old in script, f"docs/cluster.md's script changed: no {old!r}"
+        script = script.replace(old, new)
+    module = next(ln for ln in script.splitlines() if ln.startswith("module load"))
+    script = script.replace(module + "\n", "")
+    cfg = config.load(JET).replace(**{"time.average": 6.0})
+    (tmp_path / "jet.toml").write_text(cfg.to_toml())
+    (tmp_path / "job.sh").write_text(script)
+    packing_for(cfg)  # before the clock starts, as in the sweep test
+    t0 = time.time()
+    first = subprocess.run(["sbatch", "job.sh"], cwd=tmp_path, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    with open(tmp_path / "reference.log", "w") as fh:
+        reference = subprocess.Popen([*GRANJET, "run", tmp_path / "jet.toml", "--out",
+                                      tmp_path / "reference"], stdout=fh, stderr=fh)
+    run_dir = tmp_path / "runs" / "jet"
+    extended = set()
+    while True:
+        queued = subprocess.run(["squeue", "-h", "-o", "%i"], capture_output=True,
+                                text=True).stdout.split()
+        done = (run_dir / "summary.json").exists() and "analysis" in json.loads(
+            (run_dir / "summary.json").read_text())
+        if done and not queued:
+            break
+        if (run_dir / "run.json").exists() and json.loads(
+                (run_dir / "run.json").read_text())["status"] == "complete":
+            # simulated: give the analysis (half a minute or more on a loaded machine,
+            # longer than a one-minute job leaves it) the time it needs
+            for job in set(queued) - extended:
+                subprocess.run(["scontrol", "update", f"JobId={job}", "TimeLimit=15"])
+                extended.add(job)
+        assert time.time() - t0 < PATIENCE, f"not done in time; jobs {queued}"
+        time.sleep(3)
+    assert reference.wait(timeout=PATIENCE) == 0, (tmp_path / "reference.log").read_text()
+    logs = sorted(tmp_path.glob("granjet-*.log"), key=lambda p: int(p.stem.split("-")[1]))
+    texts = [p.read_text() for p in logs]
+    print(f"\n{len(logs)} jobs in {time.time() - t0:.0f} s:",
+          *[f"{p.name}: {' | '.join(timeline(p)) or p.read_text()[-300:]}" for p in logs],
+          sep="\n  ")
+    assert len(logs) >= 2, f"the run fitted in one job: {texts}"
+    # every job but the last ended at its warning (exit 143: stopped with a checkpoint, or
+    # in the analysis, which a resume redoes) and submitted the next; the last did not
+    for name, text in zip(logs[:-1], texts[:-1]):
+        assert re.search(r"Exited with exit code 143|task 0: Terminated", text), (name, text)
+        assert "Submitted batch job" in text, (name, text)
+    assert "Submitted batch job" not in texts[-1], texts[-1]
+    assert any("stopped by SIGTERM at step" in t for t in texts), texts  # mid-run
+    assert json.loads((run_dir / "run.json").read_text())["status"] == "complete"
+    ref = tmp_path / "reference"
+    assert_same_run(run_dir, (ref, json.loads((ref / "summary.json").read_text())),
+                    f"(over {len(logs)} jobs of the docs' script)")
