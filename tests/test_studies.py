@@ -13,6 +13,7 @@ from granjet.studies import figures as studies
 
 X_INF = 54.24                     # Euler's Psi0 at D_tar = D_jet: the truth of the synthetics
 DELTA = 1 / np.array([10, 14, 20, 28, 40, 56, 80.0])   # D_grain/D_tar of the points
+MU_S = 0.28                       # a yield friction, the truth of the mu_eff synthetic
 SIGMA = 0.05                      # deg, the noise of every point (and its quoted error)
 DRAWS = 400
 
@@ -112,7 +113,11 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
              "psi0_euler_deg": X_INF}
         for k, v in (("psi0_deg", X_INF - 30 * d ** 0.7), ("exit_speed", 1 - 2 * d),
                      ("temperature_warm", 0.1 * d), ("temperature_hot", 0.3 * d),
-                     ("euler_speed_rms", 0.5 * d ** 0.5), ("euler_pressure_rms", d)):
+                     ("euler_speed_rms", 0.5 * d ** 0.5), ("euler_pressure_rms", d),
+                     # a finite yield friction: mu_eff -> MU_S, the loss -> 0.3
+                     ("mu_eff_median", MU_S + 2 * d), ("budget_dissipation", 0.3 + 3 * d),
+                     ("inertial_number_median", 2.5 * d), ("axis_departure_height", 2 + 9 * d),
+                     ("axis_pressure_excess", 1.5 * d ** 0.8)):
             err = 0.01 * abs(v) + 1e-4
             p[k], p[k + "_err"] = v + rng.normal(0, err), err
         pts.append(p)
@@ -120,7 +125,7 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
     assert path.exists()
     for key in studies.EXTRAPOLATED:
         n = numbers[key]
-        assert {"values", "errors", "at_200", "continuum_fit", "continuum_fit_err",
+        assert {"values", "errors", "continuum_fit", "continuum_fit_err",
                 "at_200_fit", "at_200_fit_err", "model", "chi2", "fit"} <= set(n)
         fig = tmp_path / f"gs_{key}.png"
         assert n["figure"] == str(fig) and fig.read_bytes()[:4] == b"\x89PNG"
@@ -129,6 +134,9 @@ def test_grain_size_keeps_old_numbers_and_adds_the_fits(tmp_path):
     # Psi0's extrapolation recovers the truth it was made from, within its error
     p = numbers["psi0_deg"]
     assert abs(p["continuum_fit"] - X_INF) < 3 * p["continuum_fit_err"]
+    # and the yield friction its limit is made to have (3 sigma: a 0.3 % chance to fail)
+    m = numbers["mu_eff_median"]
+    assert abs(m["continuum_fit"] - MU_S) < 3 * m["continuum_fit_err"] < 0.05
 
 
 def _knob_table(psi0_shift: float) -> dict:
@@ -160,3 +168,66 @@ def test_convergence_verdict_follows_the_seed_errors(tmp_path, shift, converged)
     assert ("not converged" in text) is (not converged)
     if not converged:
         assert "psi0_deg at grains.steps_per_collision = 12.5" in text
+
+
+@pytest.mark.parametrize("signal, verdict", [(0.0, "noise"), (0.05, "signal")])
+def test_window_study_tells_a_median_that_is_noise_from_signal(tmp_path, signal, verdict):
+    """The divergence median of a field that is only noise falls with its floor as the
+    window grows (floor ~ 1/sqrt(T)); one with a true divergence of 0.05 stays above it."""
+    pts = []
+    for window in (8.0, 16.0, 30.0):
+        floor = 0.02 * (8.0 / window) ** 0.5
+        p = {"time.average": window, "jet.width": 20.0, "seeds": [1]}
+        for name, _ in studies.CONVERGENCE_NUMBERS:
+            p[name], p[name + "_err"] = 1.0, 0.1
+        p["divergence_median"] = math.hypot(signal, floor)  # noise adds to the signal
+        p["divergence_median_floor"] = floor
+        pts.append(p)
+    _, numbers = studies.convergence({"versions": {}, "points": pts}, "time.average",
+                                     tmp_path / "w.png", "window", 8.0)
+    text = studies.convergence_sentence("window", "time.average", "window", numbers)
+    assert "divergence median 0.0" in text and f": {verdict}" in text
+
+
+def test_convergence_table_marks_what_moved(tmp_path):
+    _, converged = studies.convergence(_knob_table(0.2), "grains.steps_per_collision",
+                                       tmp_path / "a.png", "steps per collision", 25.0)
+    _, moved = studies.convergence(_knob_table(0.5), "grains.steps_per_collision",
+                                   tmp_path / "b.png", "steps per collision", 25.0)
+    for numbers in (converged, moved):
+        numbers["sentence"] = "a sentence"
+    text = studies.convergence_table(
+        {"a": converged, "b": moved},
+        {k: ("grains.steps_per_collision", "steps per collision") for k in "ab"})
+    lines = text.splitlines()
+    assert lines[0].startswith("| knob | value (default) | Psi0 (deg)")
+    rows = [ln for ln in lines if ln.startswith("| steps per collision | 12.5 (25)")]
+    assert len(rows) == 2 and "+0.2 ± 0.14 |" in rows[0] and "**+0.5 ± 0.14**" in rows[1]
+    assert sum(ln == "- a sentence" for ln in lines) == 2
+
+
+def test_axisymmetric_study_draws_the_round_jet_beside_its_references(tmp_path):
+    # Clanet's fit: 49.6 deg at X = 1 (issue 24 quotes it), none beyond its range X <= 1
+    assert float(studies.clanet_psi0_deg(1.0)) == pytest.approx(49.61, abs=0.01)
+    assert math.isnan(float(studies.clanet_psi0_deg(2.0)))
+    pts = []
+    for x, psi, ideal in ((0.5, 28.4, 26.0), (1.0, 43.3, 51.8), (2.0, 61.2, 84.9)):
+        p = {"seeds": [1], "target.width_ratio": x, "jet.width": 6.0, "psi0_deg": psi,
+             "psi0_deg_err": 0.4, "psi0_euler_deg": ideal}
+        for name in studies.ROUND_NUMBERS[2:]:
+            p[name], p[name + "_err"] = 0.5, 0.01
+        p["psi0_flux_deg"], p["psi0_flux_deg_err"] = psi + 5.0, 0.4
+        pts.append(p)
+    planar = {"ratio": [0.5, 1.0, 2.0], "psi0_deg": [30.0, 41.0, 60.0],
+              "psi0_err_deg": [1.0, 1.0, 1.0]}
+    path, numbers = studies.axisymmetric({"versions": {}, "points": pts},
+                                         tmp_path / "axi.png", planar)
+    assert path.read_bytes()[:4] == b"\x89PNG"
+    assert numbers["ratio"] == [0.5, 1.0, 2.0] and numbers["psi0_deg"][1] == 43.3
+    assert numbers["deficit_deg"][1] == pytest.approx(51.8 - 43.3)
+    assert numbers["psi0_clanet_deg"][0] == pytest.approx(24.2, abs=0.1)
+    assert "X = 1: Psi0 43.3" in numbers["sentence"] and "Clanet 49.6" in numbers["sentence"]
+    assert numbers["psi0_flux_deg"][1] == 48.3 and "(closed surface 48.30 +- 0.40)" in \
+        numbers["sentence"]
+    # without the planar study in the pool the figure is made all the same
+    assert studies.axisymmetric({"versions": {}, "points": pts}, tmp_path / "b.png")[0].exists()

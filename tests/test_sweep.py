@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import signal
 import subprocess
 import sys
@@ -18,7 +19,7 @@ from granjet import config
 from granjet.studies import figures as studies
 from granjet.analysis.pipeline import dead_zone_height
 from granjet.errors import ConfigError
-from granjet.studies.sweep import Point, average, grid, parse_set
+from granjet.studies.sweep import Point, average, grid, parse_set, run_order
 
 # A jet small and short enough for a test: D_jet = 10 d for 2 D_tar/U0 (about 20 s a run).
 TINY = """seed = 7
@@ -255,7 +256,28 @@ def test_paper_scale_writes_a_cluster_job(tmp_path):
     assert 3e12 < plan["atom_steps"] < 2e13 and plan["predicted_seconds"] > 0
     script = (tmp_path / "job" / "job.sh").read_text()
     assert "granjet run --resume run" in script and "#SBATCH --ntasks=256" in script
+    # the packing (hours on one core) is a one-task job of its own, before the run's
+    pack = (tmp_path / "job" / "pack.sh").read_text()
+    assert "#SBATCH --ntasks=1" in pack and "--prepare-only" in pack
+    assert plan["packing_seconds"] > 3600
+    hours = int(re.search(r"#SBATCH --time=(\d+):00:00", pack).group(1))
+    assert hours * 3600 >= 1.5 * plan["packing_seconds"]
+    assert "--dependency=afterok" in (tmp_path / "job" / "submit.sh").read_text()
     assert not (tmp_path / "job" / "run").exists()
+
+
+def test_prepare_only_makes_the_run_directory_and_runs_nothing(tmp_path):
+    # (its resume, on the real Slurm: tests/test_slurm.py, the paper job's test)
+    out = tmp_path / "tiny"
+    proc = _granjet("run", "small", "--out", out, "--prepare-only", "--np", "2")
+    assert proc.returncode == 2 and "--prepare-only" in proc.stderr and "--np" in proc.stderr
+    assert not out.exists() and "Traceback" not in proc.stderr
+    proc = _granjet("run", "small", "--out", out, "--prepare-only")
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "prepared" and (out / "tile.0.data").exists()
+    assert not (out / "ledger.csv").exists() and not (out / "summary.json").exists()
+    assert "granjet run --resume" in proc.stderr
 
 
 def test_plan_predicts_the_small_jets_cost(small_run):
@@ -320,3 +342,70 @@ def test_a_point_whose_balance_does_not_close_is_flagged():
              "psi0_euler_deg": 54.24} for s in (1, 2)]
     (g,) = average(rows, ["k"])
     assert g["balance_closes"] is False and g["psi0_deg"] == 50.0
+
+
+def test_a_study_runs_alone_and_every_first_seed_runs_first(tmp_path):
+    from granjet.studies import paper
+
+    points = paper.all_points("full", ["rigidity"])
+    # the rigidity study at 20 d: four max_overlap values (the default's among them), 3 seeds
+    assert len(points) == 12 and {p.seed for p in points} == {1, 2, 3}
+    assert all(p.config(paper.base_config("full")).jet.width == 20.0 for p in points)
+    order = run_order(paper.base_config("full"), points)
+    assert [p.seed for p in order] == [1] * 4 + [2] * 4 + [3] * 4
+    # within a seed the stiffest grains (the smallest overlap: the shortest step) go first
+    first = [p.config(paper.base_config("full")).grains.max_overlap for p in order[:4]]
+    assert first == sorted(first)
+    proc = _granjet("paper", "--scale", "full", "--study", "rigidty", "--out", tmp_path / "P")
+    assert proc.returncode != 0 and "Traceback" not in proc.stderr
+    assert "--study = 'rigidty'" in proc.stderr and "rigidity" in proc.stderr
+    assert not (tmp_path / "P").exists()
+
+
+def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path):
+    """A point that changes only the analysis (a bin-size study) is not simulated again:
+    its dumps are the default point's (hard links), its fields are binned its own way,
+    and its files say its own config."""
+    import h5py
+
+    from granjet import config as config_mod
+    from granjet.studies.sweep import run_points
+
+    (tmp_path / "tiny.toml").write_text(TINY)
+    base = config_mod.load(tmp_path / "tiny.toml")
+    points = grid({"analysis.bin_size": [2.5, 5.0]}, (7,))
+    points = [p.canonical(base) for p in points]
+    out = tmp_path / "S"
+    assert run_points(base, points, out, jobs=2, progress=lambda m: None) == []
+    coarse = next(p for p in points if p.values).run_dir(out)
+    fine = next(p for p in points if not p.values).run_dir(out)
+    frame = sorted((fine / "dumps").iterdir())[-1]
+    assert (coarse / "dumps" / frame.name).stat().st_ino == frame.stat().st_ino
+    assert "engine:" not in (coarse.parent / "seed-7.log").read_text()  # no engine ran
+    summary = json.loads((coarse / "summary.json").read_text())
+    assert summary["config"]["analysis"]["bin_size"] == 5.0
+    assert summary["trajectory_of"] == str(fine.resolve())
+    meta = json.loads((coarse / "run.json").read_text())
+    assert meta["provenance"]["config"]["analysis"]["bin_size"] == 5.0
+    with h5py.File(coarse / "fields.h5") as f, h5py.File(fine / "fields.h5") as g:
+        ny = [h["y"].size for h in (f, g)]
+    assert abs(ny[1] / ny[0] - 2) < 0.2  # bins twice as tall
+
+
+def test_the_axisymmetric_study_is_a_round_jet_at_three_ratios_within_the_quick_budget():
+    from granjet.config import plan
+    from granjet.studies import paper
+
+    for scale, width in (("quick", 6.0), ("full", 20.0)):
+        base = paper.base_config(scale)
+        points = paper.study_points(paper._study(scale, "axisymmetric"), base)
+        cfgs = [p.config(base) for p in points]
+        assert all(c.jet.geometry == "axisymmetric" and c.jet.width == width for c in cfgs)
+        assert sorted(c.target.width_ratio for c in cfgs) == [0.5, 1.0, 2.0]
+    # the quick scale's budget is minutes per run: the three round jets predicted (at the
+    # round jet's measured 11 M atom-steps per CPU s, docs/round-jet.md) under 10 min
+    # (estimated 1.6e9 atom-steps: 2.4 min)
+    quick = paper.base_config("quick")
+    seconds = sum(plan.estimate(p.config(quick))["atom_steps"] / 1.1e7
+                  for p in paper.study_points(paper._study("quick", "axisymmetric"), quick))
+    assert seconds < 600

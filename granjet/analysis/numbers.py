@@ -42,7 +42,9 @@ DEFINITIONS = {
     "p_max": "pressure on the target at its centre, from the target's contact forces on "
              "the strip |x| < bin_size (without wall columns in the dumps: the mean "
              "pressure of the bins beside x = 0 in the first row above the target)",
-    "exit_speed": "speed of the mean velocity of the ejecta grains (those of psi0), in U0",
+    "exit_speed": "the sheets' momentum flux out of the control box over their mass flux "
+                  "(|F| / Mdot, the flux of psi0), in U0",
+    "exit_speed_region": "speed of the mean velocity of the grains of psi0_region, in U0",
     "target_force": "mean y force of the grains on the target over the window, from the "
                     "ledger (averaged over steps), in rho_jet U0^2 D_jet; _euler: 1 - cos Psi0; "
                     "target_face_force: the sum of target_profile's strips (target.csv)",
@@ -58,8 +60,21 @@ DEFINITIONS = {
              "balanced sign flips of the block fields about their mean",
     "centreline_packing": "packing fraction at heights (D_jet) above the target, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
-    "psi0": "direction of the mean velocity of mobile grains beyond the target edge and "
-            "below its surface by D_jet/4, moving away from the axis",
+    "psi0_flux": "round jet only: direction in the meridian plane of the mass-flux-"
+                 "weighted mean velocity out of the closed surface r = D_tar/2 + D_jet/2 "
+                 "(y > -D_jet/4) and y = -D_jet/4 (D_tar/2 < r < D_tar/2 + D_jet/2), each "
+                 "in a shell D_jet/4 thick (granjet.fields.axisym.flux_sums); flux_out: "
+                 "that mass flux over rho_jet U0 pi D_jet^2/4",
+    "psi0": "direction of the momentum the two sheets carry out of the control box "
+            "(its sides and bottom, the contact stress across them counted): atan2(F_x, "
+            "-F_y), the left sheet mirrored; the same through any box in a steady flow "
+            "(granjet.fields.ejecta); psi0_method says which estimator gave it (region "
+            "where the fields were binned in the run; the round jet's psi0_deg is still "
+            "its region rule, its flux one psi0_flux_deg)",
+    "psi0_region": "direction of the mean velocity of mobile grains beyond the target edge "
+                   "and below its surface by D_jet/4, moving away from the axis: weighted "
+                   "by their time in that region, so it depends on the box (granjet's psi0 "
+                   "before 2026-12-18)",
     "free_surface_offset": "distance from points of the DEM half-packing contour within "
                            "1.5 D_jet of the target (and more than one bin from it, where "
                            "the contour traces the wall) to the Euler free streamlines",
@@ -163,10 +178,22 @@ class Number:
 NUMBERS = (
     Number("psi0_deg", "ejecta angle Psi0", group="psi0", err="psi0_err_deg"),
     Number("exit_speed", "exit speed"),
+    # the round jet's flux-weighted angle through a closed surface (none for a planar run)
+    Number("psi0_flux_deg", "Psi0 through a closed surface", group="psi0", about="psi0_flux",
+           err="psi0_flux_err_deg"),
+    Number("psi0_region_deg", "Psi0, region estimator", group="psi0",
+           err="psi0_region_err_deg"),
+    Number("exit_speed_region", "exit speed, region estimator", group="exit_speed"),
     Number("temperature_warm", "T_G warm", group="temperature"),
     Number("temperature_hot", "T_G hot", group="temperature"),
     Number("divergence_median", "divergence median", group="divergence"),
     Number("vorticity_median", "vorticity median", group="vorticity"),
+    # the medians of the same estimators on the frames' scatter alone (docs/method.md):
+    # a median at its floor is noise, above it signal
+    Number("divergence_median_floor", "divergence noise floor", group="divergence",
+           about="floor", err=None, tables=("sweep",)),
+    Number("vorticity_median_floor", "vorticity noise floor", group="vorticity",
+           about="floor", err=None, tables=("sweep",)),
     Number("euler_speed_rms", "DEM - Euler speed rms", group="euler_speed", about="euler"),
     Number("euler_p_rms", "DEM - Euler p/p_max rms", group="euler_p", about="euler"),
     Number("euler_pressure_rms", "DEM - Euler p rms", group="euler_pressure",

@@ -24,6 +24,7 @@ from scipy.optimize import minimize_scalar
 from scipy.stats import chi2 as chi2_dist
 
 from granjet.analysis import plots
+from granjet.analysis.numbers import fmt
 from granjet.files import read_json
 from granjet.euler import JetImpact
 
@@ -186,6 +187,73 @@ def target_width(table, path) -> tuple[Path, dict]:
     numbers = {"ratio": r.tolist(), "psi0_deg": y.tolist(), "psi0_err_deg": e.tolist(),
                "psi0_euler_deg": euler, "deficit_deg": (np.array(euler) - y).tolist()}
     return plots.save(fig, path, _prov(table, "target-width sweep")), numbers
+
+
+#: Clanet's water bells (J. Fluid Mech. 2001), large Weber number, X = D_tar/D_jet <= 1
+CLANET_COEFFICIENT = 0.352
+
+
+def clanet_psi0_deg(x):
+    """Clanet's fit cos Psi0 = 1 - 0.352 X^2 (deg), NaN for X > 1 (outside the fit)."""
+    x = np.asarray(x, float)
+    with np.errstate(invalid="ignore"):
+        return np.where(x <= 1, np.degrees(np.arccos(1 - CLANET_COEFFICIENT * x ** 2)), np.nan)
+
+
+#: the round jet's numbers the axisymmetric study reports per point (with their errors)
+ROUND_NUMBERS = ("psi0_deg", "psi0_flux_deg", "exit_speed", "target_force", "momentum_closure",
+                 "feed_load_fraction", "temperature_warm", "dead_zone_height",
+                 "euler_speed_rms", "euler_pressure_rms")
+
+
+def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
+    """The round jet (issue 24): Psi0 against D_tar/D_jet for the 3D DEM, the axisymmetric
+    ideal fluid (each point's own solve, granjet.euler.axisymmetric), Clanet's water-bell
+    fit and, from ``planar`` (the target_width study's numbers, if the pool has them), the
+    planar DEM beside the exact planar Euler curve."""
+    pts = _points(table, "target.width_ratio")
+    r = _col(pts, "target.width_ratio")
+    y, e = _col(pts, "psi0_deg"), _col(pts, "psi0_deg_err")
+    ideal = _col(pts, "psi0_euler_deg")
+    fig, ax = plots.figure(figsize=(6.5, 4.8))
+    rr = np.geomspace(0.25, 4, 80)
+    ax.plot(rr, [math.degrees(JetImpact(v).ejecta_angle) for v in rr], "-", color="0.6",
+            lw=1, label="planar Euler (exact)")
+    if planar and planar.get("ratio"):
+        ax.errorbar(planar["ratio"], planar["psi0_deg"], yerr=planar.get("psi0_err_deg"),
+                    fmt="s", mfc="none", color="0.4", capsize=3, label="planar DEM")
+    xc = np.linspace(0.25, 1.0, 60)
+    ax.plot(xc, clanet_psi0_deg(xc), ":", color="tab:green", lw=1.5,
+            label="Clanet's water bells, cos Psi0 = 1 - 0.352 X^2")
+    ax.plot(r, ideal, "D--", color="k", ms=5, lw=1, label="axisymmetric ideal fluid")
+    widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
+    ax.errorbar(r, y, yerr=e, fmt="o", capsize=3, color="tab:red",
+                label="round DEM" + (f", D_jet = {', '.join(f'{w:g}' for w in widths)} d"
+                                     if widths else "") + ": D_jet/4 below the disk")
+    yf, ef = _col(pts, "psi0_flux_deg"), _col(pts, "psi0_flux_deg_err")
+    if np.isfinite(yf).any():
+        ax.errorbar(r, yf, yerr=ef, fmt="^", capsize=3, color="tab:purple",
+                    label="round DEM: flux out of a closed surface (psi0_flux_deg)")
+    ax.set_xscale("log")
+    ax.set_xlabel("D_tar / D_jet")
+    ax.set_ylabel("Psi0 (deg from the jet axis)")
+    ax.set_title(f"the round jet's cone angle against the disk's width; {_seeds_note(pts)}",
+                 fontsize=9)
+    ax.legend(fontsize=7)
+    numbers = {"ratio": r.tolist(), "psi0_ideal_deg": ideal.tolist(),
+               "psi0_clanet_deg": clanet_psi0_deg(r).tolist(),
+               "deficit_deg": (ideal - y).tolist(), "jet_width": widths,
+               "engine_seconds": _col(pts, "engine_seconds").tolist(),
+               "atom_steps": _col(pts, "atom_steps").tolist()}
+    for name in ROUND_NUMBERS:
+        numbers[name] = _col(pts, name).tolist()
+        numbers[f"{name}_err"] = _col(pts, f"{name}_err").tolist()
+    numbers["sentence"] = "; ".join(
+        f"X = {x:g}: Psi0 {fmt(p, pe)} deg"
+        + (f" (closed surface {fmt(q, qe)})" if math.isfinite(q) else "")
+        + f", ideal fluid {i:.1f}" + (f", Clanet {c:.1f}" if math.isfinite(c) else "")
+        for x, p, pe, q, qe, i, c in zip(r, y, e, yf, ef, ideal, numbers["psi0_clanet_deg"]))
+    return plots.save(fig, path, _prov(table, "round-jet sweep")), numbers
 
 
 def parameter(table, key, path, label) -> tuple[Path, dict]:
@@ -474,6 +542,16 @@ EXTRAPOLATED = {
     "temperature_hot": ("T_G target edge / (rho_jet U0^2)", ()),
     "euler_speed_rms": ("|u| rms vs Euler (U0)", ((0.0, "Euler 0"),)),
     "euler_pressure_rms": ("p rms vs Euler (rho U0^2)", ((0.0, "Euler 0"),)),
+    # issue 20 items 4-6: does the loss, the friction and the early deceleration stay
+    # finite as the grains shrink (a yield friction mu_s), or vanish (the perfect fluid)?
+    "budget_dissipation": ("box: dissipated / energy in", ((0.0, "Euler (no loss) 0"),)),
+    "mu_eff_median": ("mu_eff = |tau|/p median near the target",
+                      ((0.0, "a fluid without yield stress 0"),)),
+    "inertial_number_median": ("inertial number I median near the target",
+                               ((0.0, "quasi-static 0"),)),
+    "axis_departure_height": ("height where the axis speed leaves Euler's (D_jet)", ()),
+    "axis_pressure_excess": ("axis pressure DEM - Euler at 1-1.6 D_jet (rho U0^2)",
+                             ((0.0, "Euler 0"),)),
 }
 
 
@@ -536,7 +614,8 @@ def grain_size_fits(table, path) -> dict:
         fig = _fit_figure(x, y, e, fit, label, refs,
                           path.with_name(f"{path.stem}_{key}{path.suffix or '.png'}"),
                           _prov(table, f"grain-size sweep, {key}"))
-        out[key] = {"fit": fit, "model": fit["model"], "chi2": fit["chi2"],
+        out[key] = {"values": y.tolist(), "errors": e.tolist(),
+                    "fit": fit, "model": fit["model"], "chi2": fit["chi2"],
                     "continuum_fit": fit["x_inf"], "continuum_fit_err": fit["x_inf_err"],
                     "at_200_fit": fit["at_eval"], "at_200_fit_err": fit["at_eval_err"],
                     "figure": str(fig)}
@@ -553,6 +632,9 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
+#: a median is signal, not noise, when above this many times its noise floor (the
+#: floor's own scatter between seeds is ~10-20 %: docs/results.md)
+SIGNAL_OVER_FLOOR = 1.5
 
 
 def convergence(table, key, path, label, default) -> tuple[Path, dict]:
@@ -566,9 +648,16 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
     numbers: dict = {key: x.tolist(), "default": default, "changes": {}}
     fig, axes = plots.figure(2, 4, figsize=(14, 6))
     resolved = []
+    numbers["floors"] = {}
     for ax, (name, lab) in zip(np.ravel(axes), CONVERGENCE_NUMBERS):
         y, e = _col(pts, name), _col(pts, name + "_err")
         ax.errorbar(x, y, yerr=e, fmt="o", capsize=3, ms=6)
+        if pts and name + "_floor" in pts[0]:
+            # the median of pure noise with the same window: falls with it as 1/sqrt(T)
+            floor = _col(pts, name + "_floor")
+            ax.plot(x, floor, "x--", color="0.5", lw=1, label="noise floor")
+            ax.legend(fontsize=7)
+            numbers["floors"][name] = {"median": y.tolist(), "floor": floor.tolist()}
         if at.size:
             ax.axvline(default, color="0.7", lw=1, zorder=0)
         ax.set_title(lab, fontsize=9)
@@ -601,10 +690,66 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
         return f"{name} ({label}): not measured (no point at the default)"
     values = ", ".join(f"{v:g}" for v in numbers[key])
     if numbers["converged"]:
-        return (f"{name} ({label} = {values}): converged: no headline number moves by "
+        text = (f"{name} ({label} = {values}): converged: no headline number moves by "
                 f"more than {RESOLVED:g} of its errors from the default "
                 f"{numbers['default']:g}")
-    return (f"{name} ({label} = {values}): not converged: "
-            + "; ".join(numbers["resolved_changes"])
-            + f" move by more than {RESOLVED:g} errors from the default "
-              f"{numbers['default']:g}")
+    else:
+        text = (f"{name} ({label} = {values}): not converged: "
+                + "; ".join(numbers["resolved_changes"])
+                + f" move by more than {RESOLVED:g} errors from the default "
+                  f"{numbers['default']:g}")
+    return text + "".join(f"; {verdict}" for verdict in floor_verdicts(numbers))
+
+
+def convergence_table(knobs: dict, labels: dict) -> str:
+    """The knob studies as one markdown table: a row per knob value away from the default,
+    each headline number's change from the default with its error (bold when resolved:
+    more than :data:`RESOLVED` errors), and per knob its verdict sentence below.
+
+    ``knobs``: study name -> :func:`convergence`'s numbers (with ``sentence``); ``labels``:
+    study name -> (key, label)."""
+    names = [n for n, _ in CONVERGENCE_NUMBERS]
+    head = ("| knob | value (default) | " + " | ".join(lab for _, lab in CONVERGENCE_NUMBERS)
+            + " |\n|" + " --- |" * (len(names) + 2))
+    rows, sentences = [], []
+    for study, numbers in knobs.items():
+        if not numbers.get("changes"):
+            continue
+        key, label = labels[study]
+        values = sorted({r[key] for rows_ in numbers["changes"].values() for r in rows_})
+        for v in values:
+            cells = []
+            for name in names:
+                r = next((r for r in numbers["changes"].get(name, []) if r[key] == v), None)
+                if r is None or not math.isfinite(r["change"]):
+                    cells.append("-")
+                    continue
+                cell = f"{r['change']:+.2g} ± {r['change_err']:.2g}"
+                cells.append(f"**{cell}**" if r["resolved"] else cell)
+            rows.append(f"| {label} | {v:g} ({numbers['default']:g}) | " + " | ".join(cells)
+                        + " |")
+        sentences.append(f"- {numbers.get('sentence', study)}")
+    return "\n".join([head, *rows, "", *sentences]) + "\n"
+
+
+def floor_verdicts(numbers: dict) -> list[str]:
+    """For each median with a noise floor (divergence, vorticity), across the knob's
+    values: signal when it stays above :data:`SIGNAL_OVER_FLOOR` floors at every value,
+    noise when it is within that of its floor at the knob's largest value."""
+    out = []
+    for name, f in numbers.get("floors", {}).items():
+        med, floor = np.asarray(f["median"]), np.asarray(f["floor"])
+        ok = np.isfinite(med) & np.isfinite(floor) & (floor > 0)
+        if not ok.any():
+            continue
+        ratio = med[ok] / floor[ok]
+        kind = ("signal (it stays above its floor)" if ratio.min() > SIGNAL_OVER_FLOOR
+                else "noise (it is at its floor)" if ratio[-1] <= SIGNAL_OVER_FLOOR
+                else "partly noise")
+        out.append(f"{name.replace('_', ' ')} {_span(med[ok])} against its noise floor "
+                   f"{_span(floor[ok])}: {kind}")
+    return out
+
+
+def _span(v) -> str:
+    return f"{v[0]:.3g}" if len(v) == 1 else f"{v[0]:.3g} -> {v[-1]:.3g}"

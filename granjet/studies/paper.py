@@ -80,6 +80,27 @@ def knob_default(name: str, base: config_mod.Config) -> float:
     return float(getattr(getattr(base, section), setting))
 
 
+#: the round jet (issue 24): small3d's settings (D_jet = 6 d of spheres, bins 1 d), at
+#: D_tar/D_jet = 0.5 with small3d's longer window there (10 + 6 D_tar/U0, the disk 3 d
+#: across), and default3d's (D_jet = 20 d, a 60 d period) at the full scale
+ROUND_QUICK = {"jet.geometry": ["axisymmetric"], "jet.width": [6.0], "jet.tile_length": [12.0],
+               "target.thickness": [3.0], "domain.upstream": [3.0], "domain.side": [1.0],
+               "domain.below": [0.75], "output.dump_format": ["binary"],
+               "analysis.bin_size": [1.0]}
+ROUND_FULL = {"jet.geometry": ["axisymmetric"], "jet.width": [20.0],
+              "jet.repeat_length": [60.0], "output.dump_format": ["binary"],
+              "analysis.bin_size": [1.0]}
+AXISYMMETRIC = {
+    "quick": Study("axisymmetric", (
+        (dict(ROUND_QUICK, **{"target.width_ratio": [0.5], "time.transient": [10.0],
+                              "time.average": [6.0]}), (1,)),
+        (dict(ROUND_QUICK, **{"target.width_ratio": [1.0, 2.0]}), (1,))),
+        "target.width_ratio"),
+    "full": Study("axisymmetric", ((dict(ROUND_FULL, **{"target.width_ratio": [0.5, 1.0, 2.0]}),
+                                    (1,)),), "target.width_ratio"),
+}
+
+
 SCALES: dict[str, dict] = {
     "quick": {
         "about": "D_jet = 10-16 d, 10 D_tar/U0 per run (transient 6, window 4)",
@@ -97,7 +118,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [13.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ) + _knob_studies(10.0, (1,), full=False),
+        ) + _knob_studies(10.0, (1,), full=False) + (AXISYMMETRIC["quick"],),
         "snapshot_width": 13.0,
     },
     "full": {
@@ -120,7 +141,7 @@ SCALES: dict[str, dict] = {
                   "grains.restitution"),
             Study("stick", (({"jet.width": [20.0], "target.kind": ["slip", "stick"]},
                              (1,)),), "target.kind"),
-        ) + _knob_studies(20.0, (1, 2, 3), full=True),
+        ) + _knob_studies(20.0, (1, 2, 3), full=True) + (AXISYMMETRIC["full"],),
         "snapshot_width": 20.0,
     },
 }
@@ -143,10 +164,26 @@ def study_points(study: Study, base: config_mod.Config) -> list[Point]:
     return points
 
 
-def all_points(scale: str) -> list[Point]:
+def check_studies(scale: str, names) -> tuple[str, ...] | None:
+    """``names`` (``--study``) checked against the scale's studies; None for all of them."""
+    if not names:
+        return None
+    allowed = [s.name for s in SCALES[scale]["studies"]]
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(f"{arg('studies_to_run')} = {name!r}: the {scale!r} scale has no such "
+                              f"study; choose from {', '.join(allowed)}")
+    return tuple(dict.fromkeys(names))
+
+
+def all_points(scale: str, names=None) -> list[Point]:
+    """The points of the scale's studies (of those named in ``names`` if given)."""
     base = base_config(scale)
+    names = check_studies(scale, names)
     points: list[Point] = []
     for study in SCALES[scale]["studies"]:
+        if names is not None and study.name not in names:
+            continue
         for p in study_points(study, base):
             if p not in points:
                 points.append(p)
@@ -207,11 +244,12 @@ def _snapshot_point(scale: str, base, kind: str) -> Point:
 
 
 def make_paper(scale: str = "quick", out=None, jobs: int = 1,
-               progress=log.info, run: bool = True) -> dict:
+               progress=log.info, run: bool = True, studies_to_run=None) -> dict:
     """Run a scale's studies (resumable) and write every figure and ``index.html``.
 
     ``run = False`` makes the figures and the page from the runs already done (e.g. while
-    another process runs the rest).
+    another process runs the rest). ``studies_to_run`` (``--study``): run only these
+    studies' points; the figures and the page still show every study with runs.
 
     ``scale = "paper"`` writes the D_jet = 200 d cluster job instead (:func:`write_job`).
     Returns the numbers also written to ``OUT/paper.json``.
@@ -220,6 +258,7 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
         return write_job(Path(out or "paper-job"), progress)
     if scale not in SCALES:
         raise ConfigError(f"{arg('scale')} = {scale!r}: must be one of quick, full, paper")
+    to_run = all_points(scale, studies_to_run)
     out = Path(out or f"paper-{scale}")
     out.mkdir(parents=True, exist_ok=True)
     meta_path = out / "paper.json"
@@ -230,7 +269,7 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
     t0 = time.perf_counter()
     base = base_config(scale)
     points = all_points(scale)
-    failed = (sweep_mod.run_points(base, points, pool(out), jobs=jobs, progress=progress)
+    failed = (sweep_mod.run_points(base, to_run, pool(out), jobs=jobs, progress=progress)
               if run else [])
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
@@ -249,6 +288,9 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
             _, numbers[study.name] = studies.target_width(table, path)
         elif study.name == "stick":
             _, numbers[study.name] = studies.stick_slip(table, path)
+        elif study.name == "axisymmetric":
+            _, numbers[study.name] = studies.axisymmetric(table, path,
+                                                          numbers.get("target_width"))
         elif study.name in KNOBS:
             label = KNOBS[study.name][1]
             _, numbers[study.name] = studies.convergence(
@@ -260,6 +302,10 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
                 table, study.key, path, {"friction": "grain friction mu",
                                          "restitution": "restitution e"}[study.name])
         made[study.name] = str(path.relative_to(out))
+    knobs = {name: numbers[name] for name in KNOBS if name in numbers}
+    if knobs:
+        write_text_atomic(out / "convergence.md", studies.convergence_table(
+            knobs, {name: KNOBS[name][:2] for name in knobs}))
     if (figures / "study_grain_size.png").exists():
         made["2b"] = made["grain_size"]
     sources = {"1b": _snapshot_point(scale, base, "stick"),
@@ -379,7 +425,7 @@ def write_index(out: Path, result: dict) -> Path:
             f"{esc(source)}</small></td><td>{esc(claim)}</td><td>{esc(number)}</td>"
             f"<td>{esc(text.get(fig, '-'))}</td></tr>")
     extra = []
-    for name in ("target_width", "friction", "restitution", "stick", *KNOBS):
+    for name in ("target_width", "friction", "restitution", "stick", *KNOBS, "axisymmetric"):
         img = result["figures"].get(name)
         if img:
             sentence = result["numbers"].get(name, {}).get("sentence", "")
@@ -414,11 +460,14 @@ run in <code>runs/</code> with its config, seed and versions.</p>
     return path
 
 
-def write_job(out: Path, progress=log.info) -> dict:
+def write_job(out: Path, progress=log.info, source: Path | None = None) -> dict:
     """The paper-scale job: ``config.toml`` (inputs/examples/paper.toml), ``plan.json``
-    (grains, steps, atom-steps, predicted core-hours) and ``job.sh``; nothing runs."""
+    (grains, steps, atom-steps, predicted core-hours, the packing's seconds), ``pack.sh``
+    (one task: the packing and the run directory), ``job.sh`` (the run on its ranks) and
+    ``submit.sh`` (queues pack.sh, then job.sh after it); nothing runs. ``source``: another
+    config than the paper's (the tests' small jet)."""
     out.mkdir(parents=True, exist_ok=True)
-    src = config_mod.EXAMPLES / "paper.toml"
+    src = Path(source) if source is not None else config_mod.EXAMPLES / "paper.toml"
     cfg = config_mod.load(src)
     ranks = cfg.run.ranks
     est = plan_mod.estimate(cfg, ranks=ranks)
@@ -427,13 +476,23 @@ def write_job(out: Path, progress=log.info) -> dict:
     numbers = {"scale": "paper", **est, "core_hours": core_hours,
                "hours_at_ranks_ideal": core_hours / ranks, "hours_at_ranks": hours,
                "config": cfg.to_dict()}
+    # the packing (hours on one core at 200 d) is a job of its own, so that the ranks do
+    # not wait for it and its time does not count against the run's limit
+    pack_seconds = plan_mod.packing_seconds(cfg)
+    numbers["packing_seconds"] = pack_seconds
     write_text_atomic(out / "config.toml", src.read_text())
     write_json_atomic(out / "plan.json", numbers)
-    write_text_atomic(out / "job.sh", render(
-        "slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
-        limit=max(1, math.ceil(3 * hours)), **est))
-    (out / "job.sh").chmod(0o755)
+    scripts = {"job.sh": render("slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
+                                limit=max(1, math.ceil(3 * hours)), **est),
+               "pack.sh": render("slurm/paper_pack.sh.j2", ranks=ranks,
+                                 packing_minutes=pack_seconds / 60,
+                                 pack_limit=max(1, math.ceil(2 * pack_seconds / 3600))),
+               "submit.sh": render("slurm/paper_submit.sh.j2", ranks=ranks)}
+    for name, text in scripts.items():
+        write_text_atomic(out / name, text)
+        (out / name).chmod(0o755)
     progress(f"the paper's job (D_jet = {cfg.jet.width:g} d) is in {out}: {est['grains']} "
-             f"grains, {est['atom_steps']:.3g} atom-steps, about {core_hours:.0f} core-hours; "
-             f"submit it with `sbatch {out / 'job.sh'}`")
+             f"grains, {est['atom_steps']:.3g} atom-steps, about {core_hours:.0f} core-hours "
+             f"after a packing of about {pack_seconds / 3600:.1f} h on one core; submit it "
+             f"with `{out / 'submit.sh'}` (pack.sh, then job.sh after it)")
     return numbers
