@@ -231,6 +231,10 @@ class LammpsDriver:
                 if self.scalar("nstray") > 0:
                     self.command("delete_atoms variable stray compress no", "feed")
                 self._log(step, state)
+                if int(self.lmp.extract_setting("world_size")) > 1:
+                    # on every chunk, so that a checkpoint off the cadence (a stop) adds
+                    # nothing to the run: decks.RESTART_SETUP
+                    self.command(decks.RESTART_SETUP, "checkpoint")
                 if bar is not None:
                     bar.update(n)
                     bar.set_postfix_str(
