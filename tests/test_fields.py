@@ -275,6 +275,40 @@ def test_correlated_error_matches_the_known_error_of_an_ar1_mean(phi, n):
         assert naive < 0.75 * true
 
 
+def test_correlated_error_corrects_the_finite_length_bias():
+    # A series 32 correlation times long (AR(1), phi = 0.9, tau 9.5 frames, n = 300), as
+    # a run's per-frame series is at best: measured about its own mean, its
+    # autocorrelations and variance fall short by the mean's variance, so the uncorrected
+    # error came out 12-15 % low (0.85-0.88 of the exact one over seeds 41-43, 400 series
+    # each), while the corrected one is 1.03-1.06 of it. The mean of 400 estimates
+    # scatters by ~1.5 %: 8 % holds the corrected one's residual bias, not the old one.
+    from granjet.fields.coarse import correlated_error
+
+    rng = np.random.default_rng(41)
+    xs = _ar1(rng, 0.9, 300, series=400)
+    r = [correlated_error(x) for x in xs]
+    est = np.array([q["err"] for q in r])
+    assert est.mean() == pytest.approx(_ar1_sem(0.9, 300), rel=0.08)
+    # long enough to trust: measured 95 % of the series say so
+    assert np.mean([q["converged"] for q in r]) > 0.85
+
+
+def test_a_series_a_few_correlation_times_long_says_its_error_is_a_lower_bound():
+    # 30 frames of an AR(1) series with tau 9.5 frames, like the small jet's 3 D_tar/U0
+    # window (30 frames, tau ~13 measured on a 24 D_tar/U0 run): the estimate of tau reads
+    # 2-3 and the error 0.38 of the exact one, whatever is done inside the series. It must
+    # say so: measured 71-74 % of such series flagged (the rest look white by chance:
+    # nothing inside them tells), none of 3000-frame ones; the old code flagged none.
+    from granjet.fields.coarse import correlated_error
+
+    rng = np.random.default_rng(42)
+    short = [correlated_error(x) for x in _ar1(rng, 0.9, 30, series=400)]
+    assert np.mean([not q["converged"] for q in short]) > 0.6
+    assert np.mean([q["err"] for q in short]) < 0.5 * _ar1_sem(0.9, 30)   # a lower bound
+    long = [correlated_error(x) for x in _ar1(rng, 0.9, 3000, series=20)]
+    assert all(q["converged"] for q in long)
+
+
 def test_correlated_error_edge_cases():
     from granjet.fields.coarse import correlated_error
 

@@ -598,11 +598,13 @@ def _region_numbers(read: dict) -> dict:
 def _independent_errors(e) -> dict:
     """The estimates behind psi0_err_deg and exit_speed_err (ejecta.ERROR_RULE), under
     their own keys; NaN where the ejecta results lack one (in-situ sums have no
-    per-frame series)."""
+    per-frame series), and whether the quoted ones are lower bounds."""
     keys = ("psi0_err_blocks_deg", "psi0_err_sheets_deg", "psi0_err_frames_deg",
             "psi0_tau_frames", "exit_speed_err_blocks", "exit_speed_err_sheets",
             "exit_speed_err_frames")
-    return {k: e.get(k, math.nan) for k in keys}
+    out = {k: e.get(k, math.nan) for k in keys}
+    out["psi0_err_lower_bound"] = bool(e.get("psi0_err_lower_bound", True))
+    return out
 
 
 def _unavailable(cfg) -> dict:

@@ -83,6 +83,10 @@ def print_numbers(a: dict) -> None:
         unit = (a.get("units") or {}).get(num.group or num.name, num.unit)
         unit = "" if unit == "1" else f" {unit}"
         _line(num.label, text + unit + (f" ({', '.join(beside)})" if beside else ""))
+        if num.name == "psi0_deg" and a.get("psi0_err_lower_bound"):
+            _line("  its error", "a lower bound: the window is too short to measure its own "
+                  "correlation time (psi0_tau_frames); `granjet run --replicas N` gives "
+                  "the error to quote")
     cp = a.get("centreline_packing") or {}
     if cp:
         _line("packing on the axis", ", ".join(

@@ -606,11 +606,22 @@ def correlated_error(series, c: float = 5.0) -> dict:
     means are correlated), and that is what block errors of one run do when the
     correlation time is a good part of a block.
 
+    Measured about its own mean, a series of n values underestimates every
+    autocovariance, and its variance, by about the variance of that mean, ``2 tau var /
+    n`` (Priestley 1981, sec. 5.3): the sum over 2M + 1 lags falls short by a fraction
+    ``(2M + 1) / n`` of itself. That is undone here, ``tau = tau_M / (1 - (2M + 1) / n)``
+    and ``var / (1 - 2 tau / n)``: without it, a series 10-30 correlation times long
+    gives an error 10-35 % low (AR(1), phi = 0.9: pull sd 1.33 at n = 300, 1.84 at 100;
+    with it 1.16 and 1.4). The correction is trusted (``converged``) only when Sokal's
+    window was reached and the lags summed are at most half the series, ``2M + 1 <=
+    n / 2`` (the correction at most doubles tau): a series shorter than about 20
+    correlation times cannot measure its own correlation time (its tau comes out a
+    fraction of the true one: AR(1) tau 9.5 read as 2-3 from 30 values), and then the
+    uncorrected error is returned, a lower bound, with ``converged`` False.
+
     For an AR(1) series ``x_t = phi x_{t-1} + noise``, ``tau = (1 + phi) / (2 (1 - phi))``.
     The estimate of tau has a relative standard deviation of about ``sqrt(2 (2M + 1) /
-    n)`` (Sokal), so it needs a series many correlation times long; with fewer than
-    ``c`` frames per correlation time it returns the window reached (``converged``
-    False) and an error that is a lower bound.
+    n)`` (Sokal), so it needs a series many correlation times long.
 
     Parameters
     ----------
@@ -622,8 +633,8 @@ def correlated_error(series, c: float = 5.0) -> dict:
     Returns
     -------
     dict
-        ``err`` (NaN with fewer than 4 finite values), ``tau`` (in frames, >= 1/2),
-        ``window``, ``n``, ``converged``.
+        ``err`` (NaN with fewer than 4 finite values), ``tau`` (in frames, >= 1/2, the
+        corrected one where ``converged``), ``window`` (M), ``n``, ``converged``.
     """
     x = np.asarray(series, float)
     x = x[np.isfinite(x)]
@@ -637,14 +648,19 @@ def correlated_error(series, c: float = 5.0) -> dict:
     # autocorrelation by FFT, zero-padded so it is not circular
     f = np.fft.rfft(d, 2 * n)
     acf = np.fft.irfft(f * np.conj(f))[:n] / (n * var)
-    tau, window, converged = 0.5, 0, False
+    tau, window, reached = 0.5, 0, False
     for m in range(1, n):
         tau += float(acf[m])
         window = m
         if m >= c * tau:
-            converged = True
+            reached = True
             break
     tau = max(tau, 0.5)
+    short = 1.0 - (2 * window + 1) / n      # the fraction of the sum the mean leaves
+    converged = reached and short >= 0.5
+    if converged:
+        tau /= short
+        var /= 1.0 - 2.0 * tau / n          # > 0: 2 tau / n <= (2M + 1) / n <= 1/2 here
     return {"err": float(math.sqrt(2.0 * tau * var / n)), "tau": tau, "window": window,
             "n": n, "converged": converged}
 

@@ -153,6 +153,9 @@ class EjectaAngle(FrameAnalysis):
         (``psi0_err_blocks_deg``: std over blocks / sqrt(blocks - 1), what granjet quoted
         before), half the sheets' difference (``psi0_err_sheets_deg``) and the per-frame
         series' correlation-time error (``psi0_err_frames_deg``), see :data:`ERROR_RULE`.
+    results.psi0_err_lower_bound : bool
+        Whether that error is only a lower bound: the frame series is too short to
+        measure its own correlation time (or there is none).
     results.psi0_right_deg, results.psi0_left_deg : float
         Each stream alone (a symmetry check), degrees.
     results.block_psi0_deg : list of float
@@ -192,20 +195,27 @@ class EjectaAngle(FrameAnalysis):
 
 
 #: How the quoted errors of Psi0 and the exit speed are made (summary.json's
-#: definitions). Blocks of one run are a few D_tar/U0 long and share one packing, so
-#: their scatter understates the error (default run: +-0.034 deg from the blocks, while
-#: its two sheets differ by 0.53 deg and reruns scatter by 0.3 deg). Measured on the small
-#: jet over seeds 7-12 (sd of Psi0 0.67 deg): the rms of (Psi0_i - mean)/err_i, times
-#: sqrt(6/5), is 3.2 with the block errors and 2.0 with this rule (1 expected, +-0.3 for
-#: six seeds). So it is still a lower bound there: what one 3 D_tar/U0 window of one
-#: packing holds fixed, no estimate inside the run can see; replicas with other seeds
-#: (``granjet run --replicas``) give the error to quote.
+#: definitions). Blocks of one run are a few D_tar/U0 long, so their scatter understates
+#: the error (default run: +-0.034 deg from the blocks, while its two sheets differ by
+#: 0.53 deg and reruns scatter by 0.3 deg). What the blocks miss is the flow's own slow
+#: fluctuation, not the packing: on the small jet (seed 7) run for 24 D_tar/U0 with its
+#: 36 d packing fed over and over, successive 3 D_tar/U0 windows scatter by 0.65 deg, as
+#: seeds do (0.67), and windows of 1, 2, 3, 6 D_tar/U0 by 0.93, 0.77, 0.65, 0.59 deg (not
+#: as 1/sqrt(length)); the per-frame series' correlation time over the 24 is 13 frames
+#: (1.3 D_tar/U0), while a 30-frame window reads 2-3. A window a few correlation times
+#: long cannot measure its own error; the frames' estimate then says so
+#: (``psi0_err_lower_bound``, :func:`granjet.fields.coarse.correlated_error`'s
+#: ``converged``) and replicas (``granjet run --replicas``) give the error to quote.
 ERROR_RULE = ("the largest of: the block error (std over blocks / sqrt(blocks - 1), "
               "_err_blocks); half the difference of the right and left sheets (_err_sheets: "
               "two estimates made of different grains, so the mean of the two has that "
               "error if they are independent); and, with per-frame sums, the "
               "integrated-autocorrelation error of the per-frame series (_err_frames, "
-              "granjet.fields.correlated_error, linearised about the mean)")
+              "granjet.fields.correlated_error, linearised about the mean, corrected for "
+              "the series' finite length); psi0_err_lower_bound is true where that series "
+              "is too short to measure its own correlation time (shorter than about 20 of "
+              "them, or absent): the error is then a lower bound and replicas give the "
+              "error to quote")
 
 
 def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
@@ -222,7 +232,7 @@ def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
            "exit_speed_err_sheets": 0.5 * abs(speed_from_sums(total[0])
                                               - speed_from_sums(total[1])),
            "psi0_err_frames_deg": math.nan, "exit_speed_err_frames": math.nan,
-           "psi0_tau_frames": math.nan}
+           "psi0_tau_frames": math.nan, "psi0_err_lower_bound": True}
     if frame_sums is not None and len(frame_sums) >= 4:
         f = np.asarray(frame_sums, float).sum(axis=1)       # (frames, k): both sheets
         m, mvx, mvy = f[:, 1], f[:, 2], f[:, 3]
@@ -236,7 +246,8 @@ def _psi0_and_speed_errors(sums: np.ndarray, frame_sums) -> dict:
             z_speed = (X * mvx + Y * mvy) / (s * M * M) - s * m / M
             ce = correlated_error(z_psi)
             out.update(psi0_err_frames_deg=math.degrees(ce["err"]), psi0_tau_frames=ce["tau"],
-                       exit_speed_err_frames=correlated_error(z_speed)["err"])
+                       exit_speed_err_frames=correlated_error(z_speed)["err"],
+                       psi0_err_lower_bound=not ce["converged"])
     for key in ("psi0_err", "exit_speed_err"):
         unit = "_deg" if key == "psi0_err" else ""
         parts = [out[f"{key}_{k}{unit}"] for k in ("blocks", "sheets", "frames")]
