@@ -77,6 +77,15 @@ def test_grains_leave_sideways_at_a_finite_angle(small_run):
     assert math.isfinite(a["psi0_err_deg"])
 
 
+def test_a_three_time_unit_window_says_its_psi0_error_is_a_lower_bound(small_run):
+    a = small_run[1]["analysis"]
+    # 30 frames against the angle's correlation time of 12-13 frames (measured over 24
+    # D_tar/U0 of this jet, seed 7; 3 D_tar/U0 windows of it scatter by 0.62-0.76 deg,
+    # seeds by 0.67, against quoted errors of 0.2-0.7): too short to measure its own
+    # error, and it must say so (16 of 16 such windows of two long runs did)
+    assert a["psi0_err_lower_bound"] is True
+
+
 def test_the_jet_is_jammed_and_its_inflow_does_not_repeat_within_a_block(small_run):
     run_dir, summary = small_run
     meta = json.loads((run_dir / "run.json").read_text())
