@@ -390,3 +390,19 @@ def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path):
     with h5py.File(coarse / "fields.h5") as f, h5py.File(fine / "fields.h5") as g:
         ny = [h["y"].size for h in (f, g)]
     assert abs(ny[1] / ny[0] - 2) < 0.2  # bins twice as tall
+
+
+def test_a_single_seed_point_keeps_its_runs_lower_bound_flag():
+    def rows(seeds, flag):
+        return [{"k": 1, "seed": s, "status": "done", "psi0_deg": 50.0, "psi0_err_deg": 0.1,
+                 "balance_closes": True, "psi0_err_lower_bound": flag, "target_width": 10.0,
+                 "grain_to_target": 0.1, "psi0_euler_deg": 54.24} for s in seeds]
+
+    # one seed: its run's error is all the point has, and the run said it is a lower bound
+    (g,) = average(rows([1], True), ["k"])
+    assert g["psi0_err_lower_bound"] is True
+    (g,) = average(rows([1], False), ["k"])
+    assert g["psi0_err_lower_bound"] is False
+    # two seeds: their scatter is in the error (max(seed sd, block) / sqrt(n))
+    (g,) = average(rows([1, 2], True), ["k"])
+    assert g["psi0_err_lower_bound"] is False

@@ -285,6 +285,8 @@ def print_table(result: dict) -> None:
         cells += [f"{fmt(g.get(k, math.nan), g.get(k + '_err')):>20}" for k in TABLE_SHOWN]
         if not g.get("balance_closes", True):
             cells.append("  ! momentum balance does not close")
+        if g.get("psi0_err_lower_bound"):
+            cells.append("  ! Psi0's error is one short run's: a lower bound")
         print("  ".join(cells))
 
 

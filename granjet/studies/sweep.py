@@ -390,6 +390,7 @@ def row(point: Point, out: Path, base: config_mod.Config) -> dict:
     r["psi0_euler_deg"] = as_float(a.get("psi0_euler_deg"))
     r["balance_closes"] = balance_closes(r.get("budget_momentum_closure", math.nan),
                                          r.get("budget_momentum_closure_err", math.nan))
+    r["psi0_err_lower_bound"] = bool(a.get("psi0_err_lower_bound", True))
     r["target_width"] = point.config(base).target_width
     r["grain_to_target"] = 1.0 / r["target_width"]
     return r
@@ -417,6 +418,10 @@ def average(rows: list[dict], keys: list[str]) -> list[dict]:
             # a point whose momentum balance does not close is flagged, not averaged in
             # silently: its numbers stand, with the flag beside them
             g["balance_closes"] = all(m.get("balance_closes", True) for m in done)
+            # one seed's Psi0 error is its run's: a lower bound where the run says so
+            # (ejecta.ERROR_RULE); two or more seeds put their scatter into the error
+            g["psi0_err_lower_bound"] = (len(done) == 1
+                                         and done[0].get("psi0_err_lower_bound", True))
             g["target_width"] = done[0]["target_width"]
             g["grain_to_target"] = done[0]["grain_to_target"]
             g["psi0_euler_deg"] = done[0]["psi0_euler_deg"]
