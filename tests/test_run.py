@@ -109,6 +109,9 @@ def test_target_force_closes_the_momentum_balance(small_run):
     # speed's spread within a sheet make it inexact by a few percent at D_jet = 12 d
     # (measured: -1.3 +- 1.0 % at D_jet = 20 d); 3 errors plus 3 % of slack
     assert abs(a["momentum_closure"]) < 3 * a["momentum_closure_err"] + 0.03
+    # the control box's, with the jet's inflow from the engine (Mdot U0 + the feed's push)
+    # and the outflow through its sides and bottom from the dumps: as tight
+    assert abs(a["budget_momentum_closure"]) < 3 * a["budget_momentum_closure_err"] + 0.03
     # the top face carries all but the grazing contacts on the target's sides
     assert a["target_face_force"] == pytest.approx(a["target_force"], rel=0.03)
     # the target's centre pressure and p_max are one number (p_max from the contacts)

@@ -424,7 +424,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
     out.update(_target_numbers(run_dir, info, load, e, jet, blocks))
-    out.update(_budget_numbers(read["budget"], out.get("target_force"), info))
+    out.update(_budget_numbers(read["budget"], out, info))
     out.update(_energy_in(read["budget"], info))
     out.update(energy_numbers(out, _read_probe(run_dir)))
     out.update(_mean_flow_numbers(read["budget"], fields, grid, info))
@@ -489,10 +489,23 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
 BUDGET_KEYS = ("mass_out_over_in", "energy_out_over_in", "dissipation")
 
 
-def _budget_numbers(b, target_force, info: RunRecord) -> dict:
+def _budget_numbers(b, target: dict, info: RunRecord) -> dict:
     """The control box's budgets (NaN for in-situ fields: they need per-grain frames);
-    the momentum one against the target's force from the ledger (rho_jet U0^2 D_jet)."""
-    out = {f"budget_{k}": math.nan for k in BUDGET_KEYS + ("momentum_closure",)}
+    the momentum one against the target's force from the ledger (rho_jet U0^2 D_jet).
+
+    The momentum closure takes the jet's inflow from the engine, ``Mdot_in U0`` plus the
+    feed's push (``target``'s ``momentum_in`` and ``feed_force``, time averages over
+    every step), not from the box's top strip: between the feed's flux line and the
+    top nothing leaves the jet, so both carry the same momentum, but at the top (2 D_jet)
+    a part of it is contact stress, and a dump frame's stress is a snapshot of
+    collisions whose mean over a few dozen frames reads low (a strong contact is
+    rare and brief). D_tar/D_jet = 2 at D_jet = 10 d, 41 frames: horizontal cuts across
+    the jet, which must all carry 1.006, read 0.96-1.19 below 2.25 D_jet and 1.00-1.02
+    above 2.5; the top's 0.973 made the closure 0.064 +- 0.022, the engine's inflow
+    makes it 0.020. The top strip's closure stays as ``budget_momentum_closure_top``.
+    """
+    keys = BUDGET_KEYS + ("momentum_closure", "momentum_closure_top")
+    out = {f"budget_{k}": math.nan for k in keys}
     if b is None:
         return out
     for k in BUDGET_KEYS:
@@ -503,10 +516,21 @@ def _budget_numbers(b, target_force, info: RunRecord) -> dict:
     out["budget_box"] = dict(half_width=b.half_width, depth=b.depth, top=b.top,
                              strip=b.strip, units="d")
     unit = info.jet_density * info.jet_width  # rho_jet U0^2 D_jet, in engine units
-    if target_force is not None and math.isfinite(target_force) and b.momentum_out:
-        out["budget_momentum_closure"] = target_force * unit / b.momentum_out - 1.0
-        out["budget_momentum_closure_err"] = abs(
-            target_force * unit / b.momentum_out) * b.momentum_out_err / abs(b.momentum_out)
+    force = target.get("target_force")
+    if force is None or not math.isfinite(force):
+        return out
+    f_err = target.get("target_force_err", math.nan)
+    if b.momentum_out:
+        net = b.momentum_out / unit
+        out["budget_momentum_closure_top"] = force / net - 1.0
+        out["budget_momentum_closure_top_err"] = abs(force / net) * math.hypot(
+            b.momentum_out_err / abs(b.momentum_out), f_err / force)
+    inflow = target.get("momentum_in", math.nan) + target.get("feed_force", 0.0)
+    net = inflow + b.momentum_out_sides / unit
+    if math.isfinite(net) and net:
+        out["budget_momentum_closure"] = force / net - 1.0
+        out["budget_momentum_closure_err"] = abs(force / net) * math.hypot(
+            b.momentum_out_sides_err / unit / net, f_err / force)
     return out
 
 

@@ -125,6 +125,9 @@ class ControlBudget(FrameAnalysis):
     results.momentum_out : float
         The net y-momentum outflow of the box (the target's force on the grains in a
         steady state), grain mass x U0^2 / d, with its block error.
+    results.momentum_out_sides : float
+        The same through the sides and bottom alone (the top's inflow left out: the
+        engine knows it better, see :func:`granjet.analysis.pipeline._budget_numbers`).
     results.dissipation : float
         Net energy inflow over the energy inflow through the top (0: nothing dissipated),
         with its block error.
@@ -167,6 +170,7 @@ def _numbers(s: np.ndarray, frames: int) -> dict:
                 "mass_out_over_in": rest[:, mass].sum() / m_in,
                 "energy_out_over_in": e_out / e_in,
                 "momentum_out": per[:, mom].sum(),
+                "momentum_out_sides": rest[:, mom].sum(),
                 "dissipation": (e_in - e_out) / e_in,
                 "energy_out_rotation": rest[:, energy[1]].sum() / e_in,
                 "energy_out_stress": rest[:, energy[2]].sum() / e_in}
@@ -179,7 +183,8 @@ def budget_results(sums, frames_per_block) -> Results:
     total = _numbers(sums.sum(axis=0), int(frames.sum()))
     blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
     out = dict(total)
-    for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "dissipation"):
+    for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "momentum_out_sides",
+                "dissipation"):
         out[f"{key}_err"] = block_error([b[key] for b in blocks])
     return Results(sums=sums, frames_per_block=frames, **out)
 
