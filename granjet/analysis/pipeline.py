@@ -525,12 +525,16 @@ def _budget_numbers(b, target: dict, info: RunRecord) -> dict:
         out["budget_momentum_closure_top"] = force / net - 1.0
         out["budget_momentum_closure_top_err"] = abs(force / net) * math.hypot(
             b.momentum_out_err / abs(b.momentum_out), f_err / force)
-    inflow = target.get("momentum_in", math.nan) + target.get("feed_force", 0.0)
-    net = inflow + b.momentum_out_sides / unit
+    # steady: what leaves is what entered (the box's mass out/in is 0.99-1.01), so the
+    # outflow is the inflow's mass times what a unit of mass carries out, whose block
+    # error does not hold the blocks' varying mass outflow (D_tar/D_jet = 0.5: +-0.095
+    # from the outflow itself, +-0.02 so)
+    m_in = target.get("momentum_in", math.nan)     # Mdot_in U0 / (rho U0^2 D_jet)
+    net = m_in + target.get("feed_force", 0.0) + m_in * b.momentum_per_mass_out
     if math.isfinite(net) and net:
         out["budget_momentum_closure"] = force / net - 1.0
         out["budget_momentum_closure_err"] = abs(force / net) * math.hypot(
-            b.momentum_out_sides_err / unit / net, f_err / force)
+            m_in * b.momentum_per_mass_out_err / net, f_err / force)
     return out
 
 

@@ -128,6 +128,10 @@ class ControlBudget(FrameAnalysis):
     results.momentum_out_sides : float
         The same through the sides and bottom alone (the top's inflow left out: the
         engine knows it better, see :func:`granjet.analysis.pipeline._budget_numbers`).
+    results.momentum_per_mass_out : float
+        That over the mass outflow through the sides and bottom (U0): what a unit of
+        mass carries out, whose block error does not hold the blocks' varying mass
+        outflow.
     results.dissipation : float
         Net energy inflow over the energy inflow through the top (0: nothing dissipated),
         with its block error.
@@ -171,6 +175,7 @@ def _numbers(s: np.ndarray, frames: int) -> dict:
                 "energy_out_over_in": e_out / e_in,
                 "momentum_out": per[:, mom].sum(),
                 "momentum_out_sides": rest[:, mom].sum(),
+                "momentum_per_mass_out": rest[:, mom].sum() / rest[:, mass].sum(),
                 "dissipation": (e_in - e_out) / e_in,
                 "energy_out_rotation": rest[:, energy[1]].sum() / e_in,
                 "energy_out_stress": rest[:, energy[2]].sum() / e_in}
@@ -184,7 +189,7 @@ def budget_results(sums, frames_per_block) -> Results:
     blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
     out = dict(total)
     for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "momentum_out_sides",
-                "dissipation"):
+                "momentum_per_mass_out", "dissipation"):
         out[f"{key}_err"] = block_error([b[key] for b in blocks])
     return Results(sums=sums, frames_per_block=frames, **out)
 
