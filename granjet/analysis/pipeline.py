@@ -501,8 +501,9 @@ def _budget_numbers(b, target: dict, info: RunRecord) -> dict:
     collisions whose mean over a few dozen frames reads low (a strong contact is
     rare and brief). D_tar/D_jet = 2 at D_jet = 10 d, 41 frames: horizontal cuts across
     the jet, which must all carry 1.006, read 0.96-1.19 below 2.25 D_jet and 1.00-1.02
-    above 2.5; the top's 0.973 made the closure 0.064 +- 0.022, the engine's inflow
-    makes it 0.020. The top strip's closure stays as ``budget_momentum_closure_top``.
+    above 2.5; the top's 0.973 made the closure 0.064 (+- 0.036 with the target force's
+    error, which the old error left out: +- 0.022), the engine's inflow makes it 0.020 +-
+    0.028. The top strip's closure stays as ``budget_momentum_closure_top``.
     """
     keys = BUDGET_KEYS + ("momentum_closure", "momentum_closure_top")
     out = {f"budget_{k}": math.nan for k in keys}
