@@ -611,8 +611,8 @@ def correlated_error(series, c: float = 5.0) -> dict:
     n`` (Priestley 1981, sec. 5.3): the sum over 2M + 1 lags falls short by a fraction
     ``(2M + 1) / n`` of itself. That is undone here, ``tau = tau_M / (1 - (2M + 1) / n)``
     and ``var / (1 - 2 tau / n)``: without it, a series 10-30 correlation times long
-    gives an error 10-35 % low (AR(1), phi = 0.9: pull sd 1.33 at n = 300, 1.84 at 100;
-    with it 1.16 and 1.4). The correction is trusted (``converged``) only when Sokal's
+    gives an error 12-35 % low (AR(1), phi = 0.9: pull sd 1.24-1.34 at n = 300, 1.84-1.94
+    at 100; with it 1.02-1.16 and 1.63). The correction is trusted (``converged``) only when Sokal's
     window was reached and the lags summed are at most half the series, ``2M + 1 <=
     n / 2`` (the correction at most doubles tau): a series shorter than about 20
     correlation times cannot measure its own correlation time (its tau comes out a
