@@ -1,5 +1,6 @@
 """Psi0's error bar against what other seeds give (issue 20, item 9): six seeds of the small
-jet, each run long enough to measure its own error.
+jet, each run long enough to measure its own error; and the region estimator's short
+windows, which cannot, saying so.
 
 Too long for the suite (six runs of 30 D_tar/U0, ~10 min on a free core; marker `long`,
 deselected by default): ``pytest -m long tests/test_psi0_errors.py`` runs it.
@@ -63,15 +64,15 @@ def test_six_seeds_scatter_as_their_runs_errors_say(tmp_path, lammps_available):
             windows.append(ejecta_results(blocks, margin, len(w), frame_sums=w))
     psi, err = np.array(psi), np.array(err)
     assert np.all(np.isfinite(err)) and np.all(err > 0)
-    # The spread of (Psi0_i - mean) / err_i, made unbiased for the mean's subtraction: 1 if
-    # the errors are right; over six seeds it scatters by 1/sqrt(2 x 5) = 0.32 (a chi with
-    # 5 dof): 0.45-1.65 is 1.7 sd either way. Measured 2026-12-17 (seeds 7-12, one busy
-    # core): see the helper's report. With the small example's own 3 D_tar/U0 windows
-    # the block errors gave 2.3-3.2.
+    # The spread of (Psi0_i - mean) / err_i (Psi0 by the sheets' momentum flux), made
+    # unbiased for the mean's subtraction: 1 if the errors are right; over six seeds it
+    # scatters by 1/sqrt(2 x 5) = 0.32 (a chi with 5 dof): 0.45-1.65 is 1.7 sd either
+    # way. Measured by hand 2026-12-17 on these runs' dumps (seeds 7-10 and seed 7 with a
+    # 288 d packing; one busy core): 1.36 (sd 0.48 deg, rms error 0.53).
     pull = math.sqrt(SEEDS / (SEEDS - 1)) * np.sqrt(np.mean(((psi - psi.mean()) / err) ** 2))
     assert 0.45 < pull < 1.65, (psi, err, pull)
-    # A 3 D_tar/U0 window of these runs is too short to measure its own error (the angle's
-    # correlation time is 12-13 frames; measured 22 of 24 windows of seeds 7-9 said so)
-    # and must say so
+    # The region estimator's 3 D_tar/U0 windows (the small example's) are too short to
+    # measure their own error (its correlation time is 12-13 frames; 37 of 40 windows of
+    # those five runs said so) and must say so
     flagged = np.mean([w.psi0_err_lower_bound for w in windows])
     assert flagged > 0.75, flagged

@@ -77,13 +77,16 @@ def test_grains_leave_sideways_at_a_finite_angle(small_run):
     assert math.isfinite(a["psi0_err_deg"])
 
 
-def test_a_three_time_unit_window_says_its_psi0_error_is_a_lower_bound(small_run):
+def test_a_three_time_unit_window_says_its_region_psi0_error_is_a_lower_bound(small_run):
     a = small_run[1]["analysis"]
-    # 30 frames against the angle's correlation time of 12-13 frames (measured over 24
-    # D_tar/U0 of this jet, seed 7; 3 D_tar/U0 windows of it scatter by 0.62-0.76 deg,
-    # seeds by 0.67, against quoted errors of 0.2-0.7): too short to measure its own
-    # error, and it must say so (16 of 16 such windows of two long runs did)
-    assert a["psi0_err_lower_bound"] is True
+    # The region estimator's per-frame series holds a grain for its whole time in the
+    # region: its correlation time is 12-13 frames (measured over 24 D_tar/U0 of this jet,
+    # seed 7), so 30 frames cannot measure their own error, and it must say so (37 of 40
+    # such windows of five long runs did). The flux estimator counts a grain once, as it
+    # crosses the box's side: 0.5-2.3 frames, and its 3 D_tar/U0 windows mostly measure
+    # their error (9 of 40 flagged); whichever it says, it says it.
+    assert a["psi0_region_err_lower_bound"] is True
+    assert isinstance(a["psi0_err_lower_bound"], bool)
 
 
 def test_the_jet_is_jammed_and_its_inflow_does_not_repeat_within_a_block(small_run):

@@ -621,6 +621,8 @@ def _region_numbers(read: dict) -> dict:
     if e is None:
         return {}
     return dict(psi0_region_deg=e.psi0_deg, psi0_region_err_deg=e.psi0_err_deg,
+                psi0_region_err_lower_bound=bool(e.get("psi0_err_lower_bound", True)),
+                psi0_region_tau_frames=e.get("psi0_tau_frames", math.nan),
                 exit_speed_region=e.exit_speed, exit_speed_region_err=e.exit_speed_err)
 
 
