@@ -67,12 +67,12 @@ def test_six_seeds_scatter_as_their_runs_errors_say(tmp_path, lammps_available):
     # The spread of (Psi0_i - mean) / err_i (Psi0 by the sheets' momentum flux), made
     # unbiased for the mean's subtraction: 1 if the errors are right; over six seeds it
     # scatters by 1/sqrt(2 x 5) = 0.32 (a chi with 5 dof): 0.45-1.65 is 1.7 sd either
-    # way. Measured by hand 2026-12-17 on these runs' dumps (seeds 7-10 and seed 7 with a
-    # 288 d packing; one busy core): 1.36 (sd 0.48 deg, rms error 0.53).
+    # way. Measured by hand 2026-12-17 on the dumps of these runs of seeds 7-11 and of
+    # seed 7 with a 288 d packing (one busy core): 1.28 (sd 0.44 deg, rms error 0.51).
     pull = math.sqrt(SEEDS / (SEEDS - 1)) * np.sqrt(np.mean(((psi - psi.mean()) / err) ** 2))
     assert 0.45 < pull < 1.65, (psi, err, pull)
     # The region estimator's 3 D_tar/U0 windows (the small example's) are too short to
-    # measure their own error (its correlation time is 12-13 frames; 37 of 40 windows of
-    # those five runs said so) and must say so
+    # measure their own error (its correlation time is 12-13 frames; 45 of 48 windows of
+    # those six runs said so) and must say so
     flagged = np.mean([w.psi0_err_lower_bound for w in windows])
     assert flagged > 0.75, flagged

@@ -84,7 +84,7 @@ def test_a_three_time_unit_window_says_its_region_psi0_error_is_a_lower_bound(sm
     # seed 7), so 30 frames cannot measure their own error, and it must say so (37 of 40
     # such windows of five long runs did). The flux estimator counts a grain once, as it
     # crosses the box's side: 0.5-2.3 frames, and its 3 D_tar/U0 windows mostly measure
-    # their error (9 of 40 flagged); whichever it says, it says it.
+    # their error (11 of 48 flagged); whichever it says, it says it.
     assert a["psi0_region_err_lower_bound"] is True
     assert isinstance(a["psi0_err_lower_bound"], bool)
 
