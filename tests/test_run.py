@@ -81,8 +81,8 @@ def test_a_three_time_unit_window_says_its_region_psi0_error_is_a_lower_bound(sm
     a = small_run[1]["analysis"]
     # The region estimator's per-frame series holds a grain for its whole time in the
     # region: its correlation time is 12-13 frames (measured over 24 D_tar/U0 of this jet,
-    # seed 7), so 30 frames cannot measure their own error, and it must say so (37 of 40
-    # such windows of five long runs did). The flux estimator counts a grain once, as it
+    # seed 7), so 30 frames cannot measure their own error, and it must say so (45 of 48
+    # such windows of six long runs did). The flux estimator counts a grain once, as it
     # crosses the box's side: 0.5-2.3 frames, and its 3 D_tar/U0 windows mostly measure
     # their error (11 of 48 flagged); whichever it says, it says it.
     assert a["psi0_region_err_lower_bound"] is True
