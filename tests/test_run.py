@@ -77,6 +77,18 @@ def test_grains_leave_sideways_at_a_finite_angle(small_run):
     assert math.isfinite(a["psi0_err_deg"])
 
 
+def test_a_three_time_unit_window_says_its_region_psi0_error_is_a_lower_bound(small_run):
+    a = small_run[1]["analysis"]
+    # The region estimator's per-frame series holds a grain for its whole time in the
+    # region: its correlation time is 12-13 frames (measured over 24 D_tar/U0 of this jet,
+    # seed 7), so 30 frames cannot measure their own error, and it must say so (45 of 48
+    # such windows of six long runs did). The flux estimator counts a grain once, as it
+    # crosses the box's side: 0.5-2.3 frames, and its 3 D_tar/U0 windows mostly measure
+    # their error (11 of 48 flagged); whichever it says, it says it.
+    assert a["psi0_region_err_lower_bound"] is True
+    assert isinstance(a["psi0_err_lower_bound"], bool)
+
+
 def test_the_jet_is_jammed_and_its_inflow_does_not_repeat_within_a_block(small_run):
     run_dir, summary = small_run
     meta = json.loads((run_dir / "run.json").read_text())
@@ -100,6 +112,9 @@ def test_target_force_closes_the_momentum_balance(small_run):
     # speed's spread within a sheet make it inexact by a few percent at D_jet = 12 d
     # (measured: -1.3 +- 1.0 % at D_jet = 20 d); 3 errors plus 3 % of slack
     assert abs(a["momentum_closure"]) < 3 * a["momentum_closure_err"] + 0.03
+    # the control box's, with the jet's inflow from the engine (Mdot U0 + the feed's push)
+    # and the outflow through its sides and bottom from the dumps: as tight
+    assert abs(a["budget_momentum_closure"]) < 3 * a["budget_momentum_closure_err"] + 0.03
     # the top face carries all but the grazing contacts on the target's sides
     assert a["target_face_force"] == pytest.approx(a["target_force"], rel=0.03)
     # the target's centre pressure and p_max are one number (p_max from the contacts)
