@@ -240,11 +240,13 @@ def test_bisection_repeats_bit_for_bit_and_keeps_the_feed_exact(driver_rcb, driv
     balanced = re.findall(r"^balance 1.0 rcb weight group 1 rigid .*$", log, re.M)
     chunks = len(rundir.read_ledger(first)["step"])
     assert len(balanced) == chunks  # the cuts renewed before every chunk
-    # grains that had left the box were deleted before a balance (without that, LAMMPS
-    # stops: "Lost atoms via balance"); the tiny jet's ejecta leave it within the run
+    # grains that have left the box are deleted before every balance (without that, LAMMPS
+    # stops: "Lost atoms via balance"). On more than one rank each chunk now ends with a
+    # set-up (issue 23: bitwise resume), which already drops them (thermo_modify lost
+    # ignore, as during the run), so the deletion finds none: it stays as the guard
     deleted = [int(n) for n in re.findall(
         r"^delete_atoms variable outside compress no\nDeleted (\d+) atoms", log, re.M)]
-    assert len(deleted) == chunks and sum(deleted) > 0
+    assert len(deleted) == chunks
     # the same rank count, the same cuts, the same sums: the same frames, byte for byte
     assert frames(first) == frames(second) and len(frames(first)) == 11
     a, b = rundir.read_ledger(first), rundir.read_ledger(second)
@@ -312,8 +314,12 @@ def test_mpi_deck_resumed_by_hand_is_the_mpi_driver(deck_mpi, driver_mpi, deck_s
     s = meta["steps"]
     assert list(led["step"]) == list(range(s["log_every"], s["end"] + 1, s["log_every"]))
     assert meta["status"] == "complete" and meta["ranks"] == 2
-    # the same decomposition sums forces in the same order: the driver's frames exactly
-    assert frames(out) == frames(driver_mpi)
+    # the driver on more than one rank ends every chunk with a set-up (issue 23: it makes
+    # its own stop/resume bitwise); the plain deck does not, so the two agree to round-off
+    # in the first frames only, then statistically (docs/cluster.md)
+    assert sorted(frames(out)) == sorted(frames(driver_mpi))
+    first = min(frames(out), key=lambda name: int(name.split(".")[1]))
+    assert frames(out)[first] == frames(driver_mpi)[first]
     # and against serial, statistically: the rigid feed brings in exactly the same mass;
     # the flux out and Psi0 differ as two runs whose round-off differs (the window is the
     # tiny jet's transient, where the flux balance moves by a few % between such runs)
