@@ -141,11 +141,10 @@ def test_pressure_is_minus_the_virial_trace_over_three_volumes():
     assert np.nanmean(f["pressure"][v]) == pytest.approx(p0, rel=0.01)
 
 
-@pytest.mark.parametrize("psi0", [25.0, 50.0, 70.0])
-def test_a_cone_of_grains_has_its_angle(psi0):
-    # grains on a conical sheet leaving the disk's edge at psi0 from the downward axis,
-    # at speed 0.8 with 0.05 of noise: the mass-weighted direction is psi0 to within the
-    # noise over sqrt(n): 0.05 / 0.8 / sqrt(4000) rad = 0.06 deg
+def _cone_sheet(psi0):
+    """A conical sheet of 4000 grains leaving the disk's edge (R = 3, D_jet = 6) at psi0
+    from the downward axis, uniform along it, speed 0.8 with 0.05 of noise, and the jet
+    above the disk, which the rules must ignore: (pos, vel, R_disk, D_jet)."""
     rng = np.random.default_rng(6)
     n, R_disk, D_jet = 4000, 3.0, 6.0
     s = rng.uniform(0.5, 12.0, n)  # distance along the sheet from the edge
@@ -160,6 +159,15 @@ def test_a_cone_of_grains_has_its_angle(psi0):
     jet = np.column_stack([rng.uniform(-2, 2, 500), rng.uniform(0, 5, 500),
                            rng.uniform(-2, 2, 500)])
     pos, vel = np.vstack([pos, jet]), np.vstack([vel, np.tile([0, -1.0, 0], (500, 1))])
+    return pos, vel, R_disk, D_jet
+
+
+@pytest.mark.parametrize("psi0", [25.0, 50.0, 70.0])
+def test_a_cone_of_grains_has_its_angle(psi0):
+    # grains on a conical sheet leaving the disk's edge at psi0 from the downward axis,
+    # at speed 0.8 with 0.05 of noise: the mass-weighted direction is psi0 to within the
+    # noise over sqrt(n): 0.05 / 0.8 / sqrt(4000) rad = 0.06 deg
+    pos, vel, R_disk, D_jet = _cone_sheet(psi0)
     sums = [axisym.cone_sums(pos[k::4], vel[k::4], np.ones(len(pos[k::4])), 2 * R_disk,
                              D_jet) for k in range(4)]
     cone = axisym.cone_from_blocks(sums)
@@ -175,25 +183,13 @@ def test_the_flux_through_a_closed_surface_has_the_sheets_angle_up_to_flat(psi0)
     # 0.8 with 0.05 of noise. The flux-weighted direction is psi0 to the noise over the
     # ~350 grains a shell holds, 0.05 / 0.8 / sqrt(350) rad = 0.2 deg; the mass flux is
     # the sheet's, 0.8 U0 x 4000 grains / 11.5 d, to that count's Poisson noise (5 %)
-    rng = np.random.default_rng(6)
-    n, R_disk, D_jet = 4000, 3.0, 6.0
-    s = rng.uniform(0.5, 12.0, n)
-    th = rng.uniform(0, 2 * math.pi, n)
-    a = math.radians(psi0)
-    r, y = R_disk + s * math.sin(a), -s * math.cos(a) - 0.01
-    pos = np.column_stack([r * np.cos(th), y, r * np.sin(th)])
-    ur, uy = 0.8 * math.sin(a), -0.8 * math.cos(a)
-    vel = np.column_stack([ur * np.cos(th), np.full(n, uy), ur * np.sin(th)])
-    vel += rng.normal(0, 0.05, vel.shape)
-    jet = np.column_stack([rng.uniform(-2, 2, 500), rng.uniform(0, 5, 500),
-                           rng.uniform(-2, 2, 500)])
-    pos, vel = np.vstack([pos, jet]), np.vstack([vel, np.tile([0, -1.0, 0], (500, 1))])
+    pos, vel, R_disk, D_jet = _cone_sheet(psi0)
     sums = [axisym.flux_sums(pos[k::4], vel[k::4], np.ones(len(pos[k::4])), 2 * R_disk,
                              D_jet, top=20.0) for k in range(4)]
     flux = axisym.cone_from_blocks(sums)
     assert flux.psi0_deg == pytest.approx(psi0, abs=0.6)
     assert flux.exit_speed == pytest.approx(0.8, abs=0.01)
-    assert np.sum(sums, axis=0)[0] == pytest.approx(0.8 * n / 11.5, rel=0.1)
+    assert np.sum(sums, axis=0)[0] == pytest.approx(0.8 * 4000 / 11.5, rel=0.1)
     if psi0 == 90.0:  # the cone rule's limit that this one lifts
         assert math.isnan(axisym.cone_from_blocks(
             [axisym.cone_sums(pos, vel, np.ones(len(pos)), 2 * R_disk, D_jet)]).psi0_deg)
