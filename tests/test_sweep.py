@@ -362,29 +362,56 @@ def test_a_study_runs_alone_and_every_first_seed_runs_first(tmp_path):
     assert not (tmp_path / "P").exists()
 
 
-def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path):
+def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path, monkeypatch):
     """A point that changes only the analysis (a bin-size study) is not simulated again:
     its dumps are the default point's (hard links), its fields are binned its own way,
-    and its files say its own config."""
+    and its files say its own config. Under --submit slurm it gets no array task: the
+    table job, run as its script says once the array has ended, analyses it. sbatch is
+    replaced by a recorder here (the real one-node Slurm runs arrays in test_slurm.py);
+    the array's one task is run here as the task would."""
+    import shlex
+
     import h5py
 
     from granjet import config as config_mod
+    from granjet.config.slurm import SlurmOptions
+    from granjet.studies import slurm
     from granjet.studies.sweep import run_points
 
+    submitted = []
+    monkeypatch.setattr(slurm, "check_sbatch", lambda: None)
+    monkeypatch.setattr(slurm, "_sbatch", lambda script, *o: submitted.append(script) or
+                        str(len(submitted)))
     (tmp_path / "tiny.toml").write_text(TINY)
     base = config_mod.load(tmp_path / "tiny.toml")
-    points = grid({"analysis.bin_size": [2.5, 5.0]}, (7,))
-    points = [p.canonical(base) for p in points]
-    out = tmp_path / "S"
-    assert run_points(base, points, out, jobs=2, progress=lambda m: None) == []
+    points = [p.canonical(base) for p in grid({"analysis.bin_size": [2.5, 5.0]}, (7,))]
+    out = (tmp_path / "S").resolve()
+    table_args = ["sweep", str(tmp_path / "tiny.toml"), "--set=analysis.bin_size=2.5,5",
+                  "--seeds=1", f"--out={out}", "--no-run"]
+    record = slurm.submit(base, points, out, table_args, SlurmOptions(), what="test")
     coarse = next(p for p in points if p.values).run_dir(out)
     fine = next(p for p in points if not p.values).run_dir(out)
+    tasks = {e["run_dir"]: e for e in record["points"]}
+    assert tasks[str(coarse)]["task"] is None and tasks[str(fine)]["task"] == 0
+    assert tasks[str(coarse)]["trajectory_of"] == str(fine)
+    array = (out / "slurm" / "points.sh").read_text()
+    assert str(fine) in array and str(coarse) not in array
+
+    assert run_points(base, [next(p for p in points if not p.values)], out,
+                      progress=lambda m: None) == []
+    line = (out / "slurm" / "table.sh").read_text().strip().splitlines()[-1]
+    assert line.endswith("--no-run --analyse-shared")
+    proc = subprocess.run(shlex.split(line), capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert [r["status"] for r in json.loads((out / "sweep.json").read_text())["rows"]] == \
+        ["done", "done"]
+
     frame = sorted((fine / "dumps").iterdir())[-1]
     assert (coarse / "dumps" / frame.name).stat().st_ino == frame.stat().st_ino
     assert "engine:" not in (coarse.parent / "seed-7.log").read_text()  # no engine ran
     summary = json.loads((coarse / "summary.json").read_text())
     assert summary["config"]["analysis"]["bin_size"] == 5.0
-    assert summary["trajectory_of"] == str(fine.resolve())
+    assert summary["trajectory_of"] == str(fine)
     meta = json.loads((coarse / "run.json").read_text())
     assert meta["provenance"]["config"]["analysis"]["bin_size"] == 5.0
     with h5py.File(coarse / "fields.h5") as f, h5py.File(fine / "fields.h5") as g:

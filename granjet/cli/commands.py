@@ -22,7 +22,8 @@ from granjet.files import write_text_atomic
 from granjet.packing import is_cached
 from granjet.runtime import mpi as launcher
 from granjet.studies.replicas import run_replicas
-from granjet.studies.sweep import _show, default_jobs, grid, parse_set, plan, sweep, table
+from granjet.studies.sweep import (_show, analyse_shared, default_jobs, grid, parse_set, plan,
+                                   shared_points, sweep, table)
 from granjet.workflow.run import run
 from granjet.analysis.pipeline import analyze
 from granjet.analysis.report import report
@@ -377,7 +378,13 @@ def sweep_cli(args) -> int:
                         name=f"granjet-{out.resolve().name}", throttle=args.jobs or 0)
         print_submitted(record, out)
         return 0
+    if args.analyse_shared and not args.no_run:
+        raise ConfigError("--analyse-shared: goes with --no-run (a run analyses those "
+                          "points itself)")
     if args.no_run:
+        if args.analyse_shared:
+            analyse_shared(base, shared_points(base, points, out, done_only=True), out, jobs=jobs,
+                           progress=log.info)
         result = table(base, points, out)
         failed = [r for r in result["rows"] if r["status"] == "failed"]
         print_table(result)

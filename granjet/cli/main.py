@@ -143,12 +143,16 @@ def _cmd_paper(args) -> int:
 
         return commands.paper_submit_cli(args)
 
+    if args.analyse_shared and not args.no_run:
+        raise ConfigError("--analyse-shared: goes with --no-run (a run analyses those "
+                          "points itself)")
     if args.study and args.scale == "paper":
         raise ConfigError(f"--study = {args.study[0]!r}: the paper scale is one run, not "
                           "studies; --study goes with --scale quick or full")
     result = make_paper(args.scale, args.out, jobs=args.jobs or default_jobs(),
                         progress=log.info,
-                        run=not args.no_run, studies_to_run=args.study)
+                        run=not args.no_run, studies_to_run=args.study,
+                        analyse_shared=args.analyse_shared)
     if args.scale != "paper":
         out = Path(args.out or f"paper-{args.scale}")
         print(f"{result['points_done']} runs, {result['engine_seconds'] / 60:.0f} core-min in "
@@ -278,6 +282,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --plan: one job's engine throughput (default: measured here)")
     sw.add_argument("--no-run", action="store_true",
                     help="write the table from the points already done; run nothing")
+    sw.add_argument("--analyse-shared", action="store_true",
+                    help="with --no-run: first analyse the points that only change how "
+                         "another point's run is analysed (analysis.*), from its dumps")
     sw.add_argument("--status", metavar="DIR",
                     help="the state of every point of the sweep submitted into DIR "
                          "(queued, running, stopped, done, failed) and its job id")
@@ -304,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs at once, one core each (default: the machine's cores)")
     pp.add_argument("--no-run", action="store_true",
                     help="make the figures and the index from the runs already done")
+    pp.add_argument("--analyse-shared", action="store_true",
+                    help="with --no-run: first analyse the bin-size points from their "
+                         "trajectories' dumps (what --submit's figures job does)")
     pp.add_argument("--study", action="append", metavar="NAME", default=[],
                     help="run only this study's points (repeatable; e.g. rigidity, "
                          "time_step, window, grain_size); the figures and the index show "

@@ -244,11 +244,14 @@ def _snapshot_point(scale: str, base, kind: str) -> Point:
 
 
 def make_paper(scale: str = "quick", out=None, jobs: int = 1,
-               progress=log.info, run: bool = True, studies_to_run=None) -> dict:
+               progress=log.info, run: bool = True, studies_to_run=None,
+               analyse_shared: bool = False) -> dict:
     """Run a scale's studies (resumable) and write every figure and ``index.html``.
 
     ``run = False`` makes the figures and the page from the runs already done (e.g. while
-    another process runs the rest). ``studies_to_run`` (``--study``): run only these
+    another process runs the rest); with ``analyse_shared`` it first analyses the points
+    that only re-analyse another point's finished run (the bin-size study; what the
+    figures job of ``--submit slurm`` does). ``studies_to_run`` (``--study``): run only these
     studies' points; the figures and the page still show every study with runs.
 
     ``scale = "paper"`` writes the D_jet = 200 d cluster job instead (:func:`write_job`).
@@ -269,8 +272,14 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
     t0 = time.perf_counter()
     base = base_config(scale)
     points = all_points(scale)
-    failed = (sweep_mod.run_points(base, to_run, pool(out), jobs=jobs, progress=progress)
-              if run else [])
+    if run:
+        failed = sweep_mod.run_points(base, to_run, pool(out), jobs=jobs, progress=progress)
+    elif analyse_shared:
+        shared = sweep_mod.shared_points(base, to_run, pool(out), done_only=True)
+        failed = sweep_mod.analyse_shared(base, shared, pool(out), jobs=jobs,
+                                          progress=progress)
+    else:
+        failed = []
     figures = out / "figures"
     figures.mkdir(exist_ok=True)
     numbers: dict = {}

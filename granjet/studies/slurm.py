@@ -14,6 +14,9 @@ submits them with ``sbatch``:
 - ``table.sh``: the table (and for ``granjet paper`` the figures and index), with
   ``--dependency=afterany`` on the array: it runs once every task has ended, whether its
   point is done or failed (``granjet sweep ... --no-run``, ``granjet paper ... --no-run``).
+  A point that only changes how another point's run is analysed (a bin-size study,
+  :func:`granjet.studies.sweep.trajectory_of`) gets no task: the table job analyses it
+  from that run's dumps first (``--analyse-shared``).
 
 ``OUT/slurm/submitted.json`` records the job ids and which task is which point;
 :func:`point_states` reads it, asks ``squeue`` about the jobs, and reads the run
@@ -85,7 +88,9 @@ def submit(base: config_mod.Config, points: list[Point], out: Path, table_args: 
     """
     check_sbatch()  # before anything is written
     out = Path(out).resolve()
-    todo = sweep_mod.prepare_points(base, points, out, ranks=options.ntasks)
+    shared = sweep_mod.shared_points(base, points, out)
+    todo = sweep_mod.prepare_points(base, [p for p in points if p not in shared], out,
+                                    ranks=options.ntasks)
     where = out / SLURM_DIR
     where.mkdir(parents=True, exist_ok=True)
     q = shlex.quote
@@ -99,7 +104,9 @@ def submit(base: config_mod.Config, points: list[Point], out: Path, table_args: 
               "what": what, "options": {**options.__dict__, "extra": list(options.extra)},
               "array_job": None, "table_job": None,
               "points": [{"point": p.slug, "seed": p.seed, "run_dir": str(p.run_dir(out)),
-                          "task": next((k for k, (t, _) in enumerate(todo) if t == p), None)}
+                          "task": next((k for k, (t, _) in enumerate(todo) if t == p), None),
+                          **({"trajectory_of": str(shared[p].run_dir(out))} if p in shared
+                             else {})}
                          for p in points]}
     dependency = []
     if todo:
@@ -111,6 +118,8 @@ def submit(base: config_mod.Config, points: list[Point], out: Path, table_args: 
         record["array_job"] = _sbatch(script)
         dependency = [f"--dependency=afterany:{record['array_job']}"]
     script = where / "table.sh"
+    if shared:  # analysed from their trajectories' dumps before the table, not simulated
+        table_args = [*table_args, "--analyse-shared"]
     write_text_atomic(script, render("slurm/table.sh.j2", time=options.time,
                                      table_args=" ".join(q(a) for a in table_args), **common))
     record["table_job"] = _sbatch(script, *dependency)

@@ -291,14 +291,35 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
     Returns the points that failed with their log files (the others are done).
     """
     out = Path(out)
+    later = shared_points(base, points, out)
+    failed = _run_queue(base, [p for p in points if p not in later], out, jobs, progress,
+                        label, longest_first)
+    return failed + analyse_shared(base, later, out, jobs, progress, label, longest_first)
+
+
+def shared_points(base: config_mod.Config, points: list[Point], out: Path,
+                  done_only: bool = False) -> dict[Point, Point]:
+    """The points of ``points`` that are analysed from another point's run
+    (:func:`trajectory_of`) because that run is among ``points`` or done (``done_only``:
+    done), each with it."""
     later = {}
     for p in points:
         source = trajectory_of(p, base)
-        if source is not None and (source in points or status(source, out) == "done"):
+        if source is not None and (status(source, Path(out)) == "done" or
+                                   (source in points and not done_only)):
             later[p] = source
-    failed = _run_queue(base, [p for p in points if p not in later], out, jobs, progress,
-                        label, longest_first)
-    ready = []
+    return later
+
+
+def analyse_shared(base: config_mod.Config, later: dict[Point, Point], out: Path,
+                   jobs: int = 1, progress: Callable[[str], None] = log.info,
+                   label: str = "point", longest_first: bool = True
+                   ) -> list[tuple[Point, str]]:
+    """Analyse each point of ``later`` (:func:`shared_points`) from its trajectory's
+    finished run (:func:`share_trajectory`, then ``granjet run --resume``); a point whose
+    trajectory did not finish fails, naming it. Returns the failed points with their logs."""
+    out = Path(out)
+    failed, ready = [], []
     for p, source in later.items():
         if status(p, out) != "done" and not (p.run_dir(out) / rundir.RUN_FILE).exists():
             if status(source, out) != "done":
