@@ -7,6 +7,7 @@ about 2 s) and one loose one at 0.80.
 
 from __future__ import annotations
 
+import json
 import math
 import shutil
 import tempfile
@@ -508,6 +509,8 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
         make(tmp_path / "killed")
     partial = list((tmp_path / "killed").glob("*.partial.npz"))
     assert len(partial) == 1 and not list((tmp_path / "killed").glob("*[0-9a-f].npz"))
+    with np.load(partial[0]) as f:
+        cpu_killed = float(f["cpu_seconds"])
     monkeypatch.setattr(jamming._Jammer, "relax", live)
     said = []
     resumed = make(tmp_path / "killed", progress=said.append)
@@ -520,3 +523,15 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
     assert ({k: v for k, v in resumed.protocol.items() if k not in drop}
             == {k: v for k, v in reference.protocol.items() if k not in drop})
     assert not partial[0].exists()
+    # its CPU time (granjet plan's calibration) counts the killed part too: more than
+    # that part, and about the uninterrupted packing's (the same work; a factor 2 either
+    # way is CPU time's noise on a shared machine, far from the half a lost part makes)
+    cpu = [_cpu_time(next(d.glob("*[0-9a-f].npz"))) for d in (tmp_path / "reference",
+                                                               tmp_path / "killed")]
+    assert 0 < cpu_killed < cpu[1] and 0.5 < cpu[1] / cpu[0] < 2, (cpu_killed, cpu)
+
+
+def _cpu_time(path) -> float:
+    with np.load(path) as f:
+        return float(f["cpu_time"]) if "cpu_time" in f.files else \
+            json.loads(str(f["meta"]))["cpu_time"]

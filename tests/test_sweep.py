@@ -329,7 +329,22 @@ def test_predictions_use_what_this_machine_measured(tmp_path, monkeypatch):
     assert rate == 10.0e6 and "last 2 serial lammps" in source
     assert plan_mod.throughput("liggghts")[0] == plan_mod.THROUGHPUT
     # the packing's own cost grows with its disks: the default's is about a minute
-    assert 30 < plan_mod.packing_seconds(config.load()) < 120
+    before, source = plan_mod.packing_estimate(config.load())
+    assert 30 < before < 120 and "development machine" in source
+    # once this machine has made packings and timed their CPU, they set the prefactor:
+    # two that took 4x the development machine's law; not counted, an older file with
+    # only its wall time (which counts the other jobs on the cores) and one too small
+    law = plan_mod.PACKING_SECONDS / plan_mod.PACKING_GRAINS ** plan_mod.PACKING_POWER
+    (tmp_path / "packings").mkdir()
+    for name, n, cpu in (("a", 3400, 4 * law * 3400 ** plan_mod.PACKING_POWER),
+                         ("b", 13500, 4 * law * 13500 ** plan_mod.PACKING_POWER),
+                         ("c", 6000, None), ("d", 100, 1e4)):
+        meta = {"wall_time": 1e5, **({"cpu_time": cpu} if cpu else {})}
+        np.savez(tmp_path / "packings" / f"packing_{name}.npz", diameter=np.ones(n),
+                 meta=json.dumps(meta))
+    after, source = plan_mod.packing_estimate(config.load())
+    assert after == pytest.approx(4 * before, rel=1e-9)
+    assert "calibrated on this machine's 2 cached packing(s)" in source
 
 
 def test_a_point_whose_balance_does_not_close_is_flagged():

@@ -14,7 +14,7 @@ from pathlib import Path
 from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt, format_error, in_table
-from granjet.config.plan import engine_key, estimate, packing_seconds, throughput
+from granjet.config.plan import engine_key, estimate, packing_estimate, throughput
 from granjet.config.scaling import EFFICIENCY_FLOOR
 from granjet.deck.standalone import DECK, RESUME, SCRIPT, write_deck
 from granjet.errors import ConfigError, EngineError
@@ -224,9 +224,10 @@ def plan_cli(args) -> int:
         per_rank, source = throughput(engine_key(cfg))
     est = estimate(cfg, per_rank, ranks)
     cached = is_cached(cfg)
+    pack_seconds, pack_source = packing_estimate(cfg)
     est.update(ranks=ranks, throughput_per_rank=per_rank, throughput_source=source,
-               packing_cached=cached,
-               packing_seconds=0.0 if cached else packing_seconds(cfg))
+               packing_cached=cached, packing_seconds=0.0 if cached else pack_seconds,
+               packing_source=pack_source)
     if args.json:
         print(json.dumps(est, indent=2))
         return 0
@@ -255,7 +256,8 @@ def plan_cli(args) -> int:
                   f"{est['suggested_seconds'] * best / 3600:.0f} core-h")
     print("packing           : " + ("in the cache" if cached else
                                     f"not in the cache: about {est['packing_seconds'] / 60:.0f}"
-                                    " min more, once, to make it (one core)"))
+                                    " min more, once, to make it (one core; "
+                                    f"{pack_source})"))
     return 0
 
 

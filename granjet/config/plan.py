@@ -20,6 +20,8 @@ import statistics
 import time
 from pathlib import Path
 
+import numpy as np
+
 from granjet.config.contact import contact
 from granjet.config.derived import PHI_JAMMED, PHI_JAMMED_3D
 from granjet.config.scaling import MODEL
@@ -49,6 +51,8 @@ MIN_ENGINE_SECONDS = 10.0
 #: PACKING_GRAINS)^PACKING_POWER on one core (measured on the development machine:
 #: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500)
 PACKING_SECONDS, PACKING_GRAINS, PACKING_POWER = 50.0, 3400, 1.6
+#: the smallest packings whose time calibrates the prediction (below, start-up dominates)
+PACKING_MIN_GRAINS = 400
 
 
 #: a round jet (jet.geometry = "axisymmetric"): the ejecta are a conical sheet; its grains
@@ -131,14 +135,60 @@ def throughput(engine: str = "lammps") -> tuple[float, str]:
 
 
 def packing_seconds(cfg: Config) -> float:
-    """The predicted time (one core) to make the packing of ``cfg``, if it is not cached:
-    its disks fill the jet's width times its repeat length at :data:`PHI_JAMMED`."""
+    """The predicted time (one core) to make the packing of ``cfg``, if it is not cached
+    (:func:`packing_estimate`)."""
+    return packing_estimate(cfg)[0]
+
+
+def packing_estimate(cfg: Config) -> tuple[float, str]:
+    """The predicted time (one core) to make the packing of ``cfg`` and what it rests on.
+
+    Its disks fill the jet's width times its repeat length at :data:`PHI_JAMMED` (spheres:
+    the W x L x W cell at :data:`PHI_JAMMED_3D`), and the time grows as the grain count to
+    :data:`PACKING_POWER`. The prefactor is this machine's where it has made packings of
+    the geometry (:func:`_cached_packings`: the geometric mean over their CPU seconds),
+    else the development machine's. With three or more, the source also says
+    how far one seed strayed from the fit (the factor of their rms log residual): the
+    approach to jamming takes a seed-dependent number of relaxations."""
     if cfg.axisymmetric:  # a W x L x W cell of spheres
-        spheres = (cfg.jet.width ** 2 * cfg.jet_repeat_length * PHI_JAMMED_3D
-                   / _mean_sphere_volume(cfg))
-        return PACKING_SECONDS_3D * (spheres / PACKING_SPHERES) ** PACKING_POWER
-    disks = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / _mean_disk_area(cfg)
-    return PACKING_SECONDS * (disks / PACKING_GRAINS) ** PACKING_POWER
+        n = cfg.jet.width ** 2 * cfg.jet_repeat_length * PHI_JAMMED_3D / _mean_sphere_volume(cfg)
+        prefactor = PACKING_SECONDS_3D / PACKING_SPHERES ** PACKING_POWER
+    else:
+        n = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / _mean_disk_area(cfg)
+        prefactor = PACKING_SECONDS / PACKING_GRAINS ** PACKING_POWER
+    made = _cached_packings(cfg.axisymmetric)
+    if not made:
+        return prefactor * n ** PACKING_POWER, "the development machine's packing times"
+    logs = [math.log(t) - PACKING_POWER * math.log(m) for m, t in made]
+    mean = statistics.fmean(logs)
+    source = (f"calibrated on this machine's {len(made)} cached packing(s) of "
+              f"{PACKING_MIN_GRAINS}+ grains (their CPU time)")
+    if len(made) >= 3:
+        source += (f"; one seed's time strays from that by a factor "
+                   f"{math.exp(statistics.pstdev(logs)):.1f}")
+    return math.exp(mean) * n ** PACKING_POWER, source
+
+
+def _cached_packings(spheres: bool) -> list[tuple[int, float]]:
+    """(grains, CPU seconds to make) of the packings in this machine's cache (disks, or
+    ``spheres``) of at least :data:`PACKING_MIN_GRAINS` grains that recorded their CPU
+    time (``cpu_time``; older packings have only their wall time, which counts whatever
+    else the cores ran: on this shared machine 2-10 times the CPU time)."""
+    found = []
+    for path in sorted((cache_dir() / "packings").glob("spheres_*.npz" if spheres
+                                                       else "packing_*.npz")):
+        if path.name.endswith(".partial.npz"):
+            continue
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                info = json.loads(str(f["meta" if "meta" in f.files else "protocol"]))
+                n = int(f["diameter"].size)
+                cpu = float(f["cpu_time"]) if "cpu_time" in f.files else info.get("cpu_time")
+        except Exception:  # noqa: BLE001 - an unreadable file says nothing about the time
+            continue
+        if n >= PACKING_MIN_GRAINS and cpu is not None and math.isfinite(cpu) and cpu > 0:
+            found.append((n, float(cpu)))
+    return found
 
 
 def _mean_disk_area(cfg: Config) -> float:

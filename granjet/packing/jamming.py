@@ -805,6 +805,12 @@ class _Checkpoint:
     def __init__(self, path: Path, key: str):
         self.path, self.key = Path(path), key
         self.saved = time.monotonic()
+        self._cpu0, self._cpu_before = time.process_time(), 0.0
+
+    def cpu_seconds(self) -> float:
+        """CPU seconds spent on this packing, in this process and in those it resumes
+        (nan if a checkpoint it resumed did not record them)."""
+        return self._cpu_before + time.process_time() - self._cpu0
 
     def maybe_save(self, jam: "_Jammer") -> None:
         if time.monotonic() - self.saved < CHECKPOINT_SECONDS:
@@ -821,7 +827,7 @@ class _Checkpoint:
             "relaxed": np.array([[r.phi, r.pressure, r.fmax, r.iterations, r.converged]
                                  for k, r in jam.journal if k == "relax"], dtype=float),
             "contacts": np.array(json.dumps([c for k, c in jam.journal if k == "contacts"])),
-            "key": np.array(self.key)}
+            "key": np.array(self.key), "cpu_seconds": np.float64(self.cpu_seconds())}
         states = [st for k, st in jam.journal if k == "state"]
         for i, (ly, pos) in enumerate(states):
             arrays[f"state{i}_ly"], arrays[f"state{i}_pos"] = np.float64(ly), pos
@@ -855,6 +861,7 @@ class _Checkpoint:
                                           np.array(data[f"state{n_state}_pos"]))))
                 n_state += 1
         data["journal"] = journal
+        self._cpu_before = float(data.get("cpu_seconds", math.nan))
         return data
 
     def remove(self) -> None:
@@ -1168,7 +1175,7 @@ def make_packing(width, length, packing_fraction=None, polydispersity=0.2, seed=
     packing.protocol["wall_time"] = round(elapsed, 3)
     stats = packing.stats()
     meta = dict(version=ALGORITHM_VERSION, target_packing_fraction=packing_fraction,
-                wall_time=elapsed, **stats)
+                wall_time=elapsed, cpu_time=checkpoint.cpu_seconds(), **stats)
     _save(packing, path, meta)
     checkpoint.remove()
     if progress:

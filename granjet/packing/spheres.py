@@ -238,7 +238,8 @@ def make_sphere_packing(width, length, polydispersity=0.2, seed=12345, *, cache_
         np.savez(fh, x=packing.x, y=packing.y, z=packing.z, diameter=packing.diameter,
                  width=packing.width, length=packing.length,
                  polydispersity=packing.polydispersity, seed=packing.seed,
-                 protocol=json.dumps(packing.protocol))
+                 protocol=json.dumps(packing.protocol),
+                 cpu_time=np.float64(checkpoint.cpu_seconds()))
     checkpoint.remove()
     if progress:
         s = packing.stats()
