@@ -535,3 +535,14 @@ def _cpu_time(path) -> float:
     with np.load(path) as f:
         return float(f["cpu_time"]) if "cpu_time" in f.files else \
             json.loads(str(f["meta"]))["cpu_time"]
+
+
+def test_the_relaxation_cap_grows_with_the_packing_only_past_the_packings_made_before():
+    # every packing made before the cap grew had at most FIRE_CAP_GRAINS grains: their
+    # cap, and so their bits, are unchanged; d80's 54 035 disks get about twice as many
+    # FIRE steps (jamming.MAX_FIRE_ITERATIONS' comment)
+    from granjet.packing.jamming import fire_cap
+
+    assert fire_cap(3400) == fire_cap(26500) == 200000
+    assert fire_cap(54035) == pytest.approx(200000 * 54035 / 26500, abs=1)
+    assert pk._protocol(0.2, 54035)["max_iterations"] == fire_cap(54035)

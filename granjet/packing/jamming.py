@@ -556,8 +556,25 @@ def _load(path: Path, width, length, polydispersity, seed) -> Packing:
 
 # -- generation ---------------------------------------------------------------------------
 
-def _protocol(polydispersity):
-    """Protocol parameters, in LJ units with d = 1, kn = 1 and disk density 1.
+#: FIRE steps a relaxation may take (:func:`_protocol`'s ``max_iterations``): this many up
+#: to :data:`FIRE_CAP_GRAINS` grains, then in proportion to the grain count. A relaxation
+#: still unbalanced at the cap counts as unjamming; but the slowest modes' relaxation
+#: time grows with the system: at 3400 disks a relaxation near phi_J took 1.4e5-2e5 FIRE
+#: steps, and at 54 035 (d80) two states that kept p/kn 1.3e-5 and 3.6e-5, i.e. jammed,
+#: reached the cap unbalanced, were taken for unjamming, and the approach bisected
+#: toward a bracket it could not close. Every packing made before the cap grew had at
+#: most FIRE_CAP_GRAINS grains (d56's 26 500), so every one of them is unchanged.
+MAX_FIRE_ITERATIONS, FIRE_CAP_GRAINS = 200000, 26500
+
+
+def fire_cap(grains: int) -> int:
+    """The FIRE steps a relaxation of ``grains`` grains may take (:data:`MAX_FIRE_ITERATIONS`)."""
+    return int(MAX_FIRE_ITERATIONS * max(1.0, grains / FIRE_CAP_GRAINS))
+
+
+def _protocol(polydispersity, grains: int = 0):
+    """Protocol parameters, in LJ units with d = 1, kn = 1 and disk density 1, for a
+    packing of ``grains`` grains (it sets :func:`fire_cap`).
 
     With kn = 1, pressures and forces are in units of kn (and kn d). Stiffness only sets
     the time scale of a minimisation, not where it ends, so it is not a physical choice.
@@ -595,7 +612,7 @@ def _protocol(polydispersity):
         # the linear extrapolation of p(phi) is good to ~10 % of the pressure.
         pressure_factor=5.0,
         pressure_target=PRESSURE_TARGET,
-        max_iterations=200000,
+        max_iterations=fire_cap(grains),
         max_relaxations=60,
         # Relative width in phi of a bracket (densest unjammed, least dense jammed) at
         # which the approach stops even if the pressure is still above the target.
@@ -1056,7 +1073,7 @@ def _generate(width, length, packing_fraction, polydispersity, seed, progress, r
     rng = np.random.default_rng(seed)
     phi_n = PHI_JAMMED if packing_fraction is None else packing_fraction
     d = draw_diameters(width, length, phi_n, polydispersity, rng)
-    p = _protocol(polydispersity)
+    p = _protocol(polydispersity, d.size)
     # The start is the same disks in a taller box, at a low enough fraction that the
     # minimisation untangles the random overlaps at once.
     height = length * phi_n / p["start_fraction"]
@@ -1205,7 +1222,7 @@ def relax(packing: Packing, length=None, ftol=1e-10) -> tuple[Packing, dict]:
     Packing, dict
         The relaxed packing, and ``pressure`` (/kn), ``fmax`` (/kn), ``iterations``.
     """
-    p = _protocol(packing.polydispersity)
+    p = _protocol(packing.polydispersity, packing.n)
     run_dir, _ = _run_dir(None)
     ly = packing.length if length is None else float(length)
     jam = _setup(packing.x, packing.y * ly / packing.length, packing.diameter,

@@ -113,9 +113,9 @@ def draw_diameters_3d(volume, packing_fraction, polydispersity, rng) -> np.ndarr
     return d
 
 
-def _protocol_3d(polydispersity) -> dict:
+def _protocol_3d(polydispersity, grains: int = 0) -> dict:
     """The disks' protocol parameters with the spheres' masses and start."""
-    p = disks._protocol(polydispersity)
+    p = disks._protocol(polydispersity, grains)
     a = polydispersity
     m_min = np.pi * (1.0 - a) ** 3 / 6.0
     t_contact = math.pi / math.sqrt(p["kn"] / (0.5 * m_min))
@@ -138,7 +138,7 @@ def _generate(width, length, polydispersity, seed, progress,
               checkpoint: disks._Checkpoint | None = None) -> SpherePacking:
     rng = np.random.default_rng(seed)
     d = draw_diameters_3d(width * width * length, PHI_JAMMED_3D, polydispersity, rng)
-    p = _protocol_3d(polydispersity)
+    p = _protocol_3d(polydispersity, d.size)
     height = length * PHI_JAMMED_3D / p["start_fraction"]
     pos = np.column_stack([rng.uniform(-width / 2, width / 2, d.size),
                            rng.uniform(0.0, height, d.size),
