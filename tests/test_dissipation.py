@@ -175,6 +175,30 @@ def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path
 
 
 @pytest.mark.lammps
+def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_path):
+    """A kill during the probe leaves a complete run with neither the probe nor the
+    analysis; ``granjet run --resume`` then probes (as the run would have) before it
+    analyses: its channels are not lost. (Before 2026-12-18 the resumed run analysed
+    without them: a 20 d study point stopped at its probe lost its dissipation.)"""
+    import shutil
+
+    from granjet.cli import main
+    from granjet.engines import contact_probe
+
+    run_dir = tmp_path / "small"
+    shutil.copytree(small_run[0], run_dir)
+    (run_dir / "energy_probe.json").unlink()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    summary.pop("analysis")
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+    assert main(["run", "--resume", str(run_dir)]) == 0
+    probe = json.loads((run_dir / "energy_probe.json").read_text())
+    assert probe["chunks"] == contact_probe.RUN_CHUNKS
+    a = json.loads((run_dir / "summary.json").read_text())["analysis"]
+    assert math.isfinite(a["energy_closure"]) and a["dissipation_contacts"] > 0.3
+
+
+@pytest.mark.lammps
 def test_an_elastic_frictionless_jet_dissipates_nothing(tmp_path, lammps_available):
     """Restitution 1 and friction 0: no contact dissipates (the probe reads exactly 0),
     and the box's energy out over in is 1 within its noise (measured 0.98 +- 0.02 on a

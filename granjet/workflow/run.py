@@ -195,8 +195,8 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
         summary = rundir.merge_summary(
             run_dir, {SIMULATION: sim, **provenance.record(cfg, engine.version())})
     if analyze and (simulated_now or ANALYSIS not in summary):
-        if simulated_now:
-            _probe_energy(run_dir, cfg)
+        if simulated_now or not (run_dir / rundir.ENERGY_PROBE_FILE).exists():
+            _probe_energy(run_dir, cfg)  # (also a probe a kill interrupted)
         log.info("analysing the dumps")
         run_analysis(run_dir)
     elif not simulated_now:
