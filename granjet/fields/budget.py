@@ -36,7 +36,7 @@ BUDGET_SUMS = ("mass", "momentum_y", "energy_translation", "energy_rotation",
                "energy_stress", "grains")
 #: the box's sides, in the order of their sums; their outward normals
 SIDES = ("top", "right", "bottom", "left")
-_NORMALS = {"top": (0.0, 1.0), "right": (1.0, 0.0), "bottom": (0.0, -1.0),
+NORMALS = {"top": (0.0, 1.0), "right": (1.0, 0.0), "bottom": (0.0, -1.0),
             "left": (-1.0, 0.0)}
 
 
@@ -52,6 +52,22 @@ def control_box(target_width: float, jet_width: float, box) -> tuple[float, floa
     half = min(-xlo, xhi) - 0.5 * jet_width
     depth = -ylo - 0.5 * jet_width
     return half, depth, 2.0 * jet_width
+
+
+def strips(x, y, half_width: float, depth: float, top: float, strip: float) -> dict:
+    """The grains that cross each side of the box ``|x| <= half_width``, ``-depth <= y <=
+    top`` (d) in a frame: {side: boolean mask} for :data:`SIDES` (outward normals
+    :data:`NORMALS`), a grain within ``strip/2`` of a side and within the side's extent.
+    The one selection of the box's budgets (:func:`side_sums`) and of the sheets' momentum
+    flux (:func:`granjet.fields.ejecta.flux_sums`; in a round jet's meridian plane x is the
+    distance r from the axis, and the left side is empty)."""
+    h = 0.5 * strip
+    inside_x = np.abs(x) <= half_width
+    inside_y = (y >= -depth) & (y <= top)
+    return {"top": (np.abs(y - top) < h) & inside_x,
+            "bottom": (np.abs(y + depth) < h) & inside_x,
+            "right": (np.abs(x - half_width) < h) & inside_y,
+            "left": (np.abs(x + half_width) < h) & inside_y}
 
 
 def side_sums(pos, vel, omega, radius, mass, virial, half_width: float, depth: float,
@@ -73,19 +89,13 @@ def side_sums(pos, vel, omega, radius, mass, virial, half_width: float, depth: f
     x, y = pos[:, 0], pos[:, 1]
     vx, vy = vel[:, 0], vel[:, 1]
     sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
-    h = 0.5 * strip
     out = np.zeros((len(SIDES), len(BUDGET_SUMS)))
-    inside_x = np.abs(x) <= half_width
-    inside_y = (y >= -depth) & (y <= top)
-    at = {"top": (np.abs(y - top) < h) & inside_x,
-          "bottom": (np.abs(y + depth) < h) & inside_x,
-          "right": (np.abs(x - half_width) < h) & inside_y,
-          "left": (np.abs(x + half_width) < h) & inside_y}
+    at = strips(x, y, half_width, depth, top, strip)
     ke = 0.5 * (vx * vx + vy * vy)
     rot = 0.25 * radius * radius * omega * omega
     for k, side in enumerate(SIDES):
         sel = at[side]
-        nx, ny = _NORMALS[side]
+        nx, ny = NORMALS[side]
         vn = vx[sel] * nx + vy[sel] * ny
         m = mass[sel]
         s_yn = sxy[sel] * nx + syy[sel] * ny             # (S n)_y

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from granjet.fields.budget import control_box
+from granjet.fields.budget import NORMALS, control_box, strips
 from granjet.fields.coarse import FrameAnalysis, Results, block_error, correlated_error
 
 #: the streams' margin beyond the target's edge and below its surface, in D_jet
@@ -91,21 +91,22 @@ def flux_sums(pos, vel, mass, types, virial, half_width: float, depth: float, to
     sheet: the right side and the bottom's x > 0; row 1 the left): grains in the strips,
     mass flux, outward x-momentum flux ``sign(x) (m v_x v_n - S_xn)`` and y-momentum flux
     ``m v_y v_n - S_yn``. A grain within ``strip/2`` of a side carries across it ``m v_n /
-    strip`` (as :func:`granjet.fields.budget.side_sums`); ``virial`` is ``(sxx, syy,
-    sxy)``, pressure x area, negative in compression; mobile grains (type 1) only."""
+    strip`` (the strips of :func:`granjet.fields.budget.strips`, the box budgets' own);
+    ``virial`` is ``(sxx, syy, sxy)``, pressure x area, negative in compression; mobile
+    grains (type 1) only. A round jet's sheet is summed by the same function in its
+    meridian plane (:func:`granjet.fields.axisym.flux_sums`)."""
     x, y = pos[:, 0], pos[:, 1]
     vx, vy = vel[:, 0], vel[:, 1]
     sxx, syy, sxy = virial[:, 0], virial[:, 1], virial[:, 2]
     mobile = np.asarray(types) == 1
-    h = 0.5 * strip
-    sides = (((np.abs(np.abs(x) - half_width) < h) & (y >= -depth) & (y <= top), "side"),
-             ((np.abs(y + depth) < h) & (np.abs(x) <= half_width), "bottom"))
+    at = strips(x, y, half_width, depth, top, strip)
     out = np.zeros((2, len(STREAM_SUMS)))
-    for at, kind in sides:
-        for row, sign in enumerate((1.0, -1.0)):
-            k = at & mobile & (np.sign(x) == sign)
+    for kind in ("side", "bottom"):
+        for row, (sign, side) in enumerate(((1.0, "right"), (-1.0, "left"))):
+            face = side if kind == "side" else "bottom"
+            k = at[face] & mobile & (np.sign(x) == sign)
             m = mass[k]
-            nx, ny = (sign, 0.0) if kind == "side" else (0.0, -1.0)
+            nx, ny = NORMALS[face]
             vn = vx[k] * nx + vy[k] * ny
             fx = sign * (m * vx[k] * vn - (sxx[k] * nx + sxy[k] * ny))
             fy = m * vy[k] * vn - (sxy[k] * nx + syy[k] * ny)
