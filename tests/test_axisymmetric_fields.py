@@ -1,7 +1,7 @@
 """The round jet's estimators (granjet.fields.axisym) on synthetic grains whose fields are
 known: uniform and stagnation flows, a shear, a known agitation and stress, a cone of
 grains at a known angle. Also the setting jet.geometry and the spheres' contact law.
-No engine; about 2 s."""
+No engine; about 3 s."""
 
 from __future__ import annotations
 
@@ -141,25 +141,35 @@ def test_pressure_is_minus_the_virial_trace_over_three_volumes():
     assert np.nanmean(f["pressure"][v]) == pytest.approx(p0, rel=0.01)
 
 
-def _cone_sheet(psi0):
-    """A conical sheet of 4000 grains leaving the disk's edge (R = 3, D_jet = 6) at psi0
-    from the downward axis, uniform along it, speed 0.8 with 0.05 of noise, and the jet
-    above the disk, which the rules must ignore: (pos, vel, R_disk, D_jet)."""
-    rng = np.random.default_rng(6)
-    n, R_disk, D_jet = 4000, 3.0, 6.0
-    s = rng.uniform(0.5, 12.0, n)  # distance along the sheet from the edge
-    th = rng.uniform(0, 2 * math.pi, n)
-    a = math.radians(psi0)
-    r, y = R_disk + s * math.sin(a), -s * math.cos(a) - 0.01
-    pos = np.column_stack([r * np.cos(th), y, r * np.sin(th)])
-    ur, uy = 0.8 * math.sin(a), -0.8 * math.cos(a)
-    vel = np.column_stack([ur * np.cos(th), np.full(n, uy), ur * np.sin(th)])
-    vel += rng.normal(0, 0.05, vel.shape)
-    # the cone must also ignore what is not the sheet: the jet above the disk
+def _cone_sheet(psi0, spread=0.0, rays=1, spacing=12.0 / 4000, length=12.0, speed=0.8,
+                noise=0.05, seed=6):
+    """A conical sheet leaving the disk's edge (R = 3, D_jet = 6): straight rays in the
+    meridian plane at angles psi0 -+ spread from the downward axis (one ray at psi0 by
+    default), the faster the steeper (u = speed (1 - 0.01 (psi - psi_lo))), grains evenly
+    spaced along each ray from 0.5 d to ``length`` (a random phase a ray) at random
+    azimuths, with ``noise`` on each velocity component: a steady sheet, each ray carrying
+    the same grains per unit length (its mass flux, summed over azimuths, is that times
+    u); and the jet above the disk, which the rules must ignore. Returns (pos, vel,
+    R_disk, D_jet, the exact flux angle in deg, the exact flux speed), the last two of
+    the noiseless sheet."""
+    rng = np.random.default_rng(seed)
+    R_disk, D_jet = 3.0, 6.0
+    pos, vel, fr, fy, mdot = [], [], 0.0, 0.0, 0.0
+    for psi_deg in np.linspace(psi0 - spread, psi0 + spread, rays):
+        a, u = math.radians(psi_deg), speed * (1.0 - 0.01 * (psi_deg - psi0 + spread))
+        s = np.arange(0.5 + rng.uniform(0, spacing), length, spacing)
+        th = rng.uniform(0, 2 * math.pi, s.size)
+        r, y = R_disk + s * math.sin(a), -s * math.cos(a) - 0.01
+        pos.append(np.column_stack([r * np.cos(th), y, r * np.sin(th)]))
+        ur, uy = u * math.sin(a), -u * math.cos(a)
+        vel.append(np.column_stack([ur * np.cos(th), np.full(s.size, uy), ur * np.sin(th)]))
+        mdot, fr, fy = mdot + u, fr + u * u * math.sin(a), fy - u * u * math.cos(a)
+    pos, vel = np.vstack(pos), np.vstack(vel)
+    vel += rng.normal(0, noise, vel.shape)
     jet = np.column_stack([rng.uniform(-2, 2, 500), rng.uniform(0, 5, 500),
                            rng.uniform(-2, 2, 500)])
     pos, vel = np.vstack([pos, jet]), np.vstack([vel, np.tile([0, -1.0, 0], (500, 1))])
-    return pos, vel, R_disk, D_jet
+    return pos, vel, R_disk, D_jet, math.degrees(math.atan2(fr, -fy)), math.hypot(fr, fy) / mdot
 
 
 @pytest.mark.parametrize("psi0", [25.0, 50.0, 70.0])
@@ -167,7 +177,7 @@ def test_a_cone_of_grains_has_its_angle(psi0):
     # grains on a conical sheet leaving the disk's edge at psi0 from the downward axis,
     # at speed 0.8 with 0.05 of noise: the mass-weighted direction is psi0 to within the
     # noise over sqrt(n): 0.05 / 0.8 / sqrt(4000) rad = 0.06 deg
-    pos, vel, R_disk, D_jet = _cone_sheet(psi0)
+    pos, vel, R_disk, D_jet, _, _ = _cone_sheet(psi0)
     sums = [axisym.cone_sums(pos[k::4], vel[k::4], np.ones(len(pos[k::4])), 2 * R_disk,
                              D_jet) for k in range(4)]
     cone = axisym.cone_from_blocks(sums)
@@ -176,23 +186,55 @@ def test_a_cone_of_grains_has_its_angle(psi0):
     assert 0 < cone.psi0_err_deg < 0.5
 
 
-@pytest.mark.parametrize("psi0", [25.0, 50.0, 85.0, 90.0])
-def test_the_flux_through_a_closed_surface_has_the_sheets_angle_up_to_flat(psi0):
-    # the same sheet, from a cone to a flat one in the disk's plane (where the cone rule,
-    # below the disk by D_jet/4, sees nothing): 4000 grains uniform along the sheet, speed
-    # 0.8 with 0.05 of noise. The flux-weighted direction is psi0 to the noise over the
-    # ~350 grains a shell holds, 0.05 / 0.8 / sqrt(350) rad = 0.2 deg; the mass flux is
-    # the sheet's, 0.8 U0 x 4000 grains / 11.5 d, to that count's Poisson noise (5 %)
-    pos, vel, R_disk, D_jet = _cone_sheet(psi0)
-    sums = [axisym.flux_sums(pos[k::4], vel[k::4], np.ones(len(pos[k::4])), 2 * R_disk,
-                             D_jet, top=20.0) for k in range(4)]
-    flux = axisym.cone_from_blocks(sums)
-    assert flux.psi0_deg == pytest.approx(psi0, abs=0.6)
-    assert flux.exit_speed == pytest.approx(0.8, abs=0.01)
-    assert np.sum(sums, axis=0)[0] == pytest.approx(0.8 * 4000 / 11.5, rel=0.1)
-    if psi0 == 90.0:  # the cone rule's limit that this one lifts
-        assert math.isnan(axisym.cone_from_blocks(
-            [axisym.cone_sums(pos, vel, np.ones(len(pos)), 2 * R_disk, D_jet)]).psi0_deg)
+@pytest.mark.parametrize("psi_mid,surfaces", [(30.0, ((8.0, 4.0), (12.0, 8.0))),
+                                               (60.0, ((6.0, 8.0), (9.0, 12.0)))])
+def test_the_momentum_flux_angle_is_the_sheets_through_any_closed_surface(psi_mid,
+                                                                          surfaces):
+    """Psi0 by the momentum flux out of a closed surface of revolution (the planar rule in
+    the meridian plane) is the fanning sheet's exact flux angle and speed through two
+    different surfaces (radius, depth), while the cone (region) rule, which weights a
+    grain by its time in a region, moves with the region. The surfaces are crossed by the
+    whole fan more than a strip's half width (1 d) from their corner: the strips stop at a
+    face's extent (granjet.fields.budget.strips, the planar rule's, kept), so a ray
+    crossing within 1 d of the corner loses part of its count (9 % for a ray at 60 deg
+    crossing 0.4 d from it)."""
+    from granjet.fields.ejecta import angle_from_sums, speed_from_sums
+
+    # a fan of 11 rays over psi_mid -+ 10 deg, 4000 grains a ray over 40 d, no noise
+    pos, vel, R, D_jet, psi_exact, speed_exact = _cone_sheet(
+        psi_mid, spread=10.0, rays=11, spacing=0.01, length=40.0, speed=1.0, noise=0.0)
+    n = len(pos)
+    mass, types, virial = np.ones(n), np.ones(n, int), np.zeros((n, 6))
+    flux, region = [], []
+    for half, depth in surfaces:
+        s = axisym.flux_sums(pos, vel, mass, types, virial, half, depth, 12.0).sum(axis=0)
+        flux.append((math.degrees(angle_from_sums(s)), speed_from_sums(s)))
+        r = np.hypot(pos[:, 0], pos[:, 2])
+        inside = (r < half) & (pos[:, 1] > -depth)
+        region.append(axisym.cone_angle(axisym.cone_sums(
+            pos[inside], vel[inside], mass[inside], 2 * R, D_jet))[0])
+    print(f"psi exact {psi_exact:.3f}; flux {flux}; region {region}")
+    for psi, speed in flux:
+        # the strip count's discreteness: a spacing of 0.01 d in a 2 d strip, 0.5 % a ray
+        # (the planar fan's test, tests/test_ejecta.py)
+        assert psi == pytest.approx(psi_exact, abs=0.05)
+        assert speed == pytest.approx(speed_exact, rel=5e-3)
+    assert abs(region[1] - region[0]) > 1.0  # the region rule moves with the region
+
+
+def test_the_meridian_virial_is_the_cylindrical_components():
+    # a virial given in the meridian frame (S_rr, S_tt, S_yy, S_ry; no swirl: S_rt = S_ty
+    # = 0) of grains at several azimuths, turned into LAMMPS's Cartesian (xx, yy, zz, xy,
+    # xz, yz), comes back as (S_rr, S_yy, S_ry): rounding only
+    rng = np.random.default_rng(8)
+    th = rng.uniform(0, 2 * math.pi, 50)
+    rr, tt, yy, ry = rng.normal(size=(4, 50))
+    c, s = np.cos(th), np.sin(th)
+    pos = np.column_stack([2 * c, rng.normal(size=50), 2 * s])
+    xx, zz, xz = c * c * rr + s * s * tt, s * s * rr + c * c * tt, c * s * (rr - tt)
+    virial = np.column_stack([xx, yy, zz, c * ry, xz, s * ry])
+    np.testing.assert_allclose(axisym.meridian_virial(pos, virial),
+                               np.column_stack([rr, yy, ry]), atol=1e-12)
 
 
 def test_noise_floor_field_has_no_signal():

@@ -216,7 +216,7 @@ def test_axisymmetric_study_draws_the_round_jet_beside_its_references(tmp_path):
              "psi0_deg_err": 0.4, "psi0_euler_deg": ideal}
         for name in studies.ROUND_NUMBERS[2:]:
             p[name], p[name + "_err"] = 0.5, 0.01
-        p["psi0_flux_deg"], p["psi0_flux_deg_err"] = psi + 5.0, 0.4
+        p["psi0_region_deg"], p["psi0_region_deg_err"] = psi + 5.0, 0.4
         pts.append(p)
     planar = {"ratio": [0.5, 1.0, 2.0], "psi0_deg": [30.0, 41.0, 60.0],
               "psi0_err_deg": [1.0, 1.0, 1.0]}
@@ -227,7 +227,7 @@ def test_axisymmetric_study_draws_the_round_jet_beside_its_references(tmp_path):
     assert numbers["deficit_deg"][1] == pytest.approx(51.8 - 43.3)
     assert numbers["psi0_clanet_deg"][0] == pytest.approx(24.2, abs=0.1)
     assert "X = 1: Psi0 43.3" in numbers["sentence"] and "Clanet 49.6" in numbers["sentence"]
-    assert numbers["psi0_flux_deg"][1] == 48.3 and "(closed surface 48.30 +- 0.40)" in \
+    assert numbers["psi0_region_deg"][1] == 48.3 and "(cone rule 48.30 +- 0.40)" in \
         numbers["sentence"]
     # without the planar study in the pool the figure is made all the same
     assert studies.axisymmetric({"versions": {}, "points": pts}, tmp_path / "b.png")[0].exists()

@@ -7,8 +7,12 @@ The headline numbers keep the planar analysis's keys where they mean the same th
 prints them; forces are over rho_jet U0^2 A and fluxes over rho_jet U0 A with the jet's
 cross-section A = pi D_jet^2 / 4 (:func:`granjet.rundir.summary.jet_section`):
 
-* ``psi0_deg``, ``exit_speed``: the cone (:func:`granjet.fields.axisym.cone_sums`), with
-  block errors; ``psi0_euler_deg``, ``target_force_euler``: the axisymmetric ideal fluid;
+* ``psi0_deg``, ``exit_speed``: the sheet's momentum flux out of the planar control box's
+  closed surface of revolution (:func:`granjet.fields.axisym.flux_sums`, ``psi0_method =
+  "flux"``), with the planar errors (:data:`granjet.fields.ejecta.ERROR_RULE`);
+  ``psi0_region_deg``, ``exit_speed_region``: the cone (region) rule
+  (:func:`granjet.fields.axisym.cone_sums`), block errors; ``psi0_euler_deg``,
+  ``target_force_euler``: the axisymmetric ideal fluid;
 * ``temperature_warm``: mean T_G over valid bins with r < D_tar/2, 0 < y < D_tar/4;
   ``temperature_hot``: within D_tar/8 of the disk's edge (r = D_tar/2, y = 0), above it;
 * ``divergence_*``, ``vorticity_*``: median and 90th percentile of |D_tar div u / U0| and
@@ -35,7 +39,9 @@ from granjet.errors import InputFileError
 from granjet.euler import axisymmetric as ideal
 from granjet.euler import compare
 from granjet.fields import axisym
+from granjet.fields.budget import control_box
 from granjet.fields.coarse import block_error
+from granjet.fields.ejecta import STREAM_SUMS, ejecta_margin, ejecta_results
 from granjet.fields.dumps import list_dumps, read_columns
 from granjet.fields.h5io import write_fields
 from granjet.fields.target import balance_with_errors, read_table, window_means
@@ -43,6 +49,11 @@ from granjet.rundir import (CONFIG_FILE, DUMPS_DIR, FIELDS_FILE, LEDGER_FILE, SU
                             RunRecord, merge_summary_file, read_ledger)
 from granjet.rundir.provenance import record
 from granjet.rundir.summary import jet_section, simulation_summary
+
+#: the estimates behind psi0_err_deg and exit_speed_err (granjet.fields.ejecta.ERROR_RULE)
+_ERROR_KEYS = ("psi0_err_blocks_deg", "psi0_err_sheets_deg", "psi0_err_frames_deg",
+               "psi0_tau_frames", "exit_speed_err_blocks", "exit_speed_err_sheets",
+               "exit_speed_err_frames")
 
 #: heights on the axis, in D_jet, where the packing fraction is reported
 CENTRELINE_HEIGHTS = (1.5, 1.0, 0.5, 0.25)
@@ -64,13 +75,22 @@ DEFINITIONS_3D = {
              "contact forces (target.csv)",
     "target_force": "mean y force of the grains on the disk over the window (ledger), in "
                     "rho_jet U0^2 pi D_jet^2/4; _euler: the axisymmetric ideal fluid's",
-    "psi0": "direction in the meridian plane of the mass-weighted mean velocity of mobile "
-            "grains beyond the disk's edge (r > D_tar/2 + D_jet/4) and below its surface by "
-            "D_jet/4, moving away from the axis; _euler: the axisymmetric ideal fluid's",
+    "psi0": "direction in the meridian plane of the momentum the sheet carries out of the "
+            "closed surface made of the cylinder r = half width and the plane y = -depth of "
+            "the planar control box (control_box: half width, depth, top in d), the contact "
+            "stress across it counted: atan2(F_r, -F_y) (granjet.fields.axisym.flux_sums); "
+            "exit_speed |F| / Mdot; flux_out that Mdot over rho_jet U0 pi D_jet^2/4; "
+            "_euler: the axisymmetric ideal fluid's",
+    "psi0_region": "the cone rule: direction in the meridian plane of the mass-weighted mean "
+                   "velocity of mobile grains beyond the disk's edge (r > D_tar/2 + D_jet/4) "
+                   "and below its surface by D_jet/4, moving away from the axis "
+                   "(granjet.fields.axisym.cone_sums; the round jet's psi0 before "
+                   "2026-12-18); exit_speed_region its speed",
     "momentum_closure": "target_force / (flux_in U0 - flux_out exit_speed cos Psi0 + "
-                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4; _flux: with "
-                        "the measured axial momentum flux out of psi0_flux's closed surface "
-                        "(momentum_out_flux) in place of flux_out exit_speed cos Psi0",
+                        "feed_force) - 1, fluxes over rho_jet U0 pi D_jet^2/4 (flux_in, "
+                        "flux_out the engine's); _flux: with the measured axial momentum "
+                        "flux out of psi0's closed surface (momentum_out_flux) in place of "
+                        "flux_out exit_speed cos Psi0",
     "centreline_packing": "packing fraction at heights (D_jet) above the disk, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
 }
@@ -87,10 +107,14 @@ def window_files(run_dir: Path, info: RunRecord) -> list[tuple[int, Path]]:
 
 
 def _frame(path: Path):
+    """(pos, vel, mass, radius, virial trace, mobile, types, virial) of the dump at
+    ``path``: the contact virial's trace for the fields and its six components (xx, yy,
+    zz, xy, xz, yz) for the sheet's momentum flux, each with the disk's contact."""
     d = read_columns(path)
     pos = np.column_stack([d["x"], d["y"], d["z"]])
     vel = np.column_stack([d["vx"], d["vy"], d["vz"]])
     trace = d["sxx"] + d["syy"] + d["szz"]
+    virial = np.column_stack([d[k] for k in ("sxx", "syy", "szz", "sxy", "sxz", "syz")])
     if "wfx" in d:  # the disk's contact: -(x - x_c) . F_wall, as a pair contact's virial
         wf = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
         wc = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
@@ -99,24 +123,34 @@ def _frame(path: Path):
         # granjet.fields.dumps)
         touching = np.any(wf != 0.0, axis=1) & (d["type"] != 2)
         trace = trace - np.where(touching, np.sum((pos - wc) * wf, axis=1), 0.0)
-    return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1
+        # the whole tensor -(x - x_c)_a F_b, ordered as LAMMPS orders a pair's
+        b = pos - wc
+        wall = -np.column_stack([b[:, 0] * wf[:, 0], b[:, 1] * wf[:, 1], b[:, 2] * wf[:, 2],
+                                 b[:, 0] * wf[:, 1], b[:, 0] * wf[:, 2], b[:, 1] * wf[:, 2]])
+        virial = virial + np.where(touching[:, None], wall, 0.0)
+    return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1, d["type"], virial
 
 
 def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
-                 jet_width: float, top: float):
+                 jet_width: float, control):
     """Two passes over the frames: (sums per block (blocks, SUMS, ny, nr), cone sums per
-    block (blocks, 3), frames per block, cone samples, flux sums per block (blocks, 3))."""
+    block (blocks, 3), frames per block, cone samples, the sheet's flux sums
+    (:func:`granjet.fields.axisym.flux_sums` through the closed surface ``control`` =
+    (radius, depth, top)) per block (blocks, 2, len(STREAM_SUMS)) and per frame)."""
     parts = np.array_split(np.arange(len(files)), blocks)
     sums = np.zeros((blocks, len(axisym.SUMS)) + grid.shape)
     cone = np.zeros((blocks, 3))
-    flux = np.zeros((blocks, 3))
+    flux = np.zeros((blocks, 2, len(STREAM_SUMS)))
+    flux_frames = []
     samples = 0
     for b, idx in enumerate(parts):
         for k in idx:
-            pos, vel, m, rad, trace, mobile = _frame(files[k][1])
+            pos, vel, m, rad, trace, mobile, types, virial = _frame(files[k][1])
             sums[b] += axisym.frame_sums(grid, pos, vel, m, rad, trace)
             cone[b] += axisym.cone_sums(pos, vel, m, target_width, jet_width, mobile)
-            flux[b] += axisym.flux_sums(pos, vel, m, target_width, jet_width, top, mobile)
+            f = axisym.flux_sums(pos, vel, m, types, virial, *control)
+            flux[b] += f
+            flux_frames.append(f)
             samples += int(np.count_nonzero(mobile))
     total = sums.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -124,10 +158,11 @@ def coarse_grain(files, grid: axisym.Grid, blocks: int, target_width: float,
     k_dv2 = axisym.SUMS.index("mdv2")
     for b, idx in enumerate(parts):  # pass 2: fluctuations about the window's mean field
         for k in idx:
-            pos, vel, m, rad, _, _ = _frame(files[k][1])
+            pos, vel, m, rad = _frame(files[k][1])[:4]
             sums[b, k_dv2] = sums[b, k_dv2] + axisym.frame_sums(
                 grid, pos, vel, m, rad, mean_field=mean)[k_dv2]
-    return sums, cone, np.array([len(i) for i in parts]), samples, flux
+    return (sums, cone, np.array([len(i) for i in parts]), samples, flux,
+            np.array(flux_frames))
 
 
 def _regions(grid: axisym.Grid, D_tar: float, D_jet: float, packing, jet_packing) -> dict:
@@ -228,9 +263,13 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     blocks = min(an.blocks, len(files))
     xlo, xhi, ylo, yhi = info.box
     grid = axisym.Grid.make(xhi, ylo, min(yhi, info.flux_line + D_jet), an.bin_size)
-    sums, cone_blocks, frames, samples, flux_blocks = coarse_grain(
-        files, grid, blocks, D_tar, D_jet, info.flux_line)
+    # the control box of the planar runs (granjet.fields.budget.control_box), its side
+    # the cylinder r = half width: the closed surface of the sheet's momentum flux
+    control = control_box(D_tar, D_jet, info.box)
+    sums, cone_blocks, frames, samples, flux_blocks, flux_frames = coarse_grain(
+        files, grid, blocks, D_tar, D_jet, control)
     rho = info.jet_density
+    unit_flux = rho * jet_section(info)  # rho_jet U0 A
 
     def fields_of(s, n):
         return axisym.fields_from_sums(grid, s, n, rho, an.min_samples, D_tar)
@@ -265,21 +304,26 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                vorticity_median_floor=_stat(vort0[near] * D_tar, "median"),
                vorticity_p90_floor=_stat(vort0[near] * D_tar, "p90"))
 
+    # Psi0 and the exit speed: the sheet's momentum flux out of the closed surface (the
+    # planar rule in the meridian plane); the cone (region) rule beside it
+    e = ejecta_results(flux_blocks, ejecta_margin(D_jet), int(frames.sum()),
+                       frame_sums=flux_frames, method="flux")
     cone = axisym.cone_from_blocks(cone_blocks, samples)
-    # the flux-weighted angle through a closed surface around the disk (any sheet angle)
-    flux = axisym.cone_from_blocks(flux_blocks)
-    per_frame = flux_blocks[:, 0] / frames
-    out.update(psi0_flux_deg=flux.psi0_deg, psi0_flux_err_deg=flux.psi0_err_deg,
-               exit_speed_flux=flux.exit_speed, exit_speed_flux_err=flux.exit_speed_err,
-               flux_out=float(flux_blocks[:, 0].sum() / frames.sum() / (rho * jet_section(info))),
-               flux_out_err=block_error(per_frame) / (rho * jet_section(info)))
+    out.update(psi0_region_deg=cone.psi0_deg, psi0_region_err_deg=cone.psi0_err_deg,
+               psi0_region_samples=cone.samples, exit_speed_region=cone.exit_speed,
+               exit_speed_region_err=cone.exit_speed_err,
+               flux_out=float(flux_blocks[:, :, 1].sum() / frames.sum() / unit_flux),
+               flux_out_err=block_error(flux_blocks[:, :, 1].sum(axis=1) / frames) / unit_flux,
+               control_box=[float(v) for v in control])
     out.update(euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["dead_axis"] & euler["euler_inside"], grid.y,
                    D_tar))
-    out.update(psi0_deg=cone.psi0_deg, psi0_err_deg=cone.psi0_err_deg,
-               psi0_samples=cone.samples, psi0_euler_deg=sol.psi0_deg,
-               exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
+    out.update(psi0_deg=e.psi0_deg, psi0_err_deg=e.psi0_err_deg, psi0_samples=e.samples,
+               psi0_euler_deg=sol.psi0_deg, exit_speed=e.exit_speed,
+               exit_speed_err=e.exit_speed_err, psi0_method=e.method,
+               **{k: e.get(k, math.nan) for k in _ERROR_KEYS},
+               psi0_err_lower_bound=bool(e.get("psi0_err_lower_bound", True)),
                target_force_euler=sol.plate_force)
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)
@@ -301,12 +345,12 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
                              ("target_force", "feed_force"), blocks)
         sim = simulation_summary(run_dir)
         out.update(balance_with_errors(
-            means, sim, exit_speed=cone.exit_speed, exit_speed_err=cone.exit_speed_err,
-            psi0=math.radians(cone.psi0_deg), jet_density=rho, jet_width=section))
+            means, sim, exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
+            psi0=e.psi0, jet_density=rho, jet_width=section))
         if "momentum_in" in out:
-            # the same balance with the measured momentum flux out of the closed surface
-            # (flux_sums) in place of Mdot_out u_exit cos Psi0
-            m_out = -float(flux_blocks[:, 2].sum()) / frames.sum() / unit
+            # the same balance with the measured axial momentum flux out of the closed
+            # surface (flux_sums) in place of Mdot_out u_exit cos Psi0
+            m_out = -float(flux_blocks[:, :, 3].sum()) / frames.sum() / unit
             m_flux = out["momentum_in"] - m_out + out["feed_force"]
             out.update(momentum_out_flux=m_out,
                        momentum_closure_flux=out["target_force"] / m_flux - 1.0)

@@ -60,17 +60,11 @@ DEFINITIONS = {
              "balanced sign flips of the block fields about their mean",
     "centreline_packing": "packing fraction at heights (D_jet) above the target, within "
                           "D_jet/4 of the axis; feed: the jet's packing",
-    "psi0_flux": "round jet only: direction in the meridian plane of the mass-flux-"
-                 "weighted mean velocity out of the closed surface r = D_tar/2 + D_jet/2 "
-                 "(y > -D_jet/4) and y = -D_jet/4 (D_tar/2 < r < D_tar/2 + D_jet/2), each "
-                 "in a shell D_jet/4 thick (granjet.fields.axisym.flux_sums); flux_out: "
-                 "that mass flux over rho_jet U0 pi D_jet^2/4",
     "psi0": "direction of the momentum the two sheets carry out of the control box "
             "(its sides and bottom, the contact stress across them counted): atan2(F_x, "
             "-F_y), the left sheet mirrored; the same through any box in a steady flow "
-            "(granjet.fields.ejecta); psi0_method says which estimator gave it (region "
-            "where the fields were binned in the run; the round jet's psi0_deg is still "
-            "its region rule, its flux one psi0_flux_deg)",
+            "(granjet.fields.ejecta); psi0_method says which estimator gave it (flux, or "
+            "region for in-situ sums made before the in-situ path summed the flux)",
     "psi0_region": "direction of the mean velocity of mobile grains beyond the target edge "
                    "and below its surface by D_jet/4, moving away from the axis: weighted "
                    "by their time in that region, so it depends on the box (granjet's psi0 "
@@ -182,9 +176,6 @@ class Number:
 NUMBERS = (
     Number("psi0_deg", "ejecta angle Psi0", group="psi0", err="psi0_err_deg"),
     Number("exit_speed", "exit speed"),
-    # the round jet's flux-weighted angle through a closed surface (none for a planar run)
-    Number("psi0_flux_deg", "Psi0 through a closed surface", group="psi0", about="psi0_flux",
-           err="psi0_flux_err_deg"),
     Number("psi0_region_deg", "Psi0, region estimator", group="psi0",
            err="psi0_region_err_deg"),
     Number("exit_speed_region", "exit speed, region estimator", group="exit_speed"),

@@ -30,11 +30,15 @@ the *noise floor* of a derivative statistic is the same statistic of a field wit
 window mean's noise and no signal: the block fields' deviations from the mean with
 balanced signs, summed over blocks and divided by their number.
 
-The cone angle Psi0 is the direction, from the downward axis, of the mass-weighted mean
-velocity (in the meridian plane: ``sum m u_r``, ``sum m u_y``) of the mobile grains beyond
-the disk's edge and lower than its surface, both by D_jet/4 (the planar streams' margin,
-:mod:`granjet.fields.ejecta`), moving away from the axis: the outgoing conical sheet; the
-exit speed is the norm of that mean velocity.
+The cone angle Psi0 (:func:`flux_sums`) is the planar rule (:mod:`granjet.fields.ejecta`)
+in the meridian plane: the direction, from the downward axis, of the momentum the sheet
+carries per unit time out of a closed surface of revolution around the disk (the planar
+control box's side as the cylinder r = half width, its bottom the plane y = -depth), the
+contact stress across it counted; the exit speed is that momentum flux over the mass
+flux. The cone (region) rule, ``psi0_region`` (:func:`cone_sums`), is the direction of the
+mass-weighted mean velocity (``sum m u_r``, ``sum m u_y``) of the mobile grains beyond the
+disk's edge and lower than its surface, both by D_jet/4 (the planar streams' margin),
+moving away from the axis; its exit speed is the norm of that mean velocity.
 """
 
 from __future__ import annotations
@@ -48,6 +52,7 @@ from scipy.interpolate import RegularGridInterpolator
 
 from granjet.fields.coarse import block_error
 from granjet.fields.ejecta import ejecta_margin
+from granjet.fields.ejecta import flux_sums as ejecta_flux_sums
 
 #: the raw sums of a bin: samples, mass, mass x (u_r, u_t, u_y), volume of grains,
 #: contact virial trace (pressure x volume), mass x |v - u|^2 (pass 2)
@@ -238,29 +243,45 @@ def cone_sums(pos, vel, mass, target_width: float, jet_width: float, mobile=None
     return np.array([m.sum(), (m * ur[sel]).sum(), (m * uy[sel]).sum()])
 
 
-#: the closed surface of :func:`flux_sums`: a cylinder D_jet/2 beyond the disk's edge and
-#: a plane D_jet/4 below its surface, each sampled in a shell D_jet/4 thick (in D_jet)
-FLUX_RADIUS, FLUX_DEPTH, FLUX_SHELL = 0.5, 0.25, 0.25
+def meridian_virial(pos, virial) -> np.ndarray:
+    """Each grain's contact virial (pressure x volume, LAMMPS's ``(xx, yy, zz, xy, xz,
+    yz)``, y the axis) in the meridian plane: ``(S_rr, S_yy, S_ry)``, shape (N, 3), with
+    ``e_r = (x, 0, z)/r`` (on the axis itself e_r = e_x)."""
+    x, _, z = np.asarray(pos, float).T
+    v = np.asarray(virial, float)
+    r = np.hypot(x, z)
+    safe = np.where(r > 0, r, 1.0)
+    cx, cz = np.where(r > 0, x / safe, 1.0), np.where(r > 0, z / safe, 0.0)
+    s_rr = cx * cx * v[:, 0] + 2.0 * cx * cz * v[:, 4] + cz * cz * v[:, 2]
+    s_ry = cx * v[:, 3] + cz * v[:, 5]
+    return np.column_stack([s_rr, v[:, 1], s_ry])
 
 
-def flux_sums(pos, vel, mass, target_width: float, jet_width: float, top: float,
-              mobile=None):
-    """(sum w, sum w u_r, sum w u_y) with w = m u_n / h: the mass flux out of the closed
-    surface around the disk (the cylinder r = R_c = D_tar/2 + FLUX_RADIUS D_jet for
-    y > -FLUX_DEPTH D_jet, up to ``top``, and the plane y = -FLUX_DEPTH D_jet for D_tar/2 <
-    r < R_c) estimated in shells of thickness h = FLUX_SHELL D_jet, each grain weighted by
-    its outward normal velocity u_n > 0. Its mean velocity is the flux-weighted one, the
-    momentum balance's; whatever the sheet's angle, from a cone to a flat sheet, it
-    crosses the surface."""
+def flux_sums(pos, vel, mass, types, virial, half_width: float, depth: float, top: float,
+              strip: float = 2.0) -> np.ndarray:
+    """The round jet's sheet's outflow from the closed surface made of the cylinder ``r =
+    half_width`` (``-depth <= y <= top``) and the plane ``y = -depth`` (``r <=
+    half_width``), in one frame, per unit time: the planar
+    :func:`granjet.fields.ejecta.flux_sums` in the meridian plane, with ``(x, y)`` ->
+    ``(r, y)``, ``(v_x, v_y)`` -> ``(u_r, u_y)`` and the contact virial ``(S_rr, S_yy,
+    S_ry)`` (:func:`meridian_virial` of the dump's six components ``virial``, pressure x
+    volume, negative in compression, the disk's contact included). A grain within
+    ``strip/2`` of the surface carries across it, summed over all azimuths, mass ``m u_n /
+    strip``, radial momentum ``(m u_r u_n - S_rn) / strip`` and axial momentum ``(m u_y
+    u_n - S_yn) / strip`` (a shell of thickness ``strip`` holds ``strip`` x the surface
+    integral), so Psi0 = atan2(F_r, -F_y) and the exit speed |F| / Mdot. Mobile grains
+    (type 1) only. Shape (2, len(STREAM_SUMS)): row 0 the sheet, row 1 empty (the planar
+    left sheet).
+
+    The axial momentum flux is the same through any such surface enclosing the disk in a
+    steady flow (nothing else acts); the radial one is so where no hoop stress acts
+    between the two surfaces (the radial momentum of a cylindrical frame has the sources
+    ``(sigma_tt + rho <u_t^2>) / r`` per volume): in the free sheet, flying straight and
+    without azimuthal agitation, it is, and not inside the dense flow on the disk."""
     r, y, ur, _, uy = cylindrical(np.asarray(pos, float), np.asarray(vel, float))
-    rc, yb, h = (0.5 * target_width + FLUX_RADIUS * jet_width, -FLUX_DEPTH * jet_width,
-                 FLUX_SHELL * jet_width)
-    side = (np.abs(r - rc) < 0.5 * h) & (y > yb) & (y < top) & (ur > 0)
-    bottom = (np.abs(y - yb) < 0.5 * h) & (r > 0.5 * target_width) & (r < rc) & (uy < 0)
-    if mobile is not None:
-        side, bottom = side & mobile, bottom & mobile
-    w = np.asarray(mass, float) * np.where(side, ur, np.where(bottom, -uy, 0.0)) / h
-    return np.array([w.sum(), (w * ur).sum(), (w * uy).sum()])
+    return ejecta_flux_sums(np.column_stack([r, y]), np.column_stack([ur, uy]),
+                            np.asarray(mass, float), types, meridian_virial(pos, virial),
+                            half_width, depth, top, strip)
 
 
 def cone_angle(sums) -> tuple[float, float]:

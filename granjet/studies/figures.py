@@ -201,7 +201,7 @@ def clanet_psi0_deg(x):
 
 
 #: the round jet's numbers the axisymmetric study reports per point (with their errors)
-ROUND_NUMBERS = ("psi0_deg", "psi0_flux_deg", "exit_speed", "target_force", "momentum_closure",
+ROUND_NUMBERS = ("psi0_deg", "psi0_region_deg", "exit_speed", "target_force", "momentum_closure",
                  "feed_load_fraction", "temperature_warm", "dead_zone_height",
                  "euler_speed_rms", "euler_pressure_rms")
 
@@ -229,11 +229,11 @@ def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
     widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
     ax.errorbar(r, y, yerr=e, fmt="o", capsize=3, color="tab:red",
                 label="round DEM" + (f", D_jet = {', '.join(f'{w:g}' for w in widths)} d"
-                                     if widths else "") + ": D_jet/4 below the disk")
-    yf, ef = _col(pts, "psi0_flux_deg"), _col(pts, "psi0_flux_deg_err")
+                                     if widths else "") + ": momentum flux out of the box")
+    yf, ef = _col(pts, "psi0_region_deg"), _col(pts, "psi0_region_deg_err")
     if np.isfinite(yf).any():
-        ax.errorbar(r, yf, yerr=ef, fmt="^", capsize=3, color="tab:purple",
-                    label="round DEM: flux out of a closed surface (psi0_flux_deg)")
+        ax.errorbar(r, yf, yerr=ef, fmt="^", mfc="none", capsize=3, color="tab:purple",
+                    label="round DEM: cone rule, D_jet/4 below the disk (psi0_region_deg)")
     ax.set_xscale("log")
     ax.set_xlabel("D_tar / D_jet")
     ax.set_ylabel("Psi0 (deg from the jet axis)")
@@ -250,7 +250,7 @@ def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
         numbers[f"{name}_err"] = _col(pts, f"{name}_err").tolist()
     numbers["sentence"] = "; ".join(
         f"X = {x:g}: Psi0 {fmt(p, pe)} deg"
-        + (f" (closed surface {fmt(q, qe)})" if math.isfinite(q) else "")
+        + (f" (cone rule {fmt(q, qe)})" if math.isfinite(q) else "")
         + f", ideal fluid {i:.1f}" + (f", Clanet {c:.1f}" if math.isfinite(c) else "")
         for x, p, pe, q, qe, i, c in zip(r, y, e, yf, ef, ideal, numbers["psi0_clanet_deg"]))
     return plots.save(fig, path, _prov(table, "round-jet sweep")), numbers
