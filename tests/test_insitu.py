@@ -210,21 +210,42 @@ def test_analysis_from_insitu_matches_analysis_from_dumps(both):
     b = analysis.analyze(both, figures=False, source="dumps")
     assert a["fields_source"] == "insitu" and b["fields_source"] == "dumps"
     assert a["frames_used"] == b["frames_used"] == 7 and a["unavailable"] == {}
-    # the in-situ sums hold the region estimator's streams only (no per-grain stresses at
-    # the control box's sides): its psi0 is the dumps' psi0_region, and it says so
-    assert a["psi0_method"] == "region" and b["psi0_method"] == "flux"
-    same = {"psi0_deg": "psi0_region_deg", "exit_speed": "exit_speed_region"}
-    for key in ("psi0_deg", "exit_speed", "temperature_warm", "euler_speed_rms",
+    # both sum the sheets' momentum flux out of the same control box (the contact stress
+    # across its sides counted), over the same 7 frames: the in-situ sums from the
+    # engine's own arrays at the frame steps, the dumps' from those frames' text. Their
+    # Psi0 and exit speed (and the region estimator's beside them) differ by the dumps'
+    # text precision only (%.9g: 1e-9 relative a value), the 1e-6 of the fields below
+    assert a["psi0_method"] == b["psi0_method"] == "flux"
+    for key in ("psi0_deg", "exit_speed", "psi0_err_deg", "psi0_err_frames_deg",
+                "psi0_region_deg", "exit_speed_region", "temperature_warm", "euler_speed_rms",
                 "divergence_median", "centreline_packing"):
         # fields from the two sums agree to ~1e-9 (tests above); statistics of them
         # (means, medians, fits) move by as little
-        other = same.get(key, key)
-        if isinstance(b[other], dict):
-            for k in b[other]:
-                assert a[key][k] == pytest.approx(b[other][k], rel=1e-6, nan_ok=True), key
+        if isinstance(b[key], dict):
+            for k in b[key]:
+                assert a[key][k] == pytest.approx(b[key][k], rel=1e-6, nan_ok=True), key
         else:
-            assert a[key] == pytest.approx(b[other], rel=1e-6, nan_ok=True), key
-    assert np.isfinite(a["psi0_deg"]) and a["psi0_samples"] == b["psi0_region_samples"] > 0
+            assert a[key] == pytest.approx(b[key], rel=1e-6, nan_ok=True), key
+    assert np.isfinite(a["psi0_deg"]) and a["psi0_samples"] == b["psi0_samples"] > 0
+    assert a["psi0_region_samples"] == b["psi0_region_samples"] > 0
+    print(f"flux Psi0: in situ {a['psi0_deg']!r}, dumps {b['psi0_deg']!r}; region "
+          f"{a['psi0_region_deg']!r}, {b['psi0_region_deg']!r}")
+
+
+def test_insitu_sums_without_the_flux_give_the_region_estimator(both, tmp_path):
+    """In-situ sums written before the in-situ path summed the sheets' flux (no fluxes
+    dataset) still analyse, to the region estimator's Psi0, and say so."""
+    run = tmp_path / "old"
+    shutil.copytree(both, run, ignore=shutil.ignore_patterns("dumps", "figures"))
+    import h5py
+
+    with h5py.File(run / "insitu.h5", "a") as f:
+        del f["fluxes"], f["flux_frames"]
+        del f.attrs["control"]
+    a = analysis.analyze(run, figures=False)
+    b = analysis.analyze(both, figures=False)
+    assert a["psi0_method"] == "region" and b["psi0_method"] == "flux"
+    assert a["psi0_deg"] == pytest.approx(b["psi0_region_deg"], rel=1e-12)
 
 
 def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed_and_resumed):
@@ -241,6 +262,8 @@ def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed
     np.testing.assert_array_equal(ours.frames_per_block, ref.frames_per_block)
     np.testing.assert_array_equal(ours.sums, ref.sums)
     np.testing.assert_array_equal(ours.streams, ref.streams)
+    np.testing.assert_array_equal(ours.fluxes, ref.fluxes)
+    np.testing.assert_array_equal(ours.flux_frames, ref.flux_frames)
     assert ours.outside == ref.outside
     assert 0 < partial.n_frames < ref.n_frames
     # and checkpoint hygiene: only the last checkpoint's sums remain

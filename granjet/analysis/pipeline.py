@@ -362,9 +362,19 @@ def _from_insitu(run_dir: Path, info: dict, cfg):
         sums.grid, sums.sums, sums.frames_per_block, steps=sums.steps, outside=sums.outside,
         min_samples=cfg.analysis.min_samples, rho_jet=info.jet_density,
         target_width=info.target_width, wall=cfg.target.kind)
-    e = ejecta_results(sums.streams, sums.margin, sums.n_frames)
+    region = ejecta_results(sums.streams, sums.margin, sums.n_frames)
+    if sums.fluxes is None:  # sums made before the in-situ path summed the sheets' flux
+        return r, region, window.blocks, sums.n_frames, {}, dict(
+            reader=None, dump_format=None, budget=None)
+    if not np.allclose(sums.control, insitu.control(info), rtol=1e-12, atol=0.0):
+        raise InputFileError(
+            f"in-situ sums {path}: their sheets' flux was summed through the control box "
+            f"{sums.control} (half width, depth, top in d), not the run's "
+            f"{insitu.control(info)}: rerun")
+    e = ejecta_results(sums.fluxes, sums.margin, sums.n_frames,
+                       frame_sums=np.asarray(sums.flux_frames), method="flux")
     return r, e, window.blocks, sums.n_frames, {}, dict(reader=None, dump_format=None,
-                                                        budget=None)
+                                                        budget=None, ejecta_region=region)
 
 
 def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,

@@ -390,7 +390,8 @@ class LammpsDriver:
                                  f": names no in-situ sums of the frames up to step "
                                  f"{state['step']}; start the run over with --overwrite")
         self.insitu = insitu.InSituSums(insitu.grid(self.meta, self.cfg), win,
-                                        ejecta_margin(self.meta.jet_width))
+                                        ejecta_margin(self.meta.jet_width),
+                                        insitu.control(self.meta))
         if state["step"] == 0 and win.first_step == 0:  # the window opens at step 0
             self.command("run 0 pre yes post no")
             self._insitu_frame(0)
@@ -422,7 +423,8 @@ class LammpsDriver:
             radius=local(lmp.numpy.extract_atom("radius"), 1)[order, 0],
             pair_virial=sa[:, [0, 1, 3]], types=local(lmp.numpy.extract_atom("type"), 1)[order, 0],
             wall_force=wall[:, 1:3], wall_point=wall[:, 4:6],
-            target_width=self.meta.target_width, margin=self.insitu.margin)
+            target_width=self.meta.target_width, margin=self.insitu.margin,
+            control=self.insitu.control)
         if int(lmp.extract_setting("world_size")) > 1:
             from mpi4py import MPI
 
