@@ -84,11 +84,14 @@ def test_the_cone_and_the_disk_load(small3d):
     assert a["geometry"] == "axisymmetric"
     # the ideal fluid on a disk of D_tar = D_jet: 51.8 deg (granjet.euler.axisymmetric)
     assert a["psi0_euler_deg"] == pytest.approx(51.8, abs=0.1)
-    # the DEM sheet is a cone well below the disk's plane and off the axis (measured
-    # 43.3 +- 0.4 deg at this coarse grain size)
+    # the DEM sheet is a cone well below the disk's plane and off the axis: by its
+    # momentum flux out of the control box's surface of revolution (the planar rule)
+    # measured 49.2 +- 0.6 deg at this coarse grain size; the cone (region) rule 43.3 +- 0.4
+    assert a["psi0_method"] == "flux" and a["control_box"] == [6.0, 1.5, 12.0]
     assert 30.0 < a["psi0_deg"] < a["psi0_euler_deg"] and a["psi0_err_deg"] < 2.0
-    # the steady momentum balance F = Mdot (U0 - u_exit cos Psi0): measured +0.086 +- 0.04
-    # (the sheet's mean velocity is density- not flux-weighted); within 4 of its sigmas
+    assert 30.0 < a["psi0_region_deg"] < a["psi0_euler_deg"]
+    # the steady momentum balance F = Mdot (U0 - u_exit cos Psi0): measured -0.037 +- 0.036
+    # (with the cone rule's angle and speed it read +0.086 +- 0.04); within 4 of its sigmas
     assert abs(a["momentum_closure"]) < 0.2
     # the stagnation pressure on the disk's axis is rho U0^2 / 2 for an ideal fluid;
     # measured 0.57 +- 0.10 rho_jet U0^2 in the central annulus
