@@ -4,7 +4,8 @@ are the sums the post-hoc analysis takes from the same run's dumps, and survive 
 One tiny run (the small jet's physics at D_jet = 8 d, 1 + 0.6 D_tar/U0, 7 frames) with
 ``output.fields = "both"`` is the reference; the state it left at a moment between two
 checkpoints inside the window, made an insitu-only run's, is resumed (about 25 s in all
-on one free core).
+on one free core; 44 s on this loaded machine, 2026-12-18, of which 6.6 s the test of
+sums written without the sheets' flux).
 """
 
 from __future__ import annotations
