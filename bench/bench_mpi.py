@@ -9,7 +9,11 @@ the engine seconds of each (the ledger's, the driver's chunks only) and their ra
 the whole run and over its second half, where the ejecta have formed and the load is the
 steady jet's. The pair is run ``--repeats`` times in turn (default 3), and the median
 ratio counts: on a shared machine one pair's ratio moves by 0.1-0.4 from run to run. The
-target is a speed-up of at least 1.7. Needs two idle cores.
+runs repeat bit for bit, so each chunk does the same work in every repeat; the report adds
+the speed-up from each chunk's fastest repeat (less noisy where something else ran), how
+far a chunk's repeats spread (1.00 on quiet cores), and the wall-clock of the whole
+``granjet`` run (preparation, the ranks' start-up and the work between chunks, which the
+ledger's engine seconds leave out). Needs two idle cores.
 
 ``bench_mpi.py --imbalance RUN_DIR [RUN_DIR ...] [--ranks 2,4,8,16] [--steps S]`` (the
 load balance): from the last checkpoint of each run directory (a developed jet: a
@@ -20,6 +24,19 @@ alpha grains + beta pairs, alpha and beta from the same state's serial run (LAMM
 timer: Modify + Neigh + Other a grain, Pair a pair). Ranks beyond the cores
 oversubscribe them: grains, ghosts, pairs and work stay valid, times do not.
 
+``bench_mpi.py --ceiling RUN_DIR [RUN_DIR ...] [--steps S] [--repeats R]`` (what the two
+cores give without MPI): the same state on 1 rank alone, then two copies of it at once, in
+turn; 2 t_alone / t_together is the most two ranks can reach on this machine (shared
+caches, memory bandwidth, a virtual machine's cores), against which --calibrate's speed-up
+is MPI's own efficiency. Needs two idle cores.
+
+``bench_mpi.py --threads RUN_DIR [RUN_DIR ...] [--steps S] [--repeats R]`` (MPI's thread
+level): the same states on 1 rank, then on 2 at MPI_THREAD_MULTIPLE (what mpi4py asks for
+unless ``MPI4PY_RC_THREAD_LEVEL`` says otherwise) and at MPI_THREAD_SINGLE, in turn; then
+the median time of a ghost exchange and of a one-number sum on 2 ranks at each level.
+Needs two idle cores (with other work on them, single is slower: its ranks wait on the
+core instead of giving it away).
+
 ``bench_mpi.py --calibrate RUN_DIR [RUN_DIR ...] [--steps S] [--repeats R]`` (the model's
 two machine constants, :mod:`granjet.config.scaling`): the same states on 1 rank and on
 2 in turn, the median step times, and from them a ghost grain's and a step's latency
@@ -28,6 +45,8 @@ cost, in serial grain-steps. Needs two idle cores.
     .venv/bin/python bench/bench_mpi.py [CONFIG] [--transient T] [--average A] [--repeats R]
     .venv/bin/python bench/bench_mpi.py --imbalance runs/default runs/d40
     .venv/bin/python bench/bench_mpi.py --calibrate runs/default runs/d40
+    .venv/bin/python bench/bench_mpi.py --ceiling runs/default --steps 3000 --repeats 5
+    .venv/bin/python bench/bench_mpi.py --threads runs/default --steps 3000 --repeats 5
 """
 
 from __future__ import annotations
@@ -119,17 +138,96 @@ def worker(state_dir: Path, mode: str, steps: int, out: Path) -> None:
             times=times)))
 
 
-def measure(state_dir: Path, ranks: int, mode: str, steps: int, tmp: Path) -> dict:
-    """One worker run under the wheel's mpiexec; its record."""
+def start(state_dir: Path, ranks: int, mode: str, steps: int, out: Path,
+          env: dict | None = None) -> subprocess.Popen:
+    """One worker run under the wheel's mpiexec, started (its record goes to ``out``);
+    ``env``: variables added to the environment."""
     from granjet.runtime.lammps import mpiexec
 
-    out = tmp / f"{state_dir.name}-{ranks}-{mode}.json"
-    env = dict(os.environ)
+    env = {**os.environ, **(env or {})}
     if ranks > (os.cpu_count() or 1):  # oversubscribed: let waiting ranks yield the core
         env.setdefault("MPIR_CVAR_CH4_PROGRESS_THROTTLE", "1")
-    subprocess.run([mpiexec(), "-n", str(ranks), sys.executable, __file__, "--worker",
-                    str(state_dir), mode, str(steps), str(out)], check=True, env=env)
+    return subprocess.Popen([mpiexec(), "-n", str(ranks), sys.executable, __file__,
+                             "--worker", str(state_dir), mode, str(steps), str(out)], env=env)
+
+
+def finish(proc: subprocess.Popen, out: Path) -> dict:
+    if proc.wait() != 0:
+        raise SystemExit(f"bench_mpi: worker {' '.join(map(str, proc.args))} failed "
+                         f"(exit {proc.returncode})")
     return json.loads(out.read_text())
+
+
+def measure(state_dir: Path, ranks: int, mode: str, steps: int, tmp: Path,
+            env: dict | None = None) -> dict:
+    """One worker run under the wheel's mpiexec; its record."""
+    out = tmp / f"{state_dir.name}-{ranks}-{mode}.json"
+    return finish(start(state_dir, ranks, mode, steps, out, env), out)
+
+
+# -- MPI's thread level: mpi4py initialises MPI with MPI_THREAD_MULTIPLE unless told ------
+#: the environment variable mpi4py (4.x) reads before it initialises MPI
+THREAD_VARIABLE = "MPI4PY_RC_THREAD_LEVEL"
+THREAD_LEVELS = ("multiple", "single")
+
+
+def latency_worker(out: Path) -> None:
+    """Under ``mpiexec -n 2``: the median time of the messages a 2-rank step makes, a
+    ghost exchange (190 grains' positions, velocities and spins each way: the default jet's
+    cut) and a one-number sum over the ranks (the neighbour-list check, the samples)."""
+    from mpi4py import MPI
+
+    comm = MPI.COMM_WORLD
+    other = 1 - comm.Get_rank()
+    one, sum_one = np.zeros(1), np.zeros(1)
+    ghosts, got = np.zeros(190 * 9), np.zeros(190 * 9)
+    ops = {"ghost exchange": lambda: comm.Sendrecv(ghosts, other, recvbuf=got, source=other),
+           "sum of one number": lambda: comm.Allreduce(one, sum_one)}
+    times = {}
+    for name, op in ops.items():
+        blocks = []
+        for _ in range(50):
+            comm.Barrier()
+            t0 = time.perf_counter()
+            for _ in range(200):
+                op()
+            blocks.append((time.perf_counter() - t0) / 200)
+        times[name] = float(np.median(blocks))
+    if comm.Get_rank() == 0:
+        out.write_text(json.dumps(dict(thread_level=MPI.Query_thread(), times=times)))
+
+
+def threads(states: list[Path], steps: int, repeats: int, tmp: Path) -> dict:
+    """MPI's thread level on 2 ranks: per state, in turn ``repeats`` times, 1 rank, then 2
+    ranks at each of :data:`THREAD_LEVELS`; then the latency of a step's messages at each.
+    At MPI_THREAD_MULTIPLE (mpi4py's default) MPICH takes a lock for every call and gives
+    the core away (sched_yield) at every turn of its wait; single waits on the core."""
+    from granjet.runtime.lammps import mpiexec
+
+    report = {}
+    for state in states:
+        t = {"1": [], **{lvl: [] for lvl in THREAD_LEVELS}}
+        for _ in range(repeats):
+            t["1"].append(measure(state, 1, "granjet", steps, tmp)["seconds"])
+            for lvl in THREAD_LEVELS:
+                t[lvl].append(measure(state, 2, "granjet", steps, tmp,
+                                      {THREAD_VARIABLE: lvl})["seconds"])
+        med = {k: float(np.median(v)) for k, v in t.items()}
+        print(f"{state}: 1 rank {med['1'] / steps * 1e3:.3f} ms a step; " + "; ".join(
+            f"2 ranks at thread level {lvl} {med[lvl] / steps * 1e3:.3f} ms, speed-up "
+            f"x{med['1'] / med[lvl]:.2f}" for lvl in THREAD_LEVELS)
+            + f" (medians of {repeats} in turn: " + " / ".join(
+                ", ".join(f"{x:.2f}" for x in v) for v in t.values()) + " s)", flush=True)
+        report[str(state)] = t
+    for lvl in THREAD_LEVELS:
+        out = tmp / f"latency-{lvl}.json"
+        subprocess.run([mpiexec(), "-n", "2", sys.executable, __file__, "--latency-worker",
+                        str(out)], check=True, env={**os.environ, THREAD_VARIABLE: lvl})
+        lat = json.loads(out.read_text())
+        print(f"2 ranks, thread level {lvl} (MPI says {lat['thread_level']}): " + ", ".join(
+            f"{k} {v * 1e6:.2f} us" for k, v in lat["times"].items()), flush=True)
+        report[f"latency-{lvl}"] = lat
+    return report
 
 
 # -- the reports ------------------------------------------------------------------------
@@ -216,13 +314,44 @@ def calibrate(states: list[Path], steps: int, repeats: int, tmp: Path) -> dict:
     return dict(rows=rows)
 
 
+def ceiling(states: list[Path], steps: int, repeats: int, tmp: Path) -> dict:
+    """Per state the throughput of the machine's two cores without MPI: one serial run
+    alone, then two copies of it at once (in turn, ``repeats`` times); the ceiling is
+    2 t_alone / t_together (medians), what two ranks would reach with no communication,
+    no ghosts and no wait. Both cores must be idle."""
+    rows = []
+    for state in states:
+        alone, together = [], []
+        for _ in range(repeats):
+            alone.append(measure(state, 1, "granjet", steps, tmp)["seconds"])
+            outs = [tmp / f"{state.name}-together-{k}.json" for k in (0, 1)]
+            procs = [start(state, 1, "granjet", steps, out) for out in outs]
+            together.append(max(finish(p, out)["seconds"] for p, out in zip(procs, outs)))
+        t1, t2 = float(np.median(alone)), float(np.median(together))
+        rows.append(dict(state=str(state), alone=alone, together=together,
+                         ceiling=2 * t1 / t2))
+        print(f"{state}: one serial run alone {t1 / steps * 1e3:.3f} ms a step, two at once "
+              f"{t2 / steps * 1e3:.3f} ms (medians of {repeats}: "
+              f"{', '.join(f'{x:.2f}' for x in alone)} s / "
+              f"{', '.join(f'{x:.2f}' for x in together)} s): the two cores' ceiling "
+              f"x{2 * t1 / t2:.2f} (two ranks cannot beat it)", flush=True)
+    return dict(rows=rows)
+
+
 def speedup(args) -> None:
     cfg = short(config.load(args.config), args.transient, args.average)
     tmp = Path(tempfile.mkdtemp(prefix="granjet-bench-mpi-"))
 
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    chunks: dict[int, list[np.ndarray]] = {1: [], 2: []}
+
     def ledger(out: Path, ranks: int) -> np.ndarray:
+        t0 = time.perf_counter()
         run_dir = run.run(cfg, out=out, ranks=ranks, analyze=False)
-        return np.genfromtxt(run_dir / "ledger.csv", delimiter=",", names=True)
+        walls[ranks].append(time.perf_counter() - t0)
+        rows = np.genfromtxt(run_dir / "ledger.csv", delimiter=",", names=True)
+        chunks[ranks].append(np.diff(rows["wall_seconds"], prepend=0.0))
+        return rows
 
     def seconds(r, start=0):
         base = r["wall_seconds"][start - 1] if start else 0.0
@@ -244,11 +373,28 @@ def speedup(args) -> None:
                   f"speed-up {s1 / s2:.2f}", flush=True)
     for label, r in ratios.items():
         print(f"speed-up, {label}: median {np.median(r):.2f} of {len(r)} "
-              f"({', '.join(f'{x:.2f}' for x in r)})  (target >= 1.7)")
+              f"({', '.join(f'{x:.2f}' for x in r)})  (issue 22: >= 1.6 at D_jet = 20 d)")
+    # The runs repeat bit for bit, so a chunk does the same work in every repeat: its
+    # fastest repeat is the one least slowed by anything else on the machine. Their sum
+    # is a second estimate, less noisy than a pair's ratio when the cores are not quiet.
+    best = {n: np.min(chunks[n], axis=0) for n in (1, 2)}
+    spread = {n: float(np.median(np.max(chunks[n], axis=0) / best[n])) for n in (1, 2)}
+    half = len(best[1]) // 2
+    print(f"speed-up from each chunk's fastest repeat: whole run "
+          f"{best[1].sum() / best[2].sum():.2f}, second half "
+          f"{best[1][half:].sum() / best[2][half:].sum():.2f} (a chunk's slowest repeat over "
+          f"its fastest, median over chunks: 1 rank {spread[1]:.2f}, 2 ranks {spread[2]:.2f}; "
+          "1.00 on quiet cores)")
+    print(f"wall-clock of granjet's run (preparation, start-up and the work between chunks "
+          f"too; medians): 1 rank {np.median(walls[1]):.1f} s, 2 ranks "
+          f"{np.median(walls[2]):.1f} s: x{np.median(walls[1]) / np.median(walls[2]):.2f}")
 
 
 def main(argv=None) -> None:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--latency-worker"]:
+        latency_worker(Path(argv[1]).resolve())
+        return
     if argv[:1] == ["--worker"]:
         state, mode, steps, out = argv[1:5]
         worker(Path(state).resolve(), mode, int(steps), Path(out).resolve())
@@ -263,6 +409,12 @@ def main(argv=None) -> None:
                    help="the load-balance report from these runs' last checkpoints")
     p.add_argument("--calibrate", nargs="+", type=Path, metavar="RUN_DIR",
                    help="the scaling model's constants from these runs' last checkpoints")
+    p.add_argument("--threads", nargs="+", type=Path, metavar="RUN_DIR",
+                   help="2 ranks at MPI thread levels multiple and single, against 1 rank, "
+                        "from these runs' last checkpoints; and the messages' latency")
+    p.add_argument("--ceiling", nargs="+", type=Path, metavar="RUN_DIR",
+                   help="the two cores' throughput without MPI: these runs' last "
+                        "checkpoints on one rank alone, then two copies at once")
     p.add_argument("--ranks", default="2,4,8,16", help="rank counts for --imbalance")
     p.add_argument("--steps", type=int, default=200,
                    help="steps a measurement for --imbalance / --calibrate")
@@ -276,6 +428,10 @@ def main(argv=None) -> None:
     elif args.calibrate:
         report = calibrate([d.resolve() for d in args.calibrate], args.steps, args.repeats,
                            tmp)
+    elif args.threads:
+        report = threads([d.resolve() for d in args.threads], args.steps, args.repeats, tmp)
+    elif args.ceiling:
+        report = ceiling([d.resolve() for d in args.ceiling], args.steps, args.repeats, tmp)
     else:
         speedup(args)
     if report is not None and args.json:
