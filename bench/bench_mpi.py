@@ -32,10 +32,11 @@ is MPI's own efficiency. Needs two idle cores.
 
 ``bench_mpi.py --threads RUN_DIR [RUN_DIR ...] [--steps S] [--repeats R]`` (MPI's thread
 level): the same states on 1 rank, then on 2 at MPI_THREAD_MULTIPLE (what mpi4py asks for
-unless ``MPI4PY_RC_THREAD_LEVEL`` says otherwise) and at MPI_THREAD_SINGLE, in turn; then
-the median time of a ghost exchange and of a one-number sum on 2 ranks at each level.
-Needs two idle cores (with other work on them, single is slower: its ranks wait on the
-core instead of giving it away).
+unless ``MPI4PY_RC_THREAD_LEVEL`` says otherwise) and at MPI_THREAD_FUNNELED (only the
+main thread calls MPI: MPICH then takes no lock), in turn; then the median time of a
+ghost exchange and of a one-number sum on 2 ranks at each level. Needs two idle cores
+(with other work on them, funneled is slower: its ranks wait on the core instead of giving
+it away).
 
 ``bench_mpi.py --calibrate RUN_DIR [RUN_DIR ...] [--steps S] [--repeats R]`` (the model's
 two machine constants, :mod:`granjet.config.scaling`): the same states on 1 rank and on
@@ -168,7 +169,7 @@ def measure(state_dir: Path, ranks: int, mode: str, steps: int, tmp: Path,
 # -- MPI's thread level: mpi4py initialises MPI with MPI_THREAD_MULTIPLE unless told ------
 #: the environment variable mpi4py (4.x) reads before it initialises MPI
 THREAD_VARIABLE = "MPI4PY_RC_THREAD_LEVEL"
-THREAD_LEVELS = ("multiple", "single")
+THREAD_LEVELS = ("multiple", "funneled")
 
 
 def latency_worker(out: Path) -> None:
@@ -200,8 +201,8 @@ def latency_worker(out: Path) -> None:
 def threads(states: list[Path], steps: int, repeats: int, tmp: Path) -> dict:
     """MPI's thread level on 2 ranks: per state, in turn ``repeats`` times, 1 rank, then 2
     ranks at each of :data:`THREAD_LEVELS`; then the latency of a step's messages at each.
-    At MPI_THREAD_MULTIPLE (mpi4py's default) MPICH takes a lock for every call and gives
-    the core away (sched_yield) at every turn of its wait; single waits on the core."""
+    At MPI_THREAD_MULTIPLE (mpi4py's default) MPICH takes a lock for every call and every
+    turn of its wait loop, and yields the core often; at funneled a waiting rank spins."""
     from granjet.runtime.lammps import mpiexec
 
     report = {}
@@ -410,7 +411,7 @@ def main(argv=None) -> None:
     p.add_argument("--calibrate", nargs="+", type=Path, metavar="RUN_DIR",
                    help="the scaling model's constants from these runs' last checkpoints")
     p.add_argument("--threads", nargs="+", type=Path, metavar="RUN_DIR",
-                   help="2 ranks at MPI thread levels multiple and single, against 1 rank, "
+                   help="2 ranks at MPI thread levels multiple and funneled, against 1 rank, "
                         "from these runs' last checkpoints; and the messages' latency")
     p.add_argument("--ceiling", nargs="+", type=Path, metavar="RUN_DIR",
                    help="the two cores' throughput without MPI: these runs' last "
