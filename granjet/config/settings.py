@@ -446,8 +446,7 @@ def _check_axisymmetric(cfg: Config) -> None:
             ("jet.packing_fraction", cfg.jet.packing_fraction, 0.0, "the round jet's "
              "spheres are packed just jammed (random close packing, about 0.64); looser "
              "packings are made for disks only"),
-            ("output.fields", cfg.output.fields, "dumps", "the in-situ binning is planar"),
-            ("run.engine", cfg.run.engine, "lammps", "the LIGGGHTS deck is planar")):
+            ("output.fields", cfg.output.fields, "dumps", "the in-situ binning is planar")):
         if value != must:
             raise ConfigError(
                 f"{key} = {value!r}: must be {must!r} with jet.geometry = 'axisymmetric' "

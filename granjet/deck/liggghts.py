@@ -35,6 +35,16 @@ _RAW_COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz",
                 "c_sa[1]", "c_sa[2]", "c_sa[4]")
 #: one dump line, as LAMMPS's ``format float %.9g``
 DUMP_FORMAT = "%d %d" + " %.9g" * (len(DUMP_COLUMNS) - 2)
+#: the round jet's (jet.geometry = "axisymmetric") dump columns, as the LAMMPS 3D deck
+#: names them, without its disk-contact columns (wfx ... wcz: this LIGGGHTS's mesh wall
+#: has no per-grain output of the contact's force and point), and what LIGGGHTS writes
+DUMP_COLUMNS_3D = ("id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz",
+                   "sxx", "syy", "szz", "sxy", "sxz", "syz")
+_RAW_COLUMNS_3D = DUMP_COLUMNS_3D[:10] + tuple(f"c_sa[{k}]" for k in range(1, 7))
+DUMP_FORMAT_3D = "%d %d" + " %.9g" * (len(DUMP_COLUMNS_3D) - 2)
+#: sides of the polygon the disk target's mesh is made of (its vertices on the circle:
+#: the mesh's area is 1 - sin(2 pi/n)/(2 pi/n) = 0.07 % short of the disk's at n = 96)
+DISK_SEGMENTS = 96
 #: ids of the grains in feed.dump: above any id the run hands out, so read_dump adds them
 #: (a matching id would be taken as an existing grain) and numbers them consecutively
 FEED_ID_BASE = 1_000_000_000
@@ -72,8 +82,10 @@ class LiggghtsContact:
 def liggghts_contact(cfg: config_mod.Config) -> LiggghtsContact:
     c = contact(cfg)
     a = cfg.jet.polydispersity
-    # diameters uniform in [1-a, 1+a]: <r^2> = (1 + a^2/3) / 4
-    m_mean = GRAIN_DENSITY * math.pi * 0.25 * (1.0 + a * a / 3.0)
+    if cfg.axisymmetric:  # spheres: diameters uniform in [1-a, 1+a], <d^3> = 1 + a^2
+        m_mean = GRAIN_DENSITY * math.pi / 6.0 * (1.0 + a * a)
+    else:  # disks: <r^2> = (1 + a^2/3) / 4
+        m_mean = GRAIN_DENSITY * math.pi * 0.25 * (1.0 + a * a / 3.0)
     ln_e = math.log(c.restitution)
     beta = -ln_e / math.sqrt(math.pi**2 + ln_e**2)
     g_pair = 2.0 * beta * math.sqrt(c.kn / (0.5 * m_mean))
@@ -164,7 +176,7 @@ def schedule(cfg: config_mod.Config, meta: RunRecord) -> Schedule:
 def read_tile(path: str | Path) -> dict[str, np.ndarray]:
     """The packing tile of a run directory (``tile.data``, atom_style sphere lines).
 
-    Returns ``diameter``, ``x``, ``y`` arrays in d, in the file's order.
+    Returns ``diameter``, ``x``, ``y``, ``z`` arrays in d, ordered by atom id.
     """
     path = Path(path)
     try:
@@ -183,12 +195,16 @@ def read_tile(path: str | Path) -> dict[str, np.ndarray]:
         raise InputFileError(f"packing tile {path}: header says {n} atoms, found "
                              f"{len(table)} lines")
     order = np.argsort(table[:, 0], kind="stable")
-    return dict(diameter=table[order, 2], x=table[order, 4], y=table[order, 5])
+    return dict(diameter=table[order, 2], x=table[order, 4], y=table[order, 5],
+                z=table[order, 6])
 
 
 def write_feed_dump(path: Path, tiles: list[dict], sched: Schedule, box,
-                    after: int = -1) -> None:
-    """One dump snapshot per feed step later than ``after``, grains shifted into place."""
+                    after: int = -1, spheres: bool = False) -> None:
+    """One dump snapshot per feed step later than ``after``, grains shifted into place
+    (``spheres``: a round jet's, with z, in a box whose z spans its x)."""
+    if spheres:
+        return _write_feed_dump_3d(path, tiles, sched, box, after)
     xlo, xhi, ylo, yhi = box
     with atomic_file(path) as tmp, open(tmp, "w") as f:
         for step in sorted(sched.feeds):
@@ -206,6 +222,94 @@ def write_feed_dump(path: Path, tiles: list[dict], sched: Schedule, box,
             table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, np.zeros(m),
                                      np.full(m, -U0), r])
             np.savetxt(f, table, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.17g"])
+
+
+def _write_feed_dump_3d(path: Path, tiles: list[dict], sched: Schedule, box,
+                        after: int) -> None:
+    xlo, xhi, ylo, yhi = box
+    with atomic_file(path) as tmp, open(tmp, "w") as f:
+        for step in sorted(sched.feeds):
+            if step <= after:
+                continue
+            added = [(b, tiles[k]) for b, k in sched.feeds[step]]
+            m = sum(len(t["x"]) for _, t in added)
+            f.write(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{m}\n"
+                    f"ITEM: BOX BOUNDS ff ff ff\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n"
+                    f"{xlo:.17g} {xhi:.17g}\nITEM: ATOMS id type x y z vx vy vz radius\n")
+            ids = FEED_ID_BASE + np.arange(1, m + 1)
+            x, y, z, d = (np.concatenate([t[key] + (b if key == "y" else 0.0)
+                                          for b, t in added])
+                          for key in ("x", "y", "z", "diameter"))
+            table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, z, np.zeros(m),
+                                     np.full(m, -U0), np.zeros(m), 0.5 * d])
+            np.savetxt(f, table, fmt=["%d", "%d"] + ["%.17g"] * 7)
+
+
+def _stl(name: str, triangles) -> str:
+    """ASCII STL of ``triangles`` (three corners each, counter-clockwise seen from outside)."""
+    out = [f"solid {name}"]
+    for tri in triangles:
+        a, b, c = (np.asarray(p, float) for p in tri)
+        n = np.cross(b - a, c - a)
+        n = n / np.linalg.norm(n)
+        out.append(f"  facet normal {n[0]:.12g} {n[1]:.12g} {n[2]:.12g}")
+        out.append("    outer loop")
+        out += [f"      vertex {p[0]:.12g} {p[1]:.12g} {p[2]:.12g}" for p in (a, b, c)]
+        out.append("    endloop")
+        out.append("  endfacet")
+    out.append(f"endsolid {name}")
+    return "\n".join(out) + "\n"
+
+
+def disk_stl(radius: float, thickness: float, segments: int = DISK_SEGMENTS) -> str:
+    """ASCII STL of the round jet's disk target: the closed cylinder x^2 + z^2 <= radius^2,
+    -thickness <= y <= 0 (the LAMMPS deck's region), as a prism on a regular polygon of
+    ``segments`` sides with its vertices on the circle. Each face (top, bottom) is cut into
+    rings of near-equilateral triangles, not a fan of slivers from the centre: LIGGGHTS's
+    mesh neighbour lists bin triangles by their bounding boxes, and slivers meeting at one
+    point crowd one bin."""
+    th = 2.0 * np.pi * np.arange(segments) / segments
+    rings = max(1, int(round(radius / (2.0 * np.pi * radius / segments) / 2.0)))
+    tris = []
+
+    def face(y, up):
+        # concentric polygons of radius radius*k/rings with max(6, segments*k/rings) sides,
+        # joined ring to ring; the innermost ring is a fan around the centre
+        prev = [(0.0, y, 0.0)]
+        for k in range(1, rings + 1):
+            n = segments if k == rings else max(6, int(round(segments * k / rings)))
+            a = 2.0 * np.pi * np.arange(n) / n
+            cur = [(radius * k / rings * np.cos(t), y, radius * k / rings * np.sin(t))
+                   for t in a]
+            # merge the two rings by angle: a strip of triangles between them
+            i = j = 0
+            pa = np.concatenate([2 * np.pi * np.arange(len(prev)) / len(prev), [2 * np.pi]])
+            ca = np.concatenate([a, [2 * np.pi]])
+            while i < len(prev) or j < n:
+                if len(prev) == 1:
+                    tri = (prev[0], cur[j % n], cur[(j + 1) % n])
+                    j += 1
+                elif j < n and (i >= len(prev) or ca[j + 1] <= pa[i + 1]):
+                    tri = (prev[i % len(prev)], cur[j % n], cur[(j + 1) % n])
+                    j += 1
+                else:
+                    tri = (prev[i % len(prev)], cur[j % n], prev[(i + 1) % len(prev)])
+                    i += 1
+                # corners counter-clockwise seen from +y (increasing angle about y is
+                # clockwise seen from +y with z = r sin(t)): flip for the top face
+                tris.append(tri[::-1] if up else tri)
+                if len(prev) == 1 and j >= n:
+                    break
+            prev = cur
+
+    face(0.0, up=True)
+    face(-thickness, up=False)
+    for k in range(segments):  # the side: one quad of two triangles per polygon side
+        t0, t1 = th[k], th[(k + 1) % segments]
+        p = [(radius * np.cos(t), y, radius * np.sin(t)) for t, y in
+             ((t0, -thickness), (t1, -thickness), (t1, 0.0), (t0, 0.0))]
+        tris += [(p[0], p[3], p[2]), (p[0], p[2], p[1])]
+    return _stl("disk", tris)
 
 
 def plate_stl(half_width: float, thickness: float, zhalf: float = ZHALF) -> str:
@@ -252,7 +356,7 @@ def liggghts_variables(cfg: config_mod.Config, meta: RunRecord, start: int = 0,
     # before avg_start are removed afterwards.
     dump_define = max(start, avg_start - log_every) if avg_start > 0 else start
     sentinel = end + 1
-    return dict(
+    out = dict(
         seed=cfg.seed, kind=cfg.target.kind, config_toml=cfg.to_toml(),
         target_half=0.5 * cfg.target_width, target_thickness=cfg.target.thickness,
         xlo=xlo, xhi=xhi, ylo=ylo, yhi=yhi, zhalf=ZHALF,
@@ -269,13 +373,17 @@ def liggghts_variables(cfg: config_mod.Config, meta: RunRecord, start: int = 0,
         stick_every=stick_every(cfg), stick_include="stick.liggghts",
         plate="plate.stl", feed_dump="feed.dump", start=start, restart=restart,
     )
+    if cfg.axisymmetric:  # a cube-ish box (z spans x, as in the LAMMPS 3D deck), a disk
+        out.update(zlo=xlo, zhi=xhi, dump_format=DUMP_FORMAT_3D, plate="disk.stl",
+                   disk_segments=DISK_SEGMENTS)
+    return out
 
 
 def liggghts_deck(cfg: config_mod.Config, meta: RunRecord, start: int = 0,
                   restart: str | None = None) -> str:
     """The LIGGGHTS deck of a run directory's config and run.json (pure: text only)."""
-    return decks.render("liggghts/jet.liggghts.j2",
-                        **liggghts_variables(cfg, meta, start=start, restart=restart))
+    template = "liggghts/jet3d.liggghts.j2" if cfg.axisymmetric else "liggghts/jet.liggghts.j2"
+    return decks.render(template, **liggghts_variables(cfg, meta, start=start, restart=restart))
 
 
 def liggghts_stick() -> str:
@@ -286,11 +394,16 @@ def write_inputs(run_dir: Path, cfg: config_mod.Config, meta: RunRecord, start: 
                  restart: str | None = None) -> Path:
     """Write the deck, the plate mesh and the feed snapshots; return the deck's path."""
     run_dir = Path(run_dir)
-    (run_dir / "plate.stl").write_text(plate_stl(0.5 * cfg.target_width, cfg.target.thickness))
+    if cfg.axisymmetric:
+        (run_dir / "disk.stl").write_text(disk_stl(0.5 * cfg.target_width,
+                                                   cfg.target.thickness))
+    else:
+        (run_dir / "plate.stl").write_text(plate_stl(0.5 * cfg.target_width,
+                                                     cfg.target.thickness))
     sched = schedule(cfg, meta)
     tiles = [read_tile(run_dir / t["file"]) for t in meta.tiles]
     write_feed_dump(run_dir / "feed.dump", tiles, sched, box(cfg),
-                    after=start if start > 0 else -1)
+                    after=start if start > 0 else -1, spheres=cfg.axisymmetric)
     if cfg.target.kind == "stick":
         (run_dir / "stick.liggghts").write_text(liggghts_stick())
     name = "in.resume.liggghts" if restart else "in.jet.liggghts"

@@ -12,8 +12,9 @@ from pathlib import Path
 from granjet.files import atomic_file, write_text_atomic
 from granjet.rundir import DUMPS_DIR, LEDGER_COLUMNS, LEDGER_FILE
 from granjet.engines.lammps_driver import max_pair_overlap
-from granjet.deck.liggghts import _RAW_COLUMNS, DUMP_COLUMNS, TYPE_STUCK
-from granjet.fields.dumps import list_dumps, read_frame
+from granjet.deck.liggghts import (_RAW_COLUMNS, _RAW_COLUMNS_3D, DUMP_COLUMNS,
+                                   DUMP_COLUMNS_3D, TYPE_STUCK)
+from granjet.fields.dumps import list_dumps, read_columns, read_frame
 
 _LEDGER = re.compile(r"^GRANJET ledger" + r" (\S+)" * 9)
 _CHECKPOINT = re.compile(r"^GRANJET checkpoint (\d+) (\S+)")
@@ -31,6 +32,9 @@ def last_error(text: str) -> str | None:
 
 _RAW_HEADER = "ITEM: ATOMS " + " ".join(_RAW_COLUMNS)
 _HEADER = "ITEM: ATOMS " + " ".join(DUMP_COLUMNS)
+#: a round jet's (3D) frame header, as LIGGGHTS writes it and as LAMMPS names it
+_RAW_HEADER_3D = "ITEM: ATOMS " + " ".join(_RAW_COLUMNS_3D)
+_HEADER_3D = "ITEM: ATOMS " + " ".join(DUMP_COLUMNS_3D)
 
 
 def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
@@ -45,13 +49,17 @@ def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
     """
     with open(path) as f:
         head = [f.readline() for _ in range(9)]
-        if not head[8].startswith(_RAW_HEADER):
+        if head[8].rstrip() == _RAW_HEADER_3D:  # a round jet's frame: no spin column
+            header, zero_stuck_spin = _HEADER_3D, False
+        elif head[8].startswith(_RAW_HEADER):
+            header = _HEADER
+        else:
             return False
         rest = f.read()
     for i in (5, 6, 7):
         lo, hi = head[i].split()[:2]
         head[i] = f"{float(lo):.16e} {float(hi):.16e}\n"
-    head[8] = _HEADER + "\n"
+    head[8] = header + "\n"
     with atomic_file(path) as tmp, open(tmp, "w") as f:
         f.write("".join(head))
         if zero_stuck_spin:
@@ -92,10 +100,21 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
     return kept
 
 
+def _is_3d(path: Path) -> bool:
+    """Whether a (finished) dump frame is a round jet's (it has a z column)."""
+    with open(path) as f:
+        head = [f.readline() for _ in range(9)]
+    return head[8].rstrip() == _HEADER_3D
+
+
 def pair_overlap_from_dumps(run_dir: Path) -> dict[int, float]:
     """The largest grain-grain overlap of every dump frame, by step."""
     out = {}
     for step, path in list_dumps(Path(run_dir) / DUMPS_DIR):
+        if _is_3d(path):
+            d = read_columns(path)
+            out[step] = max_pair_overlap(d["x"], d["y"], d["radius"], d["z"])
+            continue
         fr = read_frame(path, reader="numpy", step=step)
         out[step] = max_pair_overlap(fr.pos[:, 0], fr.pos[:, 1], fr.radius)
     return out

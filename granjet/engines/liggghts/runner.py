@@ -12,10 +12,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from granjet import config as config_mod
-from granjet.config.contact import GRAIN_DENSITY
+from granjet.config.contact import grain_mass
 from granjet.errors import EngineError, GranjetError, Stopped
 from granjet.files import write_json_atomic
 from granjet.rundir import (CHECKPOINTS_DIR, CONFIG_FILE, DUMPS_DIR, LEDGER_FILE, STATE_FILE,
@@ -41,6 +40,9 @@ class LiggghtsRun:
         self.resume = resume
         self.show_progress = progress
         self.sched = schedule(self.cfg, self.meta)
+        # a planar stick run's dumps get omegaz = 0 for stuck grains (a round jet's dumps
+        # have no spin column)
+        self.stuck_spin = self.cfg.target.kind == "stick" and not self.cfg.axisymmetric
 
     # -- state ----------------------------------------------------------------------------
     def _load_state(self) -> dict | None:
@@ -56,7 +58,7 @@ class LiggghtsRun:
         n, mass, above = 0, 0.0, 0.0
         for b, k in added:
             t = self._tiles[k]
-            m = GRAIN_DENSITY * np.pi * (0.5 * t["diameter"]) ** 2
+            m = grain_mass(0.5 * t["diameter"], sphere=self.cfg.axisymmetric)
             n += len(t["x"])
             mass += float(m.sum())
             above += float(m[t["y"] + b > self.meta.flux_line].sum())
@@ -158,7 +160,7 @@ class LiggghtsRun:
                 if old and old != name:
                     (ckdir / old).unlink(missing_ok=True)
                 finish_dumps(self.run_dir, self.meta.avg_start_step, upto=step,
-                             stick=self.cfg.target.kind == "stick")
+                             stick=self.stuck_spin)
                 return
             if line.startswith("GRANJET done"):
                 done["flag"] = True
@@ -188,8 +190,7 @@ class LiggghtsRun:
             self._restore_frame(kept)
             if bar is not None:
                 bar.close()
-        finish_dumps(self.run_dir, self.meta.avg_start_step,
-                     stick=self.cfg.target.kind == "stick")
+        finish_dumps(self.run_dir, self.meta.avg_start_step, stick=self.stuck_spin)
         if rc == 0 and done["flag"]:
             fill_pair_overlap(self.run_dir)
         if rc != 0 or not done["flag"]:
