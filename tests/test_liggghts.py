@@ -307,3 +307,96 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     assert names == sorted(p.name for p in (small_run / "dumps").iterdir())
     assert [n for n in names if (run_dir / "dumps" / n).read_bytes()
             != (small_run / "dumps" / n).read_bytes()] == []
+
+
+# -- the round jet (jet.geometry = "axisymmetric") ----------------------------------------
+
+def round_config(**changes) -> config_mod.Config:
+    """small3d (inputs/examples/small3d.toml) with text dumps, the only kind LIGGGHTS writes."""
+    cfg = config_mod.load("small3d").replace(**{"output.dump_format": "text"})
+    return cfg.replace(**changes) if changes else cfg
+
+
+def _stl_triangles(text: str) -> np.ndarray:
+    v = [[float(x) for x in ln.split()[1:]] for ln in text.splitlines()
+         if ln.strip().startswith("vertex")]
+    return np.array(v).reshape(-1, 3, 3)
+
+
+def test_disk_mesh_is_the_closed_disk_target():
+    radius, thick = 3.0, 3.0
+    tri = _stl_triangles(lg.disk_stl(radius, thick))
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    area = 0.5 * np.linalg.norm(normal, axis=1)
+    centre = tri.mean(axis=1)
+    top, bottom = np.abs(centre[:, 1]) < 1e-9, np.abs(centre[:, 1] + thick) < 1e-9
+    side = ~top & ~bottom
+    n = lg.DISK_SEGMENTS
+    polygon = 0.5 * n * radius**2 * math.sin(2 * math.pi / n)
+    # each face tiles the polygon exactly (no gap, no overlap: the areas add up to round-off)
+    assert area[top].sum() == pytest.approx(polygon, rel=1e-9)
+    assert area[bottom].sum() == pytest.approx(polygon, rel=1e-9)
+    assert area[side].sum() == pytest.approx(n * 2 * radius * math.sin(math.pi / n) * thick,
+                                             rel=1e-9)
+    # the polygon is the disk to 0.07 % of its area (its vertices are on the circle)
+    assert polygon == pytest.approx(math.pi * radius**2, rel=1e-3)
+    # normals point out of the solid: +y on top, -y below, away from the axis on the side
+    assert np.all(normal[top, 1] > 0) and np.all(normal[bottom, 1] < 0)
+    assert np.all(np.einsum("ij,ij->i", normal[side][:, [0, 2]], centre[side][:, [0, 2]]) > 0)
+    # every vertex is on or inside the cylinder; no sliver triangles on the faces
+    r = np.hypot(tri[..., 0], tri[..., 2])
+    assert r.max() == pytest.approx(radius, rel=1e-9)  # the file has 12 digits
+    assert area[top].min() > 0.2 * area[top].mean()
+
+
+def test_round_deck_is_three_dimensional_and_the_planar_deck_untouched():
+    cfg = round_config(**{"run.engine": "liggghts"})
+    meta = fake_meta(cfg, tile_mass=280.0)
+    deck = lg.liggghts_deck(cfg, meta)
+    assert "dimension       3" in deck and "boundary        f f f" in deck
+    assert "enforce2d" not in deck and "disk.stl" in deck
+    xlo, xhi, ylo, yhi = derived.box(cfg)
+    # z spans x, as in the LAMMPS 3D deck
+    assert f"region          box block {xlo} {xhi} {ylo} {yhi} {xlo} {xhi} units box" in deck
+    assert "x y z vx vy vz radius add yes" in deck
+    assert "c_sa[1] c_sa[2] c_sa[3] c_sa[4] c_sa[5] c_sa[6]" in deck
+    assert "sqrt(x*x+z*z) < 3.0" in deck  # over the disk: within its radius of the axis
+    # the planar deck of the same jet is the golden one (test_golden_slip_deck): the round
+    # jet's template is a separate file
+    assert "dimension       2" in lg.liggghts_deck(small_config(), fake_meta(small_config()))
+
+
+def test_round_contact_matches_lammps_at_the_reference_mass_of_spheres():
+    cfg = round_config()
+    c, lc = contact(cfg), lg.liggghts_contact(cfg)
+    # the mean sphere of diameters uniform in [0.8, 1.2]: pi/6 <d^3>, <d^3> = 1 + a^2
+    d = np.linspace(0.8, 1.2, 200001)
+    assert lc.mass_mean == pytest.approx(np.mean(math.pi / 6 * d**3), rel=1e-6)
+    ln_e = math.log(c.restitution)
+    for gamman, m_eff in ((lc.gamman_pair, 0.5 * lc.mass_mean), (lc.gamman_wall, lc.mass_mean)):
+        lammps = -2.0 * ln_e * math.sqrt(m_eff * c.kn) / math.sqrt(math.pi**2 + ln_e**2)
+        assert m_eff * gamman == pytest.approx(lammps, rel=1e-12)
+    assert lc.kt == pytest.approx(2.0 / 7.0 * lc.kn)  # the spheres' law, as in LAMMPS
+    lo, hi = lg.restitution_spread(cfg)["pair"]
+    # sphere masses spread 3.4x (1.2^3/0.8^3), so e spreads more than the disks' 2.25x
+    assert lo < c.restitution < hi and hi - lo < 0.1
+
+
+def test_round_feed_snapshots_carry_z_and_the_jet_moves_down(tmp_path):
+    cfg = round_config()
+    meta = fake_meta(cfg, pieces=2)
+    sched = lg.schedule(cfg, meta)
+    rng = np.random.default_rng(1)
+    tiles = [dict(x=rng.uniform(-3, 3, 5), y=rng.uniform(0, 12, 5), z=rng.uniform(-3, 3, 5),
+                  diameter=rng.uniform(0.8, 1.2, 5)) for _ in range(2)]
+    path = tmp_path / "feed.dump"
+    lg.write_feed_dump(path, tiles, sched, derived.box(cfg), spheres=True)
+    lines = path.read_text().splitlines()
+    assert lines[4] == "ITEM: BOX BOUNDS ff ff ff"
+    assert lines[8] == "ITEM: ATOMS id type x y z vx vy vz radius"
+    first = np.array([[float(v) for v in ln.split()] for ln in lines[9:9 + 5]])
+    b, k = sched.feeds[0][0]
+    np.testing.assert_allclose(first[:, 2:5], np.column_stack(
+        [tiles[k]["x"], tiles[k]["y"] + b, tiles[k]["z"]]), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(first[:, 5:8], [[0.0, -1.0, 0.0]] * 5)
+    np.testing.assert_allclose(first[:, 8], 0.5 * tiles[k]["diameter"], rtol=1e-15)

@@ -63,6 +63,15 @@ below):
 * stick target: touching grains become type 2 (``group touch variable``), get zero
   velocity and ``fix freeze``; this ``set`` cannot zero omega, so the dumps get
   omegaz = 0 for type-2 grains afterwards;
+* a round jet (``jet.geometry = "axisymmetric"``, ``inputs/liggghts/jet3d.liggghts.j2``):
+  the disk is a closed mesh (``disk.stl``, :func:`disk_stl`: a prism on a regular
+  polygon of :data:`DISK_SEGMENTS` sides, its area 0.07 % short of the disk's) where
+  LAMMPS has an exact cylinder region; its dumps lack LAMMPS's disk-contact columns
+  (``wfx ... wcz``: this LIGGGHTS's mesh wall has no per-grain output of the contact
+  force and point), so the analysis's pressure of grains touching the disk has no disk
+  term, and there is no ``target.csv`` (the disk's pressure profile, ``p_max``) as for
+  the planar LIGGGHTS run; LAMMPS's cost-only shortcuts (the rigid feed's mutual contacts
+  excluded, wall contacts only near the disk) are not made;
 * MPI: not available. ``read_dump ... add yes`` segfaults under OpenMPI in
   ``FixContactHistoryMesh::unpack_exchange`` (mesh target's contact history) when it
   migrates the new grains; ranks > 1 raise a GranjetError saying so.
@@ -72,10 +81,10 @@ from __future__ import annotations
 
 from granjet.deck import liggghts as deck
 from granjet.engines.liggghts import output, process, runner
-from granjet.deck.liggghts import (_RAW_COLUMNS, DUMP_COLUMNS, DUMP_FORMAT, FEED_ID_BASE,
-    TYPE_MOBILE, TYPE_STUCK, TYPE_TARGET, ZHALF, LiggghtsContact, Schedule, liggghts_contact,
-    liggghts_deck, liggghts_stick, liggghts_variables, plate_stl, read_tile, restitution_spread,
-    schedule, write_feed_dump, write_inputs)
+from granjet.deck.liggghts import (_RAW_COLUMNS, DISK_SEGMENTS, DUMP_COLUMNS, DUMP_COLUMNS_3D,
+    DUMP_FORMAT, FEED_ID_BASE, TYPE_MOBILE, TYPE_STUCK, TYPE_TARGET, ZHALF, LiggghtsContact,
+    Schedule, disk_stl, liggghts_contact, liggghts_deck, liggghts_stick, liggghts_variables,
+    plate_stl, read_tile, restitution_spread, schedule, write_feed_dump, write_inputs)
 from granjet.engines.liggghts.output import (_CHECKPOINT, _LEDGER, fill_pair_overlap,
     finish_dumps, fix_dump_header, last_error, pair_overlap_from_dumps)
 from granjet.engines.liggghts.process import (LIGGGHTS, _read_lines, _spawn_pty, liggghts_binary,
@@ -83,9 +92,9 @@ from granjet.engines.liggghts.process import (LIGGGHTS, _read_lines, _spawn_pty,
 from granjet.engines.liggghts.runner import LiggghtsEngine, LiggghtsRun, run_liggghts
 
 __all__ = [
-    "DUMP_COLUMNS", "DUMP_FORMAT", "FEED_ID_BASE", "LIGGGHTS", "TYPE_MOBILE", "TYPE_STUCK",
+    "DISK_SEGMENTS", "DUMP_COLUMNS", "DUMP_COLUMNS_3D", "DUMP_FORMAT", "FEED_ID_BASE", "LIGGGHTS", "TYPE_MOBILE", "TYPE_STUCK",
     "TYPE_TARGET", "ZHALF", "LiggghtsContact", "LiggghtsEngine", "LiggghtsRun", "Schedule",
-    "deck", "fill_pair_overlap", "finish_dumps", "fix_dump_header", "last_error",
+    "deck", "disk_stl", "fill_pair_overlap", "finish_dumps", "fix_dump_header", "last_error",
     "liggghts_binary", "liggghts_contact", "liggghts_deck", "liggghts_stick",
     "liggghts_variables", "liggghts_version", "output", "pair_overlap_from_dumps",
     "plate_stl", "process", "read_tile", "restitution_spread", "run_liggghts", "runner",
