@@ -26,6 +26,15 @@ def write_record(run_dir, cfg=None, **changes) -> None:
     write_run(run_dir, dataclasses.replace(record, **changes))
 
 
+def agree(a: dict, b: dict, key: str, err_key: str | None = None, slack: float = 0.0,
+          sigmas: float = 3.0) -> bool:
+    """Two runs' numbers ``a[key]`` and ``b[key]`` agree within ``sigmas`` combined errors
+    (``err_key``, by default ``key + "_err"``) plus ``slack`` (an engine tolerance)."""
+    err_key = err_key or f"{key}_err"
+    err = (a[err_key] ** 2 + b[err_key] ** 2) ** 0.5
+    return abs(a[key] - b[key]) <= sigmas * err + slack
+
+
 @pytest.fixture(autouse=True, scope="session")
 def _packing_cache(tmp_path_factory):
     # Tests never touch the user's cache (~/.cache/granjet); one cache per session.

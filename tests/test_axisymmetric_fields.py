@@ -216,10 +216,11 @@ def test_geometry_setting_is_validated_and_planar_configs_do_not_record_it():
     assert "jet.geometry = 'round'" in msg and "'planar', 'axisymmetric'" in msg
     round_ = cfg.replace(**{"jet.geometry": "axisymmetric"})
     assert round_.axisymmetric and 'geometry = "axisymmetric"' in round_.to_toml()
-    for key, value in (("output.fields", "insitu"), ("jet.packing_fraction", 0.8),
-                       ("run.engine", "liggghts")):
+    for key, value in (("output.fields", "insitu"), ("jet.packing_fraction", 0.8)):
         with pytest.raises(ConfigError, match=f"{key} = .*jet.geometry = 'axisymmetric'"):
             round_.replace(**{key: value})
+    # LIGGGHTS runs the round jet too (tests/test_liggghts.py), with its own limits
+    assert round_.replace(**{"run.engine": "liggghts"}).run.engine == "liggghts"
 
 
 def test_spheres_weigh_and_stiffen_as_spheres():

@@ -25,6 +25,7 @@ from granjet.config.contact import contact
 from granjet.config import derived
 from granjet import rundir
 from granjet.deck.prepare import run_record
+from conftest import agree
 
 GOLDEN = Path(__file__).parent / "data" / "golden"
 
@@ -268,15 +269,22 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     checkpoint's step too: LIGGGHTS writes that frame again at the resumed run's set-up,
     after the step's feed (it had 135015 bytes where the original has 120184), and the
     runner puts the original back (LiggghtsRun._keep_frame)."""
+    check_kill_and_resume(small_run, small_config(), tmp_path, monkeypatch)
+
+
+def check_kill_and_resume(reference: Path, cfg, tmp_path, monkeypatch) -> None:
+    """Rerun the LIGGGHTS run directory ``reference`` (of ``cfg``) from its inputs, kill it
+    a chunk after its last checkpoint in the averaging window, resume it, and check that
+    its ledger and every dump frame equal the uninterrupted run's."""
     import signal
 
     from granjet.rundir import read_ledger
 
     run_dir = tmp_path / "res"
-    shutil.copytree(small_run, run_dir, ignore=shutil.ignore_patterns(
+    shutil.copytree(reference, run_dir, ignore=shutil.ignore_patterns(
         "dumps", "checkpoints", "ledger.csv", "*.liggghts", "log.liggghts", "liggghts.out"))
     meta = rundir.read_run(run_dir)
-    sched = lg.schedule(small_config(), meta)
+    sched = lg.schedule(cfg, meta)
     steps = meta.steps
     at_frames = [c for c in sched.checkpoints if steps["avg_start"] <= c < steps["end"]
                  and c % steps["dump_every"] == 0]
@@ -299,14 +307,14 @@ def test_resume_after_a_kill_is_exact(small_run, tmp_path, monkeypatch):
     assert state["step"] == at_frames[-1]
     lg.run_liggghts(run_dir, resume=True, progress=False)
     assert not list((run_dir / "checkpoints").glob("frame.*"))
-    ref, led = read_ledger(small_run), read_ledger(run_dir)
+    ref, led = read_ledger(reference), read_ledger(run_dir)
     np.testing.assert_array_equal(led["step"], ref["step"])
     for key in ("atoms", "mass", "mass_above", "inserted_mass", "in_target"):
         np.testing.assert_array_equal(led[key], ref[key], err_msg=key)
     names = sorted(p.name for p in (run_dir / "dumps").iterdir())
-    assert names == sorted(p.name for p in (small_run / "dumps").iterdir())
+    assert names == sorted(p.name for p in (reference / "dumps").iterdir())
     assert [n for n in names if (run_dir / "dumps" / n).read_bytes()
-            != (small_run / "dumps" / n).read_bytes()] == []
+            != (reference / "dumps" / n).read_bytes()] == []
 
 
 # -- the round jet (jet.geometry = "axisymmetric") ----------------------------------------
@@ -400,3 +408,131 @@ def test_round_feed_snapshots_carry_z_and_the_jet_moves_down(tmp_path):
         [tiles[k]["x"], tiles[k]["y"] + b, tiles[k]["z"]]), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(first[:, 5:8], [[0.0, -1.0, 0.0]] * 5)
     np.testing.assert_allclose(first[:, 8], 0.5 * tiles[k]["diameter"], rtol=1e-15)
+
+
+def _round_runs(tmp_path_factory, name: str, analyze: tuple[str, ...], **changes) -> dict:
+    """small3d (text dumps, ``changes``) on both engines, the same seed and packing:
+    {engine: (run directory, summary)}, the engines in ``analyze`` analysed (no figures)."""
+    from granjet.analysis.pipeline import analyze as analyse
+    from granjet.workflow import run
+
+    base = tmp_path_factory.mktemp(name)
+    out = {}
+    for engine in ("lammps", "liggghts"):
+        run_dir = run.run(round_config(**changes), out=base / engine, engine=engine,
+                          analyze=False)
+        if engine in analyze:
+            analyse(run_dir, figures=False)
+        out[engine] = run_dir, json.loads((run_dir / "summary.json").read_text())
+    return out
+
+
+#: the short cross-check's window: small3d's first 1 D_tar/U0 (0.5 + 0.5), a checkpoint
+#: in the window (for the resume test)
+ROUND_SHORT = {"time.transient": 0.5, "time.average": 0.5, "output.checkpoint_interval": 0.5}
+
+
+@pytest.fixture(scope="module")
+def round_short(tmp_path_factory, liggghts_bin, lammps_available):
+    """small3d's first 1 D_tar/U0 on LAMMPS and LIGGGHTS, LIGGGHTS's run analysed: 36 CPU
+    seconds in all (the sphere packing, both engines, the analysis), 130 s of wall time
+    on the 2-core machine loaded by two other runs (2026-12-18)."""
+    return _round_runs(tmp_path_factory, "round-short", ("liggghts",), **ROUND_SHORT)
+
+
+@pytest.mark.slow
+@pytest.mark.liggghts
+@pytest.mark.lammps
+def test_round_jet_on_liggghts_gives_the_lammps_run_directory(round_short):
+    """The same jet in the same place, the same dump contract, and `granjet analyze`
+    reads LIGGGHTS's run directory unchanged."""
+    from granjet.fields.dumps import list_dumps, read_columns
+    from granjet.rundir import read_ledger
+
+    (lmp, _), (lig, summary) = round_short["lammps"], round_short["liggghts"]
+    meta = json.loads((lig / "run.json").read_text())
+    a, b = read_ledger(lmp), read_ledger(lig)
+    # one feed schedule: the same rows, the same pieces inserted at the same steps
+    np.testing.assert_array_equal(a["step"], b["step"])
+    np.testing.assert_array_equal(a["inserted_mass"], b["inserted_mass"])
+    assert b["in_target"].max() == 0  # the mesh disk holds every grain off
+    frames_a, frames_b = list_dumps(lmp / "dumps"), list_dumps(lig / "dumps")
+    assert [s for s, _ in frames_a] == [s for s, _ in frames_b]
+    first_a, first_b = read_columns(frames_a[0][1]), read_columns(frames_b[0][1])
+    # LAMMPS's columns, without its disk-contact columns (wfx ... wcz)
+    assert set(first_b) == set(first_a) - {"wfx", "wfy", "wfz", "wcx", "wcy", "wcz"}
+    for _, path in frames_b:
+        d = read_columns(path)
+        np.testing.assert_allclose(d["mass"], 4 / 3 * np.pi * d["radius"]**3, rtol=1e-6)
+        r = np.hypot(d["x"], d["z"])
+        assert not np.any((r < 3.0) & (d["y"] < 0) & (d["y"] > -3.0))  # none in the disk
+        feed = d["y"] > meta["flux_line"] + 1.0  # the rigid feed moves at exactly -U0
+        np.testing.assert_allclose(d["vy"][feed], -1.0, atol=1e-9)
+        np.testing.assert_array_equal(d["vx"][feed], 0.0)
+        np.testing.assert_array_equal(d["vz"][feed], 0.0)
+    an = summary["analysis"]
+    assert an["geometry"] == "axisymmetric" and an["frames_used"] == len(frames_b)
+    assert (lig / "fields.h5").exists() and math.isfinite(an["psi0_deg"])
+    # the pair overlaps, filled from the frames, within the rigidity bound (0.005 d)
+    assert 0 < np.nanmax(b["pair_overlap"]) < 0.005
+
+
+@pytest.mark.liggghts
+@pytest.mark.lammps
+def test_round_jet_start_up_impact_is_the_same_on_both_engines(round_short):
+    """The jammed column's first impact on the disk (the first 0.25 D_tar/U0) carries the
+    same impulse on both engines, and so does the whole first D_tar/U0."""
+    from granjet.rundir import read_ledger
+
+    a, b = read_ledger(round_short["lammps"][0]), read_ledger(round_short["liggghts"][0])
+    t = a["time"]
+    first = t <= 0.25
+    # measured 0.9976: the column's momentum is what both engines stop; the contact laws
+    # differ in the damping of pairs off the reference mass (restitution 0.86-0.93 for
+    # LIGGGHTS, 0.9 for LAMMPS) and in LIGGGHTS's Coulomb limit, worth ~1 %: allow 3 %
+    ratio = b["target_force"][first].mean() / a["target_force"][first].mean()
+    assert ratio == pytest.approx(1.0, abs=0.03)
+    # the first D_tar/U0: the rebound and the sheet's start differ grain by grain; each
+    # engine's chunk means scatter by ~10 % after the impact (small3d, 1 + 0.5 D_tar/U0
+    # measured 0.98 over 1.5 D_tar/U0 and 1.08 over 0.25-1): allow 10 %
+    ratio = b["target_force"].mean() / a["target_force"].mean()
+    assert ratio == pytest.approx(1.0, abs=0.10)
+    # the rigid feed, 3 D_jet up, carries < 1 % of the disk's load on both
+    assert abs(b["feed_force"].mean()) < 0.01 * b["target_force"].mean()
+    assert abs(a["feed_force"].mean()) < 0.01 * a["target_force"].mean()
+
+
+@pytest.mark.liggghts
+def test_round_jet_resume_after_a_kill_is_exact(round_short, tmp_path, monkeypatch):
+    """As the planar test_resume_after_a_kill_is_exact, for the round jet's deck: about
+    15 s of LIGGGHTS more."""
+    check_kill_and_resume(round_short["liggghts"][0], round_config(**ROUND_SHORT), tmp_path,
+                          monkeypatch)
+
+
+@pytest.fixture(scope="module")
+def round_full(tmp_path_factory, liggghts_bin, lammps_available):
+    """small3d (5 + 3 D_tar/U0) on both engines, analysed: about 8 min on the loaded
+    2-core machine (engines 55 s LAMMPS, 205 s LIGGGHTS, wall; analysis 40 s each)."""
+    return _round_runs(tmp_path_factory, "round-full", ("lammps", "liggghts"))
+
+
+#: the engine tolerance of the steady cross-check, beyond 3 combined block errors: what
+#: the two contact laws may change (LIGGGHTS's restitution spreads 0.86-0.93 about
+#: LAMMPS's 0.9 with the pair masses, its Coulomb limit ignores the damping, its disk is
+#: a 96-gon). Measured on small3d (2026-12-18): Psi0 42.64 +- 0.51 vs 43.35 +- 0.37 deg,
+#: exit speed 0.749 +- 0.004 vs 0.737 +- 0.002, disk force 0.526 +- 0.040 vs 0.512 +-
+#: 0.019, feed load fraction 0.0033 +- 0.0007 vs 0.0033, closure 0.18 +- 0.09 vs 0.09 +-
+#: 0.04, T_G warm 0.0279 +- 0.0017 vs 0.0290 +- 0.0017 (LIGGGHTS vs LAMMPS)
+ROUND_SLACK = dict(psi0_deg=2.0, exit_speed=0.02, target_force=0.03, feed_load_fraction=0.005,
+                   momentum_closure=0.05, temperature_warm=0.005)
+
+
+@pytest.mark.long
+@pytest.mark.liggghts
+@pytest.mark.lammps
+@pytest.mark.parametrize("key", sorted(ROUND_SLACK))
+def test_round_jet_steady_numbers_agree_on_both_engines(round_full, key):
+    a, b = round_full["lammps"][1]["analysis"], round_full["liggghts"][1]["analysis"]
+    err = "psi0_err_deg" if key == "psi0_deg" else None
+    assert agree(a, b, key, err, slack=ROUND_SLACK[key]), (key, a[key], b[key])

@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import agree
 
 from granjet import config
 from granjet.workflow import run
@@ -140,8 +141,7 @@ def test_refuses_to_overwrite_a_run(small_run):
 
 def _consistent(a, b, name, slack):
     """Two runs agree on ``name`` within 3 combined block errors plus ``slack``."""
-    err = math.hypot(a[f"{name}_err_deg"], b[f"{name}_err_deg"])
-    return abs(a[f"{name}_deg"] - b[f"{name}_deg"]) <= 3 * err + slack
+    return agree(a, b, f"{name}_deg", f"{name}_err_deg", slack=slack)
 
 
 @pytest.mark.mpi
