@@ -92,7 +92,8 @@ from granjet.engines.liggghts.process import (LIGGGHTS, _read_lines, _spawn_pty,
 from granjet.engines.liggghts.runner import LiggghtsEngine, LiggghtsRun, run_liggghts
 
 __all__ = [
-    "DISK_SEGMENTS", "DUMP_COLUMNS", "DUMP_COLUMNS_3D", "DUMP_FORMAT", "FEED_ID_BASE", "LIGGGHTS", "TYPE_MOBILE", "TYPE_STUCK",
+    "DISK_SEGMENTS", "DUMP_COLUMNS", "DUMP_COLUMNS_3D", "DUMP_FORMAT", "FEED_ID_BASE",
+    "LIGGGHTS", "TYPE_MOBILE", "TYPE_STUCK",
     "TYPE_TARGET", "ZHALF", "LiggghtsContact", "LiggghtsEngine", "LiggghtsRun", "Schedule",
     "deck", "disk_stl", "fill_pair_overlap", "finish_dumps", "fix_dump_header", "last_error",
     "liggghts_binary", "liggghts_contact", "liggghts_deck", "liggghts_stick",
