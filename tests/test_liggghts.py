@@ -512,8 +512,9 @@ def test_round_jet_resume_after_a_kill_is_exact(round_short, tmp_path, monkeypat
 
 @pytest.fixture(scope="module")
 def round_full(tmp_path_factory, liggghts_bin, lammps_available):
-    """small3d (5 + 3 D_tar/U0) on both engines, analysed: about 8 min on the loaded
-    2-core machine (engines 55 s LAMMPS, 205 s LIGGGHTS, wall; analysis 40 s each)."""
+    """small3d (5 + 3 D_tar/U0) on both engines, analysed: 65 CPU s in the engines (20
+    LAMMPS, 45 LIGGGHTS) and about 15 min of wall time on the 2-core machine loaded by
+    four other runs (2026-12-18)."""
     return _round_runs(tmp_path_factory, "round-full", ("lammps", "liggghts"))
 
 
