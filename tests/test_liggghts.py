@@ -369,6 +369,12 @@ def test_round_deck_is_three_dimensional_and_the_planar_deck_untouched():
     assert "x y z vx vy vz radius add yes" in deck
     assert "c_sa[1] c_sa[2] c_sa[3] c_sa[4] c_sa[5] c_sa[6]" in deck
     assert "sqrt(x*x+z*z) < 3.0" in deck  # over the disk: within its radius of the axis
+    # a stick disk: grains overlapping it (within its radius + theirs of the axis) stop,
+    # and what holds them is taken off the disk's load
+    stick = lg.liggghts_deck(cfg.replace(**{"target.kind": "stick"}), meta)
+    assert "(sqrt(x*x+z*z) < 3.0 + c_rad) && (y - c_rad < 0.0)" in stick
+    assert 'variable        ontarget equal "-f_tgt[2] - f_hold[2]"' in stick
+    assert f'every {derived.stick_every(cfg)} "include stick.liggghts"' in stick
     # the planar deck of the same jet is the golden one (test_golden_slip_deck): the round
     # jet's template is a separate file
     assert "dimension       2" in lg.liggghts_deck(small_config(), fake_meta(small_config()))
