@@ -30,8 +30,9 @@ def liggghts_binary() -> str:
 
 def liggghts_version() -> str:
     """``LIGGGHTS-PUBLIC 3.8.0`` or similar, from ``liggghts -h``."""
-    out = subprocess.run([liggghts_binary(), "-h"], capture_output=True, text=True,
-                         timeout=30).stdout
+    # -log none: `liggghts -h` alone leaves a log.liggghts in the working directory
+    out = subprocess.run([liggghts_binary(), "-log", "none", "-h"], capture_output=True,
+                         text=True, timeout=30).stdout
     m = re.search(r"\(Version ([^,)]+)", out)
     return f"LIGGGHTS {m.group(1)}" if m else "LIGGGHTS (unknown version)"
 
