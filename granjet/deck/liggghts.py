@@ -36,8 +36,8 @@ _RAW_COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz",
 #: one dump line, as LAMMPS's ``format float %.9g``
 DUMP_FORMAT = "%d %d" + " %.9g" * (len(DUMP_COLUMNS) - 2)
 #: the round jet's (jet.geometry = "axisymmetric") dump columns, as the LAMMPS 3D deck
-#: names them, without its disk-contact columns (wfx ... wcz: this LIGGGHTS's mesh wall
-#: has no per-grain output of the contact's force and point), and what LIGGGHTS writes
+#: names them, without its disk-contact columns (wfx ... wcz: LIGGGHTS 3.8 has no
+#: per-grain contact point; see docs/round-jet.md), and what LIGGGHTS writes
 DUMP_COLUMNS_3D = ("id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz",
                    "sxx", "syy", "szz", "sxy", "sxz", "syz")
 _RAW_COLUMNS_3D = DUMP_COLUMNS_3D[:10] + tuple(f"c_sa[{k}]" for k in range(1, 7))

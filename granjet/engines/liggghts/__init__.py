@@ -67,11 +67,12 @@ below):
   the disk is a closed mesh (``disk.stl``, :func:`disk_stl`: a prism on a regular
   polygon of :data:`DISK_SEGMENTS` sides, its area 0.07 % short of the disk's) where
   LAMMPS has an exact cylinder region; its dumps lack LAMMPS's disk-contact columns
-  (``wfx ... wcz``: this LIGGGHTS's mesh wall has no per-grain output of the contact
-  force and point), so the analysis's pressure of grains touching the disk has no disk
+  (``wfx ... wcz``), so the analysis's pressure of grains touching the disk has no disk
   term, and there is no ``target.csv`` (the disk's pressure profile, ``p_max``) as for
-  the planar LIGGGHTS run; LAMMPS's cost-only shortcuts (the rigid feed's mutual contacts
-  excluded, wall contacts only near the disk) are not made;
+  the planar LIGGGHTS run (LIGGGHTS 3.8 can store the per-grain wall force,
+  ``store_force yes``, but not the contact point: docs/round-jet.md says what is left);
+  LAMMPS's cost-only shortcuts (the rigid feed's mutual contacts excluded, wall contacts
+  only near the disk) are not made;
 * MPI: not available. ``read_dump ... add yes`` segfaults under OpenMPI in
   ``FixContactHistoryMesh::unpack_exchange`` (mesh target's contact history) when it
   migrates the new grains; ranks > 1 raise a GranjetError saying so.
