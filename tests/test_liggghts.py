@@ -367,7 +367,8 @@ def test_round_deck_is_three_dimensional_and_the_planar_deck_untouched():
     # z spans x, as in the LAMMPS 3D deck
     assert f"region          box block {xlo} {xhi} {ylo} {yhi} {xlo} {xhi} units box" in deck
     assert "x y z vx vy vz radius add yes" in deck
-    assert "c_sa[1] c_sa[2] c_sa[3] c_sa[4] c_sa[5] c_sa[6]" in deck
+    assert "c_sa[1] c_sa[2] c_sa[3] c_sa[4] c_sa[5] c_sa[6] f_force_target[1]" in deck
+    assert "meshes tgt store_force yes" in deck
     assert "sqrt(x*x+z*z) < 3.0" in deck  # over the disk: within its radius of the axis
     # a stick disk: grains overlapping it (within its radius + theirs of the axis) stop,
     # and what holds them is taken off the disk's load
@@ -394,6 +395,20 @@ def test_round_contact_matches_lammps_at_the_reference_mass_of_spheres():
     lo, hi = lg.restitution_spread(cfg)["pair"]
     # sphere masses spread 3.4x (1.2^3/0.8^3), so e spreads more than the disks' 2.25x
     assert lo < c.restitution < hi and hi - lo < 0.1
+
+
+def test_disk_contact_points_are_where_lammps_puts_them():
+    from granjet.engines.liggghts.output import disk_contact_points
+
+    # above the face, beside the rim, below the bottom, off the corner, and not touching;
+    # LAMMPS's wall/gran/region writes the wall surface's point nearest the centre
+    pos = np.array([[1.0, 0.45, -0.5], [3.4, -1.0, 0.0], [0.0, -3.5, 2.0],
+                    [2.5, 0.3, 2.5], [1.0, 5.0, 1.0]])
+    force = np.array([[0, 9.0, 0], [1.0, 0, 0], [0, -1.0, 0], [0.1, 0.1, 0.1], [0, 0, 0]])
+    got = disk_contact_points(pos, force, 3.0, 3.0)
+    corner = 3.0 / math.hypot(2.5, 2.5) * 2.5
+    np.testing.assert_allclose(got, [[1.0, 0.0, -0.5], [3.0, -1.0, 0.0], [0.0, -3.0, 2.0],
+                                     [corner, 0.0, corner], [0, 0, 0]], rtol=0, atol=1e-15)
 
 
 def test_round_feed_snapshots_carry_z_and_the_jet_moves_down(tmp_path):
@@ -465,8 +480,10 @@ def test_round_jet_on_liggghts_gives_the_lammps_run_directory(round_short):
     frames_a, frames_b = list_dumps(lmp / "dumps"), list_dumps(lig / "dumps")
     assert [s for s, _ in frames_a] == [s for s, _ in frames_b]
     first_a, first_b = read_columns(frames_a[0][1]), read_columns(frames_b[0][1])
-    # LAMMPS's columns, without its disk-contact columns (wfx ... wcz)
-    assert set(first_b) == set(first_a) - {"wfx", "wfy", "wfz", "wcx", "wcy", "wcz"}
+    # LAMMPS's columns, the disk's contacts (wfx ... wcz) too
+    assert set(first_b) == set(first_a)
+    # (no frame of this window catches a grain on the disk, on either engine: its contact
+    # columns are checked on the long run, test_round_jet_frames_hold_the_same_disk_contacts)
     for _, path in frames_b:
         d = read_columns(path)
         np.testing.assert_allclose(d["mass"], 4 / 3 * np.pi * d["radius"]**3, rtol=1e-6)
@@ -522,6 +539,36 @@ def round_full(tmp_path_factory, liggghts_bin, lammps_available):
     LAMMPS, 45 LIGGGHTS) and about 15 min of wall time on the 2-core machine loaded by
     four other runs (2026-12-18)."""
     return _round_runs(tmp_path_factory, "round-full", ("lammps", "liggghts"))
+
+
+@pytest.mark.long
+@pytest.mark.liggghts
+@pytest.mark.lammps
+def test_round_jet_frames_hold_the_same_disk_contacts(round_full):
+    """LIGGGHTS's frames carry the disk's contacts as LAMMPS's do: the force on the grain
+    (its wall fix's stored force) and the contact point (from the disk's geometry), each
+    point on the disk's surface within the grain's radius of its centre."""
+    from granjet.fields.dumps import list_dumps, read_columns
+
+    load = {}
+    for engine, (run_dir, _) in round_full.items():
+        touching = load[engine] = 0
+        for _, path in list_dumps(run_dir / "dumps"):
+            d = read_columns(path)
+            f = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
+            c = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
+            on = np.any(f != 0, axis=1) & (d["type"] == 1)
+            gap = np.linalg.norm(np.column_stack([d["x"], d["y"], d["z"]])[on] - c[on], axis=1)
+            assert np.all(gap <= d["radius"][on] + 1e-6), path
+            r, y = np.hypot(c[on, 0], c[on, 2]), c[on, 1]
+            # on the disk's surface: its top face, its rim or its bottom
+            assert np.all((r <= 3.0 + 1e-6) & (y <= 1e-6) & (y >= -3.0 - 1e-6)), path
+            touching += int(on.sum())
+            load[engine] += float(f[on, 1].sum())
+        assert touching > 0, engine
+    # the frames' disk load (a few grains a frame) agree to their Poisson scatter: ~20 %
+    # for tens of contacts; allow a factor 2 (a unit or sign slip would be far outside)
+    assert 0.5 < load["liggghts"] / load["lammps"] < 2.0, load
 
 
 #: the engine tolerance of the steady cross-check, beyond 3 combined block errors: what

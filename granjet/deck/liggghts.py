@@ -36,12 +36,16 @@ _RAW_COLUMNS = ("id", "type", "radius", "mass", "x", "y", "vx", "vy", "omegaz",
 #: one dump line, as LAMMPS's ``format float %.9g``
 DUMP_FORMAT = "%d %d" + " %.9g" * (len(DUMP_COLUMNS) - 2)
 #: the round jet's (jet.geometry = "axisymmetric") dump columns, as the LAMMPS 3D deck
-#: names them, without its disk-contact columns (wfx ... wcz: LIGGGHTS 3.8 has no
-#: per-grain contact point; see docs/round-jet.md), and what LIGGGHTS writes
+#: names them, and what LIGGGHTS writes: the disk's force on the grain is its wall fix's
+#: stored force (``store_force yes``); LIGGGHTS 3.8 keeps no per-grain contact point, so
+#: wcx wcy wcz are added to the finished frames from the disk's geometry
+#: (:func:`granjet.engines.liggghts.output.disk_contact_points`)
 DUMP_COLUMNS_3D = ("id", "type", "radius", "mass", "x", "y", "z", "vx", "vy", "vz",
-                   "sxx", "syy", "szz", "sxy", "sxz", "syz")
-_RAW_COLUMNS_3D = DUMP_COLUMNS_3D[:10] + tuple(f"c_sa[{k}]" for k in range(1, 7))
-DUMP_FORMAT_3D = "%d %d" + " %.9g" * (len(DUMP_COLUMNS_3D) - 2)
+                   "sxx", "syy", "szz", "sxy", "sxz", "syz", "wfx", "wfy", "wfz",
+                   "wcx", "wcy", "wcz")
+_RAW_COLUMNS_3D = (DUMP_COLUMNS_3D[:10] + tuple(f"c_sa[{k}]" for k in range(1, 7))
+                   + tuple(f"f_force_target[{k}]" for k in range(1, 4)))
+DUMP_FORMAT_3D = "%d %d" + " %.9g" * (len(_RAW_COLUMNS_3D) - 2)
 #: sides of the polygon the disk target's mesh is made of (its vertices on the circle:
 #: the mesh's area is 1 - sin(2 pi/n)/(2 pi/n) = 0.07 % short of the disk's at n = 96)
 DISK_SEGMENTS = 96

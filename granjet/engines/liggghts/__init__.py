@@ -66,11 +66,11 @@ below):
 * a round jet (``jet.geometry = "axisymmetric"``, ``inputs/liggghts/jet3d.liggghts.j2``):
   the disk is a closed mesh (``disk.stl``, :func:`disk_stl`: a prism on a regular
   polygon of :data:`DISK_SEGMENTS` sides, its area 0.07 % short of the disk's) where
-  LAMMPS has an exact cylinder region; its dumps lack LAMMPS's disk-contact columns
-  (``wfx ... wcz``), so the analysis's pressure of grains touching the disk has no disk
-  term, and there is no ``target.csv`` (the disk's pressure profile, ``p_max``) as for
-  the planar LIGGGHTS run (LIGGGHTS 3.8 can store the per-grain wall force,
-  ``store_force yes``, but not the contact point: docs/round-jet.md says what is left);
+  LAMMPS has an exact cylinder region; the dumps' disk force (``wfx wfy wfz``) is the
+  wall fix's stored force (``store_force yes``) and the contact point (``wcx wcy wcz``),
+  which LIGGGHTS 3.8 does not keep per grain, is added from the disk's geometry
+  (:func:`.output.disk_contact_points`); there is no ``target.csv`` (the disk's pressure
+  profile, ``p_max``), as for the planar LIGGGHTS run;
   LAMMPS's cost-only shortcuts (the rigid feed's mutual contacts excluded, wall contacts
   only near the disk) are not made;
 * MPI: not available. ``read_dump ... add yes`` segfaults under OpenMPI in

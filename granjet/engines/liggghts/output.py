@@ -9,6 +9,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import numpy as np
+
 from granjet.files import atomic_file, write_text_atomic
 from granjet.rundir import DUMPS_DIR, LEDGER_COLUMNS, LEDGER_FILE
 from granjet.engines.lammps_driver import max_pair_overlap
@@ -37,7 +39,36 @@ _RAW_HEADER_3D = "ITEM: ATOMS " + " ".join(_RAW_COLUMNS_3D)
 _HEADER_3D = "ITEM: ATOMS " + " ".join(DUMP_COLUMNS_3D)
 
 
-def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
+def disk_contact_points(pos: np.ndarray, force: np.ndarray, radius: float,
+                        thickness: float) -> np.ndarray:
+    """The contact points of grains on the disk x^2 + z^2 <= radius^2, -thickness <= y <=
+    0, as LAMMPS's wall/gran/region writes them (the point of the wall's surface nearest to
+    the grain's centre; (0, 0, 0) for a grain not touching it, force 0): for a centre
+    outside the closed cylinder, its radial distance and height clamped to the disk's."""
+    x, y, z = pos.T
+    r = np.hypot(x, z)
+    scale = np.divide(np.minimum(r, radius), r, out=np.zeros_like(r), where=r > 0)
+    point = np.column_stack([x * scale, np.clip(y, -thickness, 0.0), z * scale])
+    touching = np.any(force != 0.0, axis=1)
+    return np.where(touching[:, None], point, 0.0)
+
+
+def _with_contact_points(rest: str, disk: tuple[float, float]) -> str:
+    """A round jet's atom lines with wcx wcy wcz appended (:func:`disk_contact_points`)."""
+    lines = [ln.split() for ln in rest.split("\n") if ln.strip()]
+    if not lines:
+        return rest
+    table = np.array([[float(v) for v in ln] for ln in lines])
+    col = {name: k for k, name in enumerate(DUMP_COLUMNS_3D)}
+    pos = table[:, [col["x"], col["y"], col["z"]]]
+    force = table[:, [col["wfx"], col["wfy"], col["wfz"]]]
+    points = disk_contact_points(pos, force, *disk)
+    return "".join(" ".join(ln) + " " + " ".join(f"{v:.9g}" for v in p) + "\n"
+                   for ln, p in zip(lines, points))
+
+
+def fix_dump_header(path: Path, zero_stuck_spin: bool = False,
+                    disk: tuple[float, float] | None = None) -> bool:
     """Make a LIGGGHTS dump frame byte-compatible with LAMMPS's, in place.
 
     LIGGGHTS 3.8's dump_modify has no ``colname``, so the header says ``c_sa[1] c_sa[2]
@@ -45,17 +76,24 @@ def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
     ``compute stress/atom`` pair parts, -1/2 r_ij (x) F_ij per grain, negative in
     compression); it also writes the box bounds with %g and ends every atom line with a
     space. ``zero_stuck_spin``: write omegaz = 0 for grains stuck to a stick target
-    (type 2), which this LIGGGHTS cannot set in the run. Returns whether the file changed.
+    (type 2), which this LIGGGHTS cannot set in the run. A round jet's frame (``disk``:
+    the disk's radius and thickness) gets the disk's contact points appended
+    (:func:`disk_contact_points`). Returns whether the file changed.
     """
     with open(path) as f:
         head = [f.readline() for _ in range(9)]
         if head[8].rstrip() == _RAW_HEADER_3D:  # a round jet's frame: no spin column
             header, zero_stuck_spin = _HEADER_3D, False
+            if disk is None:
+                raise ValueError(f"{path}: a round jet's frame needs the disk (radius, "
+                                 "thickness) for its contact points")
         elif head[8].startswith(_RAW_HEADER):
             header = _HEADER
         else:
             return False
         rest = f.read()
+    if header == _HEADER_3D:
+        rest = _with_contact_points(rest, disk)
     for i in (5, 6, 7):
         lo, hi = head[i].split()[:2]
         head[i] = f"{float(lo):.16e} {float(hi):.16e}\n"
@@ -78,7 +116,7 @@ def fix_dump_header(path: Path, zero_stuck_spin: bool = False) -> bool:
 
 
 def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
-                 stick: bool = False) -> int:
+                 stick: bool = False, disk: tuple[float, float] | None = None) -> int:
     """Fix the headers of finished frames and drop frames before the averaging window.
 
     ``upto``: only frames at steps <= upto (the frame being written is left alone).
@@ -95,7 +133,7 @@ def finish_dumps(run_dir: Path, avg_start: int, upto: int | None = None,
         if step < avg_start:
             path.unlink()
             continue
-        fix_dump_header(path, zero_stuck_spin=stick)
+        fix_dump_header(path, zero_stuck_spin=stick, disk=disk)
         kept += 1
     return kept
 

@@ -43,6 +43,9 @@ class LiggghtsRun:
         # a planar stick run's dumps get omegaz = 0 for stuck grains (a round jet's dumps
         # have no spin column)
         self.stuck_spin = self.cfg.target.kind == "stick" and not self.cfg.axisymmetric
+        # a round jet's frames get the disk's contact points (output.disk_contact_points)
+        self.disk = ((0.5 * self.cfg.target_width, self.cfg.target.thickness)
+                     if self.cfg.axisymmetric else None)
 
     # -- state ----------------------------------------------------------------------------
     def _load_state(self) -> dict | None:
@@ -160,7 +163,7 @@ class LiggghtsRun:
                 if old and old != name:
                     (ckdir / old).unlink(missing_ok=True)
                 finish_dumps(self.run_dir, self.meta.avg_start_step, upto=step,
-                             stick=self.stuck_spin)
+                             stick=self.stuck_spin, disk=self.disk)
                 return
             if line.startswith("GRANJET done"):
                 done["flag"] = True
@@ -190,7 +193,8 @@ class LiggghtsRun:
             self._restore_frame(kept)
             if bar is not None:
                 bar.close()
-        finish_dumps(self.run_dir, self.meta.avg_start_step, stick=self.stuck_spin)
+        finish_dumps(self.run_dir, self.meta.avg_start_step, stick=self.stuck_spin,
+                     disk=self.disk)
         if rc == 0 and done["flag"]:
             fill_pair_overlap(self.run_dir)
         if rc != 0 or not done["flag"]:
