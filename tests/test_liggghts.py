@@ -455,9 +455,9 @@ ROUND_SHORT = {"time.transient": 0.5, "time.average": 0.5, "output.checkpoint_in
 
 @pytest.fixture(scope="module")
 def round_short(tmp_path_factory, liggghts_bin, lammps_available):
-    """small3d's first 1 D_tar/U0 on LAMMPS and LIGGGHTS, LIGGGHTS's run analysed: 36 CPU
-    seconds in all (the sphere packing, both engines, the analysis), 130 s of wall time
-    on the 2-core machine loaded by two other runs (2026-12-18)."""
+    """small3d's first 1 D_tar/U0 on LAMMPS and LIGGGHTS, LIGGGHTS's run analysed: with
+    the three tests that use it 31 s on this 2-core machine beside its two long runs, 160
+    s when four other runs share it (about 30 CPU s; 2026-12-18)."""
     return _round_runs(tmp_path_factory, "round-short", ("liggghts",), **ROUND_SHORT)
 
 
@@ -536,8 +536,8 @@ def test_round_jet_resume_after_a_kill_is_exact(round_short, tmp_path, monkeypat
 @pytest.fixture(scope="module")
 def round_full(tmp_path_factory, liggghts_bin, lammps_available):
     """small3d (5 + 3 D_tar/U0) on both engines, analysed: 65 CPU s in the engines (20
-    LAMMPS, 45 LIGGGHTS) and about 15 min of wall time on the 2-core machine loaded by
-    four other runs (2026-12-18)."""
+    LAMMPS, 45 LIGGGHTS); 150 s of wall time on this 2-core machine beside its two long
+    runs, 15 min when four other runs share it (2026-12-18)."""
     return _round_runs(tmp_path_factory, "round-full", ("lammps", "liggghts"))
 
 
