@@ -11,6 +11,7 @@ import json
 import math
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -513,7 +514,9 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
         cpu_killed = float(f["cpu_seconds"])
     monkeypatch.setattr(jamming._Jammer, "relax", live)
     said = []
+    cpu0 = time.process_time()
     resumed = make(tmp_path / "killed", progress=said.append)
+    cpu_resumed = time.process_time() - cpu0
     assert any(f"resumed from {partial[0]} after {half} relaxations" in m for m in said), said
     for name in ("x", "y", "z", "diameter"):
         if hasattr(reference, name):
@@ -523,12 +526,15 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
     assert ({k: v for k, v in resumed.protocol.items() if k not in drop}
             == {k: v for k, v in reference.protocol.items() if k not in drop})
     assert not partial[0].exists()
-    # its CPU time (granjet plan's calibration) counts the killed part too: more than
-    # that part, and about the uninterrupted packing's (the same work; a factor 2 either
-    # way is CPU time's noise on a shared machine, far from the half a lost part makes)
+    # its CPU time (granjet plan's calibration) is the killed part's plus the resumed
+    # call's (less that call's own set-up before the packing starts: 1 % slack, and 0.05 s
+    # for the clock's granularity), and about the uninterrupted packing's (the same
+    # work; a factor 2 either way is CPU time's noise on a shared machine)
     cpu = [_cpu_time(next(d.glob("*[0-9a-f].npz"))) for d in (tmp_path / "reference",
                                                                tmp_path / "killed")]
-    assert 0 < cpu_killed < cpu[1] and 0.5 < cpu[1] / cpu[0] < 2, (cpu_killed, cpu)
+    assert cpu_killed > 0 and 0.5 < cpu[1] / cpu[0] < 2, (cpu_killed, cpu)
+    assert cpu_killed + 0.99 * cpu_resumed - 0.05 < cpu[1] <= cpu_killed + cpu_resumed, (
+        cpu_killed, cpu_resumed, cpu)
 
 
 def _cpu_time(path) -> float:

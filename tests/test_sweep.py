@@ -333,15 +333,18 @@ def test_predictions_use_what_this_machine_measured(tmp_path, monkeypatch):
     assert 30 < before < 120 and "development machine" in source
     # once this machine has made packings and timed their CPU, they set the prefactor:
     # two that took 4x the development machine's law; not counted, an older file with
-    # only its wall time (which counts the other jobs on the cores) and one too small
+    # only its wall time (which counts the other jobs on the cores), one too small, a
+    # loose packing and one of another polydispersity
     law = plan_mod.PACKING_SECONDS / plan_mod.PACKING_GRAINS ** plan_mod.PACKING_POWER
     (tmp_path / "packings").mkdir()
     for name, n, cpu in (("a", 3400, 4 * law * 3400 ** plan_mod.PACKING_POWER),
                          ("b", 13500, 4 * law * 13500 ** plan_mod.PACKING_POWER),
-                         ("c", 6000, None), ("d", 100, 1e4)):
-        meta = {"wall_time": 1e5, **({"cpu_time": cpu} if cpu else {})}
+                         ("c", 6000, None), ("d", 100, 1e4), ("e", 5000, "loose"),
+                         ("f", 5000, "a=0.1")):
+        meta = {"wall_time": 1e5, "target_packing_fraction": 0.8 if cpu == "loose" else None,
+                **({"cpu_time": 1e4 if isinstance(cpu, str) else cpu} if cpu else {})}
         np.savez(tmp_path / "packings" / f"packing_{name}.npz", diameter=np.ones(n),
-                 meta=json.dumps(meta))
+                 meta=json.dumps(meta), polydispersity=0.1 if cpu == "a=0.1" else 0.2)
     after, source = plan_mod.packing_estimate(config.load())
     assert after == pytest.approx(4 * before, rel=1e-9)
     assert "calibrated on this machine's 2 cached packing(s)" in source
@@ -374,6 +377,11 @@ def test_a_study_runs_alone_and_every_first_seed_runs_first(tmp_path):
     proc = _granjet("paper", "--scale", "full", "--study", "rigidty", "--out", tmp_path / "P")
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "--study = 'rigidty'" in proc.stderr and "rigidity" in proc.stderr
+    for args in (("paper", "--analyse-shared"), ("paper", "--analyse-shared", "--submit",
+                                                  "slurm")):  # only with --no-run
+        proc = _granjet(*args, "--out", tmp_path / "P")
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+        assert "--analyse-shared: goes with --no-run" in proc.stderr
     assert not (tmp_path / "P").exists()
 
 
@@ -415,7 +423,7 @@ def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path, monkeyp
     assert run_points(base, [next(p for p in points if not p.values)], out,
                       progress=lambda m: None) == []
     line = (out / "slurm" / "table.sh").read_text().strip().splitlines()[-1]
-    assert line.endswith("--no-run --analyse-shared")
+    assert line.endswith("--no-run --analyse-shared --jobs=1")
     proc = subprocess.run(shlex.split(line), capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert [r["status"] for r in json.loads((out / "sweep.json").read_text())["rows"]] == \

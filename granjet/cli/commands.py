@@ -369,6 +369,9 @@ def sweep_cli(args) -> int:
         print_plan(plan(base, points, out, throughput=args.throughput or throughput()[0],
                         jobs=jobs))
         return 0
+    if args.submit and args.analyse_shared:
+        raise ConfigError("--analyse-shared: goes with --no-run, not --submit (the table "
+                          "job --submit queues does it)")
     if args.submit:
         check_sbatch()  # before anything is written
         (out / "slurm").mkdir(parents=True, exist_ok=True)
@@ -385,7 +388,7 @@ def sweep_cli(args) -> int:
                           "points itself)")
     if args.no_run:
         if args.analyse_shared:
-            analyse_shared(base, shared_points(base, points, out, done_only=True), out, jobs=jobs,
+            analyse_shared(base, shared_points(base, points, out), out, jobs=jobs,
                            progress=log.info)
         result = table(base, points, out)
         failed = [r for r in result["rows"] if r["status"] == "failed"]
@@ -417,7 +420,8 @@ def paper_submit_cli(args) -> int:
                           "that --submit queues runs `granjet paper --no-run` itself)")
     out = Path(args.out or f"paper-{args.scale}").resolve()
     options = _slurm_options(args)
-    table_args = ["paper", f"--scale={args.scale}", f"--out={out}", "--no-run"]
+    table_args = ["paper", f"--scale={args.scale}", f"--out={out}", "--no-run",
+                  *(f"--study={name}" for name in args.study)]
     record = submit(paper.base_config(args.scale), paper.all_points(args.scale, args.study),
                     paper.pool(out), table_args, options, what=f"paper {args.scale} {out}",
                     name=f"granjet-paper-{args.scale}", throttle=args.jobs or 0)

@@ -138,14 +138,14 @@ def _cmd_paper(args) -> int:
     from granjet.studies.paper import make_paper
     from granjet.studies.sweep import default_jobs
 
+    if args.analyse_shared and (args.submit or not args.no_run):
+        raise ConfigError("--analyse-shared: goes with --no-run, not with a run or --submit "
+                          "(both analyse those points themselves)")
     if args.submit:
         from granjet.cli import commands
 
         return commands.paper_submit_cli(args)
 
-    if args.analyse_shared and not args.no_run:
-        raise ConfigError("--analyse-shared: goes with --no-run (a run analyses those "
-                          "points itself)")
     if args.study and args.scale == "paper":
         raise ConfigError(f"--study = {args.study[0]!r}: the paper scale is one run, not "
                           "studies; --study goes with --scale quick or full")
@@ -284,7 +284,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="write the table from the points already done; run nothing")
     sw.add_argument("--analyse-shared", action="store_true",
                     help="with --no-run: first analyse the points that only change how "
-                         "another point's run is analysed (analysis.*), from its dumps")
+                         "another point's run is analysed (analysis.*), from its dumps; "
+                         "one whose run did not finish fails (what --submit's table job "
+                         "does, once every point has ended)")
     sw.add_argument("--status", metavar="DIR",
                     help="the state of every point of the sweep submitted into DIR "
                          "(queued, running, stopped, done, failed) and its job id")

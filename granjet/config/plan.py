@@ -156,7 +156,7 @@ def packing_estimate(cfg: Config) -> tuple[float, str]:
     else:
         n = cfg.jet.width * cfg.jet_repeat_length * PHI_JAMMED / _mean_disk_area(cfg)
         prefactor = PACKING_SECONDS / PACKING_GRAINS ** PACKING_POWER
-    made = _cached_packings(cfg.axisymmetric)
+    made = _cached_packings(cfg.axisymmetric, cfg.jet.polydispersity)
     if not made:
         return prefactor * n ** PACKING_POWER, "the development machine's packing times"
     logs = [math.log(t) - PACKING_POWER * math.log(m) for m, t in made]
@@ -169,11 +169,13 @@ def packing_estimate(cfg: Config) -> tuple[float, str]:
     return math.exp(mean) * n ** PACKING_POWER, source
 
 
-def _cached_packings(spheres: bool) -> list[tuple[int, float]]:
-    """(grains, CPU seconds to make) of the packings in this machine's cache (disks, or
-    ``spheres``) of at least :data:`PACKING_MIN_GRAINS` grains that recorded their CPU
-    time (``cpu_time``; older packings have only their wall time, which counts whatever
-    else the cores ran: on this shared machine 2-10 times the CPU time)."""
+def _cached_packings(spheres: bool, polydispersity: float) -> list[tuple[int, float]]:
+    """(grains, CPU seconds to make) of the jammed packings in this machine's cache
+    (disks, or ``spheres``) of this polydispersity and at least :data:`PACKING_MIN_GRAINS`
+    grains that recorded their CPU time (``cpu_time``; older packings have only their
+    wall time, which counts whatever else the cores ran: on this shared machine 2-10
+    times the CPU time). A loose packing (``jet.packing_fraction`` below jamming) stops
+    before the approach to jamming and says nothing about its cost."""
     found = []
     for path in sorted((cache_dir() / "packings").glob("spheres_*.npz" if spheres
                                                        else "packing_*.npz")):
@@ -184,9 +186,13 @@ def _cached_packings(spheres: bool) -> list[tuple[int, float]]:
                 info = json.loads(str(f["meta" if "meta" in f.files else "protocol"]))
                 n = int(f["diameter"].size)
                 cpu = float(f["cpu_time"]) if "cpu_time" in f.files else info.get("cpu_time")
+                alike = ("polydispersity" not in f.files or
+                         math.isclose(float(f["polydispersity"]), polydispersity))
         except Exception:  # noqa: BLE001 - an unreadable file says nothing about the time
             continue
-        if n >= PACKING_MIN_GRAINS and cpu is not None and math.isfinite(cpu) and cpu > 0:
+        loose = info.get("target_packing_fraction") is not None
+        if (alike and not loose and n >= PACKING_MIN_GRAINS and cpu is not None
+                and math.isfinite(cpu) and cpu > 0):
             found.append((n, float(cpu)))
     return found
 

@@ -275,7 +275,7 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
     if run:
         failed = sweep_mod.run_points(base, to_run, pool(out), jobs=jobs, progress=progress)
     elif analyse_shared:
-        shared = sweep_mod.shared_points(base, to_run, pool(out), done_only=True)
+        shared = sweep_mod.shared_points(base, to_run, pool(out))
         failed = sweep_mod.analyse_shared(base, shared, pool(out), jobs=jobs,
                                           progress=progress)
     else:

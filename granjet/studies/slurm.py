@@ -119,7 +119,7 @@ def submit(base: config_mod.Config, points: list[Point], out: Path, table_args: 
         dependency = [f"--dependency=afterany:{record['array_job']}"]
     script = where / "table.sh"
     if shared:  # analysed from their trajectories' dumps before the table, not simulated
-        table_args = [*table_args, "--analyse-shared"]
+        table_args = [*table_args, "--analyse-shared", "--jobs=1"]  # (its one task)
     write_text_atomic(script, render("slurm/table.sh.j2", time=options.time,
                                      table_args=" ".join(q(a) for a in table_args), **common))
     record["table_job"] = _sbatch(script, *dependency)

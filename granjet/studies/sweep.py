@@ -260,6 +260,7 @@ def share_trajectory(point: Point, source: Point, base: config_mod.Config, out: 
                 str(rel) in skip or f.name.startswith("."):
             continue
         (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        (dst / rel).unlink(missing_ok=True)  # linked by a share killed before its run.json
         try:
             os.link(f, dst / rel)
         except OSError:
@@ -297,16 +298,14 @@ def run_points(base: config_mod.Config, points: list[Point], out: Path, jobs: in
     return failed + analyse_shared(base, later, out, jobs, progress, label, longest_first)
 
 
-def shared_points(base: config_mod.Config, points: list[Point], out: Path,
-                  done_only: bool = False) -> dict[Point, Point]:
+def shared_points(base: config_mod.Config, points: list[Point], out: Path
+                  ) -> dict[Point, Point]:
     """The points of ``points`` that are analysed from another point's run
-    (:func:`trajectory_of`) because that run is among ``points`` or done (``done_only``:
-    done), each with it."""
+    (:func:`trajectory_of`) because that run is among ``points`` or done, each with it."""
     later = {}
     for p in points:
         source = trajectory_of(p, base)
-        if source is not None and (status(source, Path(out)) == "done" or
-                                   (source in points and not done_only)):
+        if source is not None and (source in points or status(source, Path(out)) == "done"):
             later[p] = source
     return later
 

@@ -58,7 +58,10 @@ def _with_contact_points(rest: str, disk: tuple[float, float]) -> str:
     lines = [ln.split() for ln in rest.split("\n") if ln.strip()]
     if not lines:
         return rest
-    table = np.array([[float(v) for v in ln] for ln in lines])
+    try:
+        table = np.array([[float(v) for v in ln] for ln in lines])
+    except ValueError:  # a frame cut short by a dying engine: left as it is (the run's
+        return rest     # error says why), never a traceback of its own
     col = {name: k for k, name in enumerate(DUMP_COLUMNS_3D)}
     pos = table[:, [col["x"], col["y"], col["z"]]]
     force = table[:, [col["wfx"], col["wfy"], col["wfz"]]]
