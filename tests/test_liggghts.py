@@ -574,10 +574,13 @@ def test_round_jet_frames_hold_the_same_disk_contacts(round_full):
 #: the engine tolerance of the steady cross-check, beyond 3 combined block errors: what
 #: the two contact laws may change (LIGGGHTS's restitution spreads 0.86-0.93 about
 #: LAMMPS's 0.9 with the pair masses, its Coulomb limit ignores the damping, its disk is
-#: a 96-gon). Measured on small3d (2026-12-18): Psi0 42.64 +- 0.51 vs 43.35 +- 0.37 deg,
-#: exit speed 0.749 +- 0.004 vs 0.737 +- 0.002, disk force 0.526 +- 0.040 vs 0.512 +-
-#: 0.019, feed load fraction 0.0033 +- 0.0007 vs 0.0033, closure 0.18 +- 0.09 vs 0.09 +-
-#: 0.04, T_G warm 0.0279 +- 0.0017 vs 0.0290 +- 0.0017 (LIGGGHTS vs LAMMPS)
+#: a 96-gon). Measured on small3d (2026-12-18, LIGGGHTS vs LAMMPS), by the momentum-flux
+#: Psi0 (the runs re-analysed after it was merged): Psi0 50.05 +- 2.42 vs 49.21 +- 0.63
+#: deg, exit speed 0.751 +- 0.016 vs 0.728 +- 0.005, closure 0.022 +- 0.080 vs -0.037 +-
+#: 0.036; by the cone rule then: 42.64 +- 0.51 vs 43.35 +- 0.37 deg, 0.749 +- 0.004 vs
+#: 0.737 +- 0.002, 0.18 +- 0.09 vs 0.09 +- 0.04; disk force 0.526 +- 0.040 vs 0.512 +-
+#: 0.019, feed load fraction 0.0033 +- 0.0007 vs 0.0033, T_G warm 0.0279 +- 0.0017 vs
+#: 0.0290 +- 0.0017. Every pair is within 3 combined errors without the slack.
 ROUND_SLACK = dict(psi0_deg=2.0, exit_speed=0.02, target_force=0.03, feed_load_fraction=0.005,
                    momentum_closure=0.05, temperature_warm=0.005)
 
