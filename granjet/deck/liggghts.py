@@ -207,9 +207,13 @@ def write_feed_dump(path: Path, tiles: list[dict], sched: Schedule, box,
                     after: int = -1, spheres: bool = False) -> None:
     """One dump snapshot per feed step later than ``after``, grains shifted into place
     (``spheres``: a round jet's, with z, in a box whose z spans its x)."""
+    xlo, xhi, ylo, yhi = box
     if spheres:
-        return _write_feed_dump_3d(path, tiles, sched, box, after)
-    xlo, xhi, ylo, yhi = box
+        zbox, columns = f"ff ff ff\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n" \
+            f"{xlo:.17g} {xhi:.17g}", "id type x y z vx vy vz radius"
+    else:
+        zbox, columns = f"ff ff pp\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n" \
+            f"{-ZHALF:g} {ZHALF:g}", "id type x y vx vy radius"
     with atomic_file(path) as tmp, open(tmp, "w") as f:
         for step in sorted(sched.feeds):
             if step <= after:
@@ -217,36 +221,18 @@ def write_feed_dump(path: Path, tiles: list[dict], sched: Schedule, box,
             added = [(b, tiles[k]) for b, k in sched.feeds[step]]
             m = sum(len(t["x"]) for _, t in added)
             f.write(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{m}\n"
-                    f"ITEM: BOX BOUNDS ff ff pp\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n"
-                    f"{-ZHALF:g} {ZHALF:g}\nITEM: ATOMS id type x y vx vy radius\n")
+                    f"ITEM: BOX BOUNDS {zbox}\nITEM: ATOMS {columns}\n")
             ids = FEED_ID_BASE + np.arange(1, m + 1)
-            y = np.concatenate([t["y"] + b for b, t in added])
-            x = np.concatenate([t["x"] for _, t in added])
-            r = np.concatenate([0.5 * t["diameter"] for _, t in added])
-            table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, np.zeros(m),
-                                     np.full(m, -U0), r])
-            np.savetxt(f, table, fmt=["%d", "%d", "%.17g", "%.17g", "%.17g", "%.17g", "%.17g"])
-
-
-def _write_feed_dump_3d(path: Path, tiles: list[dict], sched: Schedule, box,
-                        after: int) -> None:
-    xlo, xhi, ylo, yhi = box
-    with atomic_file(path) as tmp, open(tmp, "w") as f:
-        for step in sorted(sched.feeds):
-            if step <= after:
-                continue
-            added = [(b, tiles[k]) for b, k in sched.feeds[step]]
-            m = sum(len(t["x"]) for _, t in added)
-            f.write(f"ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n{m}\n"
-                    f"ITEM: BOX BOUNDS ff ff ff\n{xlo:.17g} {xhi:.17g}\n{ylo:.17g} {yhi:.17g}\n"
-                    f"{xlo:.17g} {xhi:.17g}\nITEM: ATOMS id type x y z vx vy vz radius\n")
-            ids = FEED_ID_BASE + np.arange(1, m + 1)
-            x, y, z, d = (np.concatenate([t[key] + (b if key == "y" else 0.0)
-                                          for b, t in added])
-                          for key in ("x", "y", "z", "diameter"))
-            table = np.column_stack([ids, np.full(m, TYPE_MOBILE), x, y, z, np.zeros(m),
-                                     np.full(m, -U0), np.zeros(m), 0.5 * d])
-            np.savetxt(f, table, fmt=["%d", "%d"] + ["%.17g"] * 7)
+            x, y, d = (np.concatenate([t[key] + b if key == "y" else t[key]
+                                       for b, t in added])
+                       for key in ("x", "y", "diameter"))
+            zero, down = np.zeros(m), np.full(m, -U0)
+            if spheres:
+                z = np.concatenate([t["z"] for _, t in added])
+                cols = [ids, np.full(m, TYPE_MOBILE), x, y, z, zero, down, zero, 0.5 * d]
+            else:
+                cols = [ids, np.full(m, TYPE_MOBILE), x, y, zero, down, 0.5 * d]
+            np.savetxt(f, np.column_stack(cols), fmt=["%d", "%d"] + ["%.17g"] * (len(cols) - 2))
 
 
 def _stl(name: str, triangles) -> str:
