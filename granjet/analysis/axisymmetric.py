@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from granjet.analysis.numbers import DEFINITIONS, UNITS
-from granjet.analysis.pipeline import _jsonable, dead_zone_height
+from granjet.analysis.pipeline import _jsonable, dead_zone_height, independent_errors
 from granjet.config import load as load_config
 from granjet.errors import InputFileError
 from granjet.euler import axisymmetric as ideal
@@ -49,11 +49,6 @@ from granjet.rundir import (CONFIG_FILE, DUMPS_DIR, FIELDS_FILE, LEDGER_FILE, SU
                             RunRecord, merge_summary_file, read_ledger)
 from granjet.rundir.provenance import record
 from granjet.rundir.summary import jet_section, simulation_summary
-
-#: the estimates behind psi0_err_deg and exit_speed_err (granjet.fields.ejecta.ERROR_RULE)
-_ERROR_KEYS = ("psi0_err_blocks_deg", "psi0_err_sheets_deg", "psi0_err_frames_deg",
-               "psi0_tau_frames", "exit_speed_err_blocks", "exit_speed_err_sheets",
-               "exit_speed_err_frames")
 
 #: heights on the axis, in D_jet, where the packing fraction is reported
 CENTRELINE_HEIGHTS = (1.5, 1.0, 0.5, 0.25)
@@ -322,8 +317,7 @@ def analyze(run_dir, info: RunRecord, figures: bool = True) -> dict:
     out.update(psi0_deg=e.psi0_deg, psi0_err_deg=e.psi0_err_deg, psi0_samples=e.samples,
                psi0_euler_deg=sol.psi0_deg, exit_speed=e.exit_speed,
                exit_speed_err=e.exit_speed_err, psi0_method=e.method,
-               **{k: e.get(k, math.nan) for k in _ERROR_KEYS},
-               psi0_err_lower_bound=bool(e.get("psi0_err_lower_bound", True)),
+               **independent_errors(e),
                target_force_euler=sol.plate_force)
     out["centreline_packing"] = centreline_packing(fields["packing_fraction"], grid, D_jet,
                                                    info.packing_fraction)

@@ -418,7 +418,7 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
                psi0_right_deg=e.psi0_right_deg, psi0_left_deg=e.psi0_left_deg,
                psi0_samples=e.samples, psi0_euler_deg=math.degrees(jet.ejecta_angle),
                exit_speed=e.exit_speed, exit_speed_err=e.exit_speed_err,
-               psi0_method=e.method, **_independent_errors(e), **_region_numbers(read),
+               psi0_method=e.method, **independent_errors(e), **_region_numbers(read),
                euler_bins=int(region.sum()),
                dead_zone_height_euler=dead_zone_height(
                    euler["euler_speed"], regions["axis"] & euler["euler_inside"].astype(bool),
@@ -637,7 +637,7 @@ def _region_numbers(read: dict) -> dict:
                 exit_speed_region=e.exit_speed, exit_speed_region_err=e.exit_speed_err)
 
 
-def _independent_errors(e) -> dict:
+def independent_errors(e) -> dict:
     """The estimates behind psi0_err_deg and exit_speed_err (ejecta.ERROR_RULE), under
     their own keys; NaN where the ejecta results lack one (in-situ sums have no
     per-frame series), and whether the quoted ones are lower bounds."""
