@@ -42,7 +42,7 @@ from granjet.fields import axisym
 from granjet.fields.budget import control_box
 from granjet.fields.coarse import block_error
 from granjet.fields.ejecta import STREAM_SUMS, ejecta_margin, ejecta_results
-from granjet.fields.dumps import list_dumps, read_columns
+from granjet.fields.dumps import list_dumps, read_columns, wall_virial
 from granjet.fields.h5io import write_fields
 from granjet.fields.target import balance_with_errors, read_table, window_means
 from granjet.rundir import (CONFIG_FILE, DUMPS_DIR, FIELDS_FILE, LEDGER_FILE, SUMMARY_FILE,
@@ -110,19 +110,15 @@ def _frame(path: Path):
     vel = np.column_stack([d["vx"], d["vy"], d["vz"]])
     trace = d["sxx"] + d["syy"] + d["szz"]
     virial = np.column_stack([d[k] for k in ("sxx", "syy", "szz", "sxy", "sxz", "syz")])
-    if "wfx" in d:  # the disk's contact: -(x - x_c) . F_wall, as a pair contact's virial
+    if "wfx" in d:  # the disk's contact: -(x - x_c) (x) F_wall, as a pair contact's virial
         wf = np.column_stack([d["wfx"], d["wfy"], d["wfz"]])
         wc = np.column_stack([d["wcx"], d["wcy"], d["wcz"]])
         # a grain stuck to a stick disk (type 2) is frozen in its overlap: its disk force
         # is a constant spring, not a load, so it gets no disk term (the planar rule,
         # granjet.fields.dumps)
-        touching = np.any(wf != 0.0, axis=1) & (d["type"] != 2)
-        trace = trace - np.where(touching, np.sum((pos - wc) * wf, axis=1), 0.0)
-        # the whole tensor -(x - x_c)_a F_b, ordered as LAMMPS orders a pair's
-        b = pos - wc
-        wall = -np.column_stack([b[:, 0] * wf[:, 0], b[:, 1] * wf[:, 1], b[:, 2] * wf[:, 2],
-                                 b[:, 0] * wf[:, 1], b[:, 0] * wf[:, 2], b[:, 1] * wf[:, 2]])
-        virial = virial + np.where(touching[:, None], wall, 0.0)
+        wall = wall_virial(pos, np.where((d["type"] != 2)[:, None], wf, 0.0), wc)
+        trace = trace + (wall[:, 0] + wall[:, 1] + wall[:, 2])
+        virial = virial + wall
     return pos, vel, d["mass"], d["radius"], trace, d["type"] == 1, d["type"], virial
 
 

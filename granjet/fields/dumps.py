@@ -552,25 +552,28 @@ def read_frame(path: str | Path, dt: float = 1.0, reader: str = "auto",
 def wall_virial(pos, wall_force, wall_point) -> np.ndarray:
     """The target contact's part of each grain's virial, in LAMMPS's convention.
 
-    ``-(x - x_c)_a F_b`` for (xx, yy, xy), with x the grain's centre, x_c the contact
-    point and F the target's force on the grain (zero without a contact); like a pair
-    contact's ``-1/2 r_ij (x) F_ij`` it is negative in compression. The grain gets the
-    whole branch vector: the target is not a grain to share it with.
+    ``-(x - x_c)_a F_b`` with x the grain's centre, x_c the contact point and F the
+    target's force on the grain (zero without a contact); like a pair contact's
+    ``-1/2 r_ij (x) F_ij`` it is negative in compression. The grain gets the whole branch
+    vector: the target is not a grain to share it with.
 
     Parameters
     ----------
-    pos, wall_force, wall_point : ndarray, shape (N, 2)
+    pos, wall_force, wall_point : ndarray, shape (N, 2) or (N, 3)
 
     Returns
     -------
-    ndarray, shape (N, 3)
+    ndarray, shape (N, 3) or (N, 6)
+        LAMMPS's order of a per-atom virial: (xx, yy, xy) in 2D, (xx, yy, zz, xy, xz, yz)
+        in 3D.
     """
     pos, f, xc = (np.asarray(a, float) for a in (pos, wall_force, wall_point))
-    out = np.zeros((len(f), 3))
+    pairs = [(0, 0), (1, 1), (0, 1)] if f.shape[1] == 2 else \
+        [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)]
+    out = np.zeros((len(f), len(pairs)))
     touching = np.flatnonzero(np.any(f != 0.0, axis=1))  # a few grains of the frame
     branch, f = pos[touching] - xc[touching], f[touching]
-    out[touching] = -np.column_stack([branch[:, 0] * f[:, 0], branch[:, 1] * f[:, 1],
-                                      branch[:, 0] * f[:, 1]])
+    out[touching] = -np.column_stack([branch[:, a] * f[:, b] for a, b in pairs])
     return out
 
 
