@@ -419,6 +419,11 @@ def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path, monkeyp
     assert tasks[str(coarse)]["trajectory_of"] == str(fine)
     array = (out / "slurm" / "points.sh").read_text()
     assert str(fine) in array and str(coarse) not in array
+    monkeypatch.setattr(slurm, "queue", lambda jobs: None)   # squeue not reachable
+    states = {r["run_dir"]: r for r in slurm.point_states(out)["points"]}
+    assert states[str(coarse)]["state"] == "shared"          # not "todo": no task to wait for
+    assert states[str(coarse)]["job"] == record["table_job"]
+    assert states[str(fine)]["state"] == "todo"
 
     assert run_points(base, [next(p for p in points if not p.values)], out,
                       progress=lambda m: None) == []
@@ -428,6 +433,7 @@ def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path, monkeyp
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert [r["status"] for r in json.loads((out / "sweep.json").read_text())["rows"]] == \
         ["done", "done"]
+    assert {r["state"] for r in slurm.point_states(out)["points"]} == {"done"}
 
     frame = sorted((fine / "dumps").iterdir())[-1]
     assert (coarse / "dumps" / frame.name).stat().st_ino == frame.stat().st_ino

@@ -21,7 +21,8 @@ submits them with ``sbatch``:
 ``OUT/slurm/submitted.json`` records the job ids and which task is which point;
 :func:`point_states` reads it, asks ``squeue`` about the jobs, and reads the run
 directories: every point is ``queued``, ``running``, ``stopped`` (a checkpoint, no job),
-``done``, ``failed`` or ``todo``.
+``done``, ``failed`` or ``todo``, and a point with no task of its own ``shared`` until the
+table job has analysed it.
 """
 
 from __future__ import annotations
@@ -188,12 +189,17 @@ def point_states(out: Path) -> dict:
         queued = (jobs or {}).get(job)
         if disk == "done":
             state = "done"
+        elif entry.get("trajectory_of") and disk != "failed":
+            # no task of its own: the table job analyses it from its trajectory's dumps
+            state, job = "shared", table_job or ""
         elif queued is not None and queued[0] in QUEUE_STATES:
             state = QUEUE_STATES[queued[0]]
         else:
             state = disk  # failed, stopped (a checkpoint, no job) or todo
         row = {"point": entry["point"], "seed": entry["seed"], "state": state, "job": job,
                "run_dir": str(p_dir), "progress": _progress(p_dir)}
+        if state == "shared":
+            row["progress"] = f"from {Path(entry['trajectory_of']).name}'s dumps, by the table job"
         if queued is not None and queued[1] not in ("", "None"):
             row["reason"] = queued[1]
         if state == "failed":
