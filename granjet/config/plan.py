@@ -49,7 +49,10 @@ KEEP_RUNS = 20
 MIN_ENGINE_SECONDS = 10.0
 #: a jammed packing's cost, when it is not cached: about PACKING_SECONDS (N /
 #: PACKING_GRAINS)^PACKING_POWER on one core (measured on the development machine:
-#: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500)
+#: 40-56 s for the default's 3400 disks, 6.6 min for d40's 13500). The power holds to
+#: 54 000 disks: the CPU times recorded here (2026-12-18), 75, 478 and 6060 s for 3370,
+#: 12 665 and 54 035 disks (d80), each within 15 % of one prefactor at power 1.6 (the FIRE
+#: steps grow as N^0.78, 1.2e5 to 1.0e6), which is 1.4x the development machine's
 PACKING_SECONDS, PACKING_GRAINS, PACKING_POWER = 50.0, 3400, 1.6
 #: the smallest packings whose time calibrates the prediction (below, start-up dominates)
 PACKING_MIN_GRAINS = 400
