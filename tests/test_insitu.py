@@ -22,6 +22,8 @@ from granjet.deck import render as decks
 from granjet.fields import insitu
 from granjet.workflow import run
 from granjet.fields.dumps import DumpSeries
+from granjet.fields.budget import NORMALS, strips
+from granjet.fields.ejecta import STREAM_SUMS, flux_sums
 from granjet.engines.lammps_driver import LammpsDriver
 from granjet.errors import ConfigError, GranjetError, InputFileError
 from granjet.fields.coarse import SUMS, CoarseGrain, Grid, bin_sums, derive, fold_half
@@ -139,13 +141,23 @@ def _envelope(grid: Grid, frames, box) -> dict:
 
 
 def test_insitu_sums_equal_the_posthoc_sums_of_the_same_run(both):
-    ours = insitu.InSituSums.load(both / "insitu.h5")
-    r, frames, info = _posthoc(both)
-    assert ours.steps == r.steps and len(ours.steps) == 7
+    check_sums(both, frames=7)
+
+
+def check_sums(run_dir, frames: int) -> None:
+    """The run's in-situ sums are the post-hoc sums of its ``frames`` dump frames, but
+    for the dumps' text precision (:func:`_envelope`). Float64 summation order (the
+    grains summed rank by rank, then the ranks' partial sums added, where the post-hoc
+    sum goes over all grains in id order) moves a sum of n terms by at most about n
+    2^-53 of the sum of their magnitudes: 1e-13 of it for the few thousand samples of a
+    bin, far below the dumps' 5e-9 a factor (the 1e-13 |b| term below)."""
+    ours = insitu.InSituSums.load(run_dir / "insitu.h5")
+    r, frames_, info = _posthoc(run_dir)
+    assert ours.steps == r.steps and len(ours.steps) == frames
     np.testing.assert_array_equal(ours.frames_per_block, r.frames_per_block)
     np.testing.assert_array_equal(ours.grid.x_edges, r.grid.x_edges)
     np.testing.assert_array_equal(ours.grid.y_edges, r.grid.y_edges)
-    bound = _envelope(r.grid, frames, info.box)
+    bound = _envelope(r.grid, frames_, info.box)
     worst = {}
     for k, name in enumerate(SUMS):
         a, b = ours.sums[:, k].sum(axis=0), r.sums[:, k].sum(axis=0)
@@ -167,11 +179,16 @@ def test_insitu_sums_equal_the_posthoc_sums_of_the_same_run(both):
 
 
 def test_insitu_fields_equal_the_posthoc_fields(both):
+    check_fields(both)
+
+
+def check_fields(run_dir, min_valid: int = 50) -> None:
     """The fields derived from either set of sums differ by no more than the sums'
     rounding bound carried through derive() to first order (each sum moved alone by its
-    bound, the field changes added up), times 2 for the second order."""
-    ours = insitu.InSituSums.load(both / "insitu.h5")
-    r, frames, info = _posthoc(both)
+    bound, the field changes added up), times 2 for the second order; on at least
+    ``min_valid`` bins with enough samples."""
+    ours = insitu.InSituSums.load(run_dir / "insitu.h5")
+    r, frames, info = _posthoc(run_dir)
     grid = r.grid
     kw = dict(rho_jet=info.jet_density, target_width=info.target_width,
               min_samples=20, wall="slip")
@@ -191,7 +208,7 @@ def test_insitu_fields_equal_the_posthoc_fields(both):
         for n in names:
             allowed[n] += np.nan_to_num(np.abs(c[n] - b[n]))
     np.testing.assert_array_equal(a["valid"], b["valid"])
-    assert a["valid"].sum() > 50
+    assert a["valid"].sum() > min_valid
     worst = {}
     for n in names:
         va, vb = a[n][b["valid"]], b[n][b["valid"]]
@@ -202,6 +219,92 @@ def test_insitu_fields_equal_the_posthoc_fields(both):
                     float(np.max(diff) / np.max(np.abs(vb))))
     print("max relative difference of the fields (per bin, to the field's max):",
           json.dumps(worst))
+
+
+def _flux_envelope(frames, control, box):
+    """Per frame, what the dumps' rounding can move the sheets' flux sums
+    (:func:`granjet.fields.ejecta.flux_sums`, shape (2, len(STREAM_SUMS))) by, as
+    :func:`_envelope` bounds the bins' sums: 2 rounded factors in ``m v_n``, 3 in ``m v_a
+    v_n`` and in the virial (``c_sa``, or the target contact's ``F x (x - x_c)``, whose
+    branch is a position difference: 2 x 5e-9 max|x| x |F|); and the sums of the terms'
+    magnitudes, for the summation order's part. Returns (bound, magnitudes), shape
+    (frames, 2, len(STREAM_SUMS)) each; the counts' bound is 0 (the same grains)."""
+    eps, dpos = 5e-9, 5e-9 * max(abs(float(b)) for b in box)
+    strip = 2.0  # flux_sums' default, as both paths use it
+    bound = np.zeros((len(frames), 2, len(STREAM_SUMS)))
+    size = np.zeros_like(bound)
+    for i, f in enumerate(frames):
+        x, y = f.pos[:, 0], f.pos[:, 1]
+        at = strips(x, y, *control, strip)
+        for row, (sign, side) in enumerate(((1.0, "right"), (-1.0, "left"))):
+            for face in (side, "bottom"):
+                k = at[face] & (f.types == 1) & (np.sign(x) == sign)
+                nx, ny = NORMALS[face]  # one of them is 0, the other +-1
+                m, (vx, vy) = f.mass[k], np.abs(f.vel[k]).T
+                sxx, syy, sxy = np.abs(f.virial[k]).T
+                vn = np.abs(nx) * vx + np.abs(ny) * vy
+                sxn, syn = np.abs(nx) * sxx + np.abs(ny) * sxy, np.abs(nx) * sxy + np.abs(ny) * syy
+                wall = 2 * dpos * np.abs(f.wall_force[k]).sum(axis=1)
+                mag = np.array([0.0, np.sum(m * vn), np.sum(m * vx * vn + sxn),
+                                np.sum(m * vy * vn + syn)]) / strip
+                size[i, row] += mag
+                bound[i, row] += np.array([0.0, 2 * eps * mag[1],
+                                           3 * eps * mag[2] + np.sum(wall) / strip,
+                                           3 * eps * mag[3] + np.sum(wall) / strip])
+    return bound, size
+
+
+def check_fluxes(run_dir, frames: int) -> None:
+    """The sheets' flux sums through the control box, per frame, and the flux rule's
+    Psi0 and exit speed the analysis derives from them: in situ, from the dumps.
+
+    Each per-frame flux sum may differ by twice its rounding bound (:func:`_flux_envelope`,
+    first order in the rounding, 2x for the second) plus the summation order's part: the
+    in-situ sum adds the grains in the strips rank by rank (each rank in id order), then
+    the ranks' two partial sums; the post-hoc one adds them all in id order; two float64
+    sums of the same n terms in different orders differ by at most (n + 1) 2^-53 x the
+    sum of their magnitudes (n <= a few tens in the strips: 1e-14 of it, 1e-6 of the
+    rounding's 5e-9). Psi0 = atan2(P_x, -P_y) of the frames' total and the exit speed
+    |P| / M move, to first order, by (|P_y| dP_x + |P_x| dP_y) / |P|^2 and
+    (|P_x| dP_x + |P_y| dP_y) / (|P| M) + speed dM / M for the totals' bounds dP, dM;
+    they may differ by twice that."""
+    ours = insitu.InSituSums.load(run_dir / "insitu.h5")
+    _, frames_, info = _posthoc(run_dir)
+    control = insitu.control(info)
+    assert ours.control == pytest.approx(control, rel=1e-15)
+    theirs = np.array([flux_sums(f.pos, f.vel, f.mass, f.types, f.virial, *control)
+                       for f in frames_])
+    mine = np.asarray(ours.flux_frames)
+    assert mine.shape == theirs.shape == (frames, 2, len(STREAM_SUMS))
+    np.testing.assert_array_equal(mine[..., 0], theirs[..., 0])  # the same grains
+    assert np.all(theirs[..., 0].sum(axis=0) > 5 * frames)  # both sheets cross, every frame
+    bound, size = _flux_envelope(frames_, control, info.box)
+    n = theirs[..., 0].sum(axis=1, keepdims=True)[..., None]
+    allowed = 2 * bound + (n + 1) * 2.0 ** -53 * size
+    over = np.abs(mine - theirs) - allowed
+    assert over.max() <= 0, f"flux sums differ by {over.max():.3g} more than allowed"
+    np.testing.assert_array_equal(ours.fluxes.sum(axis=0), mine.sum(axis=0))
+    print("flux sums: max |in situ - dumps| / allowed:",
+          float(np.max(np.abs(mine - theirs)[..., 1:] / allowed[..., 1:])))
+    # the analysis's headline numbers from either
+    a = analysis.analyze(run_dir, figures=False)
+    b = analysis.analyze(run_dir, figures=False, source="dumps")
+    assert a["psi0_method"] == b["psi0_method"] == "flux"
+    _, M, Px, Py = theirs.sum(axis=(0, 1))
+    _, dM, dPx, dPy = (2 * bound + (n + 1) * 2.0 ** -53 * size).sum(axis=(0, 1))
+    P2, speed = Px ** 2 + Py ** 2, b["exit_speed"]
+    d_psi = np.degrees((abs(Py) * dPx + abs(Px) * dPy) / P2)
+    d_speed = (abs(Px) * dPx + abs(Py) * dPy) / (np.sqrt(P2) * M) + speed * dM / M
+    assert abs(a["psi0_deg"] - b["psi0_deg"]) <= 2 * d_psi, (a["psi0_deg"], b["psi0_deg"])
+    assert abs(a["exit_speed"] - speed) <= 2 * d_speed, (a["exit_speed"], speed)
+    assert np.isfinite(a["psi0_deg"]) and a["psi0_samples"] == b["psi0_samples"] > 0
+    print(f"flux Psi0: in situ {a['psi0_deg']!r}, dumps {b['psi0_deg']!r} (allowed "
+          f"{2 * d_psi:.2g} deg); exit speed {a['exit_speed']!r}, {speed!r} (allowed "
+          f"{2 * d_speed:.2g})")
+
+
+def test_insitu_flux_sums_and_psi0_equal_the_posthoc_ones(both):
+    check_fluxes(both, frames=7)
 
 
 def test_analysis_from_insitu_matches_analysis_from_dumps(both):
