@@ -283,7 +283,9 @@ def check_fluxes(run_dir, frames: int) -> None:
     allowed = 2 * bound + (n + 1) * 2.0 ** -53 * size
     over = np.abs(mine - theirs) - allowed
     assert over.max() <= 0, f"flux sums differ by {over.max():.3g} more than allowed"
-    np.testing.assert_array_equal(ours.fluxes.sum(axis=0), mine.sum(axis=0))
+    # the blocks' sums are the frames' (added in other groups: a few 2^-53 of them)
+    np.testing.assert_allclose(ours.fluxes.sum(axis=0), mine.sum(axis=0), rtol=1e-14,
+                               atol=1e-14 * np.abs(mine).sum())
     print("flux sums: max |in situ - dumps| / allowed:",
           float(np.max(np.abs(mine - theirs)[..., 1:] / allowed[..., 1:])))
     # the analysis's headline numbers from either
