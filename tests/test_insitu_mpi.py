@@ -13,12 +13,13 @@ steps as its in-situ frames, so a frame summed twice or lost at the stop, a rank
 missing from the reduction or from the checkpointed sums, a grain counted on two ranks
 (a ghost) or a contact's stress counted twice across the ranks' boundary would each
 show as a difference from the dumps' analysis. That the resumed run is the uninterrupted
-run bit for bit is test_launcher's (its dumps) and the `long` test below's (the sums).
+run bit for bit is test_launcher's (its dumps) and the `long` test below's (the sums, of
+an uninterrupted run without dumps).
 
-Time: about 50 s on this machine with both cores held by two long jobs (2026-12-18): 2
-ranks there run about 90 steps/s (each waits for the other's messages on shared cores;
-a 1-rank run of the same jet is several times faster); the `long` test adds a 2-rank
-run of about 40 s.
+Time: 59 s (the stopped and resumed run 47 s of it) on this machine with both cores
+held by two long jobs (2026-12-18): 2 ranks there run about 90 steps/s, 65x slower than
+one rank of the same jet (0.27 s of LAMMPS loop on 1 rank, 17 s on 2: each rank waits
+for the other's messages on shared cores); the `long` test adds a 2-rank run, 28 s.
 """
 
 from __future__ import annotations
@@ -117,13 +118,18 @@ def test_insitu_flux_psi0_on_two_ranks_equal_the_posthoc_ones(stopped):
 
 
 @pytest.mark.long
-def test_stopped_two_rank_run_has_the_uninterrupted_sums(tiny_toml, stopped, tmp_path):
-    """The stopped and resumed run's sums are the uninterrupted 2-rank run's, bit for
-    bit: a 2-rank resume replays the same steps bitwise (test_launcher: its dumps are
-    byte-equal), each rank sums its own grains in id order, and the reduction adds the
-    same two partial sums."""
-    ref = insitu.InSituSums.load(run.run(tiny_toml, out=tmp_path / "np2",
-                                         analyze=False) / "insitu.h5")
+def test_stopped_two_rank_run_has_the_uninterrupted_insitu_only_sums(tiny_toml, stopped,
+                                                                   tmp_path):
+    """The stopped and resumed run's sums are those of the same jet run on 2 ranks
+    without a stop and without dumps (output.fields = "insitu"), bit for bit: a 2-rank
+    resume replays the same steps bitwise (test_launcher: its dumps are byte-equal), a
+    dump changes nothing simulated, each rank sums its own grains in id order, and the
+    reduction adds the same two partial sums; an undumped run's stresses are computed at
+    the frame steps (the deck's fix insitu), on every rank. Measured 2026-12-18: equal."""
+    cfg = config.load(tiny_toml).replace(**{"output.fields": "insitu"})
+    plain = run.run(cfg, out=tmp_path / "np2", analyze=False)
+    assert not (plain / "dumps").exists()
+    ref = insitu.InSituSums.load(plain / "insitu.h5")
     ours = insitu.InSituSums.load(stopped[0] / "insitu.h5")
     assert ours.steps == ref.steps and ours.step == ref.step
     np.testing.assert_array_equal(ours.frames_per_block, ref.frames_per_block)
