@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
+import signal
 import tempfile
 import time
 from pathlib import Path
@@ -485,19 +487,27 @@ def _spheres(cache_dir, progress=None):
 
 
 @pytest.mark.lammps
-@pytest.mark.parametrize("make", [_disks, _spheres], ids=["disks", "spheres"])
-def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
-    """Killed half-way (here: an interrupt after a relaxation, its checkpoint saved), the
-    next call resumes from ``<key>.partial.npz`` and makes the packing never interrupted,
-    bit for bit; the checkpoint goes once the packing is cached."""
+@pytest.mark.parametrize("make,how", [(_disks, "after_save"), (_spheres, "after_save"),
+                                      (_disks, "sigterm")],  # (one code for both)
+                         ids=["disks", "spheres", "disks-sigterm"])
+def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make, how):
+    """Killed half-way, the next call resumes from ``<key>.partial.npz`` and makes the
+    packing never interrupted, bit for bit; the checkpoint goes once the packing is
+    cached. ``after_save``: an interrupt right after a relaxation whose checkpoint was
+    saved (every relaxation saves here). ``sigterm``: the ``granjet`` command's SIGTERM
+    (a time limit's warning) in the middle of a relaxation, no periodic save yet (the
+    default 5 min): the stop saves the relaxation before it at once, says so, and the
+    relaxation under way is redone."""
     _lammps_or_skip()
+    from granjet import log
+    from granjet.cli.main import _stop_on_sigterm
+    from granjet.errors import Stopped
     from granjet.packing import jamming
 
     reference = make(tmp_path / "reference")
     half = reference.protocol["relaxations"] // 2
     assert half >= 3  # an approach with several relaxations to replay
-    monkeypatch.setattr(jamming, "CHECKPOINT_SECONDS", 0.0)  # save after every relaxation
-    live = jamming._Jammer.relax
+    live, command = jamming._Jammer.relax, jamming._Jammer.command
 
     def killed_after_half(self, *args, **kwargs):
         r = live(self, *args, **kwargs)
@@ -505,14 +515,36 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make):
             raise KeyboardInterrupt  # as a kill would, after the save
         return r
 
-    monkeypatch.setattr(jamming._Jammer, "relax", killed_after_half)
-    with pytest.raises(KeyboardInterrupt):
-        make(tmp_path / "killed")
+    def sigterm_in_relaxation_half_plus_1(self, cmd):
+        command(self, cmd)
+        if cmd.startswith("minimize") and self.relaxations == half:
+            os.kill(os.getpid(), signal.SIGTERM)  # seen at once, as LAMMPS returns
+
+    said = []
+    if how == "after_save":
+        monkeypatch.setattr(jamming, "CHECKPOINT_SECONDS", 0.0)  # save after every one
+        monkeypatch.setattr(jamming._Jammer, "relax", killed_after_half)
+    else:
+        monkeypatch.setattr(jamming._Jammer, "command", sigterm_in_relaxation_half_plus_1)
+        monkeypatch.setattr(log, "info", said.append)
+        previous = signal.signal(signal.SIGTERM, _stop_on_sigterm)  # as the CLI does
+    try:
+        with pytest.raises(KeyboardInterrupt) as stop:
+            make(tmp_path / "killed")
+    finally:
+        if how == "sigterm":
+            signal.signal(signal.SIGTERM, previous)
+    monkeypatch.setattr(jamming._Jammer, "relax", live)
+    monkeypatch.setattr(jamming._Jammer, "command", command)
     partial = list((tmp_path / "killed").glob("*.partial.npz"))
     assert len(partial) == 1 and not list((tmp_path / "killed").glob("*[0-9a-f].npz"))
     with np.load(partial[0]) as f:
         cpu_killed = float(f["cpu_seconds"])
-    monkeypatch.setattr(jamming._Jammer, "relax", live)
+    if how == "sigterm":
+        assert isinstance(stop.value, Stopped) and stop.value.signum == signal.SIGTERM
+        assert stop.value.told  # one line said it, none more from the CLI
+        assert said == [f"packing: stopped by SIGTERM, saved after relaxation {half} in "
+                        f"{partial[0]}; the same command resumes it from there"], said
     said = []
     cpu0 = time.process_time()
     resumed = make(tmp_path / "killed", progress=said.append)

@@ -49,6 +49,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import signal
 import tempfile
 import time
 import warnings
@@ -59,9 +60,10 @@ from typing import Callable
 import numpy as np
 from scipy.spatial import Delaunay, cKDTree
 
+from granjet import log
 from granjet.files import atomic_file, write_text_atomic
 from granjet.config.shipped import template_source
-from granjet.errors import ConfigError, EngineError
+from granjet.errors import ConfigError, EngineError, Stopped
 import jinja2
 from granjet.runtime.lammps import open_lammps
 from granjet.config.derived import PHI_JAMMED
@@ -743,7 +745,7 @@ class _Jammer:
                      converged=converged)
         self.journal.append(("relax", r))
         if self.checkpoint is not None:
-            self.checkpoint.maybe_save(self)
+            self.checkpoint.after_relaxation(self)
         return r
 
     def state(self):
@@ -809,7 +811,8 @@ class _Jammer:
 class _Checkpoint:
     """A packing's progress on disk, ``<cache key>.partial.npz`` beside the cached ones.
 
-    Saved after a relaxation (at most every :data:`CHECKPOINT_SECONDS`): the journal of
+    Saved after a relaxation (at most every :data:`CHECKPOINT_SECONDS`, and on a stop,
+    :func:`_run_protocol`, the newest relaxation's at once): the journal of
     the protocol so far (each relaxation's outcome and each state it read) and LAMMPS's
     atoms as they are in its memory (ids, positions, radii in memory order, the step and
     the period). It only reads LAMMPS, so the packing does not depend on when it saved.
@@ -823,35 +826,54 @@ class _Checkpoint:
         self.path, self.key = Path(path), key
         self.saved = time.monotonic()
         self._cpu0, self._cpu_before = time.process_time(), 0.0
+        #: the newest relaxation's atoms and journal length, if not saved yet
+        self._newest: tuple[dict, int] | None = None
+        #: relaxations in the file (0: none)
+        self.relaxations_saved = 0
 
     def cpu_seconds(self) -> float:
         """CPU seconds spent on this packing, in this process and in those it resumes
         (nan if a checkpoint it resumed did not record them)."""
         return self._cpu_before + time.process_time() - self._cpu0
 
-    def maybe_save(self, jam: "_Jammer") -> None:
-        if time.monotonic() - self.saved < CHECKPOINT_SECONDS:
-            return
+    def after_relaxation(self, jam: "_Jammer") -> None:
+        """Keep LAMMPS's atoms as this relaxation left them (copies, cheap beside a
+        relaxation), for a stop to save (:meth:`save`), and save them at most every
+        :data:`CHECKPOINT_SECONDS`."""
         lmp = jam.lmp
         nlocal = int(lmp.extract_global("nlocal"))
-        arrays = {
+        atoms = {
             "ids": np.array(lmp.numpy.extract_atom("id"), dtype=np.int64).ravel()[:nlocal],
             "x": np.array(lmp.numpy.extract_atom("x"), dtype=float)[:nlocal].copy(),
             "radius": np.array(lmp.numpy.extract_atom("radius"), dtype=float).ravel()[:nlocal],
             "step": np.int64(lmp.extract_global("ntimestep")),
-            "period": np.float64(jam.period()),
-            "kinds": np.array([k for k, _ in jam.journal]),
+            "period": np.float64(jam.period()), "cpu_seconds": np.float64(self.cpu_seconds())}
+        self._newest = atoms, len(jam.journal)
+        if time.monotonic() - self.saved >= CHECKPOINT_SECONDS:
+            self.save(jam)
+
+    def save(self, jam: "_Jammer") -> None:
+        """Write the newest relaxation's state (:meth:`after_relaxation`) with the journal
+        up to it, unless it is written already."""
+        if self._newest is None:
+            return
+        atoms, n = self._newest
+        journal = jam.journal[:n]  # append-only: what the protocol had done at that state
+        arrays = {
+            **atoms, "kinds": np.array([k for k, _ in journal]),
             "relaxed": np.array([[r.phi, r.pressure, r.fmax, r.iterations, r.converged]
-                                 for k, r in jam.journal if k == "relax"], dtype=float),
-            "contacts": np.array(json.dumps([c for k, c in jam.journal if k == "contacts"])),
-            "key": np.array(self.key), "cpu_seconds": np.float64(self.cpu_seconds())}
-        states = [st for k, st in jam.journal if k == "state"]
+                                 for k, r in journal if k == "relax"], dtype=float),
+            "contacts": np.array(json.dumps([c for k, c in journal if k == "contacts"])),
+            "key": np.array(self.key)}
+        states = [st for k, st in journal if k == "state"]
         for i, (ly, pos) in enumerate(states):
             arrays[f"state{i}_ly"], arrays[f"state{i}_pos"] = np.float64(ly), pos
         self.path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_file(self.path) as tmp, open(tmp, "wb") as fh:
             np.savez(fh, **arrays)
         self.saved = time.monotonic()
+        self.relaxations_saved = sum(k == "relax" for k, _ in journal)
+        self._newest = None
 
     def load(self) -> dict | None:
         """The saved progress, or None (none, or not this packing's, or unreadable)."""
@@ -878,6 +900,7 @@ class _Checkpoint:
                                           np.array(data[f"state{n_state}_pos"]))))
                 n_state += 1
         data["journal"] = journal
+        self.relaxations_saved = sum(k == "relax" for k, _ in journal)
         self._cpu_before = float(data.get("cpu_seconds", math.nan))
         return data
 
@@ -993,7 +1016,35 @@ def _approach_jamming(jam: _Jammer, hi: _Relaxed, p, lo_phi, say):
 
 
 def _run_protocol(jam: _Jammer, p, packing_fraction, say):
-    """Stages 1 to 3 (see the module docstring); returns (state, jammed, info)."""
+    """Stages 1 to 3 (see the module docstring); returns (state, jammed, info).
+
+    Stopped (Ctrl-C, or SIGTERM: a scheduler's warning before its time limit, which the
+    ``granjet`` command turns into :class:`Stopped`), it saves the state of the newest
+    relaxation at once, so only the relaxation under way is lost (a state in the middle
+    of one would not resume to the same bits), says so in one line (the log) and raises
+    :class:`Stopped`. The signal is seen when LAMMPS returns: after at most one chunk
+    (2000 FIRE steps) of a chunked relaxation; an unchunked one (the first, at most
+    20 000 steps, and a loose packing's) ends first.
+    """
+    try:
+        return _stages(jam, p, packing_fraction, say)
+    except KeyboardInterrupt as stop:
+        signum = getattr(stop, "signum", signal.SIGINT)
+        checkpoint = jam.checkpoint
+        if checkpoint is not None:
+            checkpoint.save(jam)
+        if checkpoint is None:
+            said = "nothing saved (no checkpoint)"
+        elif checkpoint.relaxations_saved:
+            said = (f"saved after relaxation {checkpoint.relaxations_saved} in "
+                    f"{checkpoint.path}; the same command resumes it from there")
+        else:
+            said = "before its first relaxation ended: nothing to save"
+        log.info(f"packing: stopped by {signal.Signals(signum).name}, {said}")
+        raise Stopped(signum, told=True) from None
+
+
+def _stages(jam: _Jammer, p, packing_fraction, say):
     info = dict(compression_steps=0)
     jam.relax(None, p["coarse_ftol"], p["coarse_iterations"])
     goal = packing_fraction if packing_fraction is not None else 1.0
