@@ -240,34 +240,88 @@ def test_the_docs_single_run_script_resubmits_itself_until_the_run_is_done(
                     f"(over {len(logs)} jobs of the docs' script)")
 
 
-def test_the_paper_job_packs_on_one_task_then_runs(slurm_cluster, lammps_available, tmp_path,
-                                                    monkeypatch):
+#: the paper job's test: the tiny jet fed from a packing of period 400 d (4200 disks), 50 s
+#: on a free core, 2-3 min on this loaded machine: it outlasts pack.sh's first 1-min allocation
+PAPER_PACKING = {"jet.repeat_length": 400.0}
+
+
+def scontrol_job(job: str) -> dict[str, str]:
+    """``scontrol show job``'s fields of ``job`` (kept 10 min after it ended: MinJobAge)."""
+    text = subprocess.run(["scontrol", "show", "job", "-o", job], capture_output=True,
+                          text=True, check=True).stdout
+    return dict(re.findall(r"(\w+)=(\S*)", text))
+
+
+def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
+        slurm_cluster, lammps_available, tmp_path, monkeypatch):
     """``granjet paper --scale paper``'s scripts, on the tiny jet: submit.sh queues pack.sh
     (one task: packing, tiles, decks, ``--prepare-only``) and job.sh after it (afterok),
-    which runs the prepared directory to the end and analyses it."""
+    which runs the prepared directory to the end and analyses it.
+
+    The packing (:data:`PAPER_PACKING`, made afresh in an empty ``GRANJET_CACHE``) needs
+    more than pack.sh's limit, here 1 min (the test's one change to the script: the
+    paper's is hours): the limit's warning (``--signal=B:TERM@50``; Slurm sends it at
+    its first look at the limits, up to 30 s into the job) reaches the script, which
+    passes it on; the packing saves its newest relaxation at once and exits 143; the job
+    requeues itself (the same job id) and its next allocation resumes the packing from
+    that save. Meanwhile job.sh waits (pending, reason Dependency: its afterok survives
+    the requeue) and runs once pack.sh has succeeded. A warning that comes before the
+    first relaxation has ended saves nothing and costs one more allocation; once one
+    saved, the test raises pack.sh's limit to 15 min, so that the rest ends in the next
+    allocation however loaded the machine is. About 3-5 min here."""
     from granjet.studies import paper
 
     tiny = tmp_path / "tiny.toml"
-    tiny.write_text(config.load("small").replace(**TINY).to_toml())
+    tiny.write_text(config.load("small").replace(**TINY, **PAPER_PACKING).to_toml())
     job = tmp_path / "job"
     paper.write_job(job, progress=lambda m: None, source=tiny)
-    assert "#SBATCH --ntasks=1" in (job / "pack.sh").read_text()
+    pack = (job / "pack.sh").read_text()
+    assert "#SBATCH --ntasks=1" in pack
+    limit = re.search(r"#SBATCH --time=\d+:00:00\n", pack).group(0)
+    pack = pack.replace(limit, "#SBATCH --time=1\n").replace("--signal=B:TERM@300",
+                                                             "--signal=B:TERM@50")
+    (job / "pack.sh").write_text(pack)
     monkeypatch.setenv("GRANJET_VENV", sys.prefix)  # the jobs inherit the environment
+    monkeypatch.setenv("GRANJET_CACHE", str(tmp_path / "cache"))  # the packing to make
+    t0 = time.time()
     submitted = subprocess.run(["bash", str(job / "submit.sh")], capture_output=True,
                                text=True, timeout=60)
     assert submitted.returncode == 0, submitted.stdout + submitted.stderr
     pack_id, run_id = re.search(r"pack job (\d+), run job (\d+)", submitted.stdout).groups()
-    deadline = time.time() + PATIENCE
-    while time.time() < deadline:
-        queue = subprocess.run(["squeue", "-h", "-j", f"{pack_id},{run_id}"],
+    pack_log = job / f"granjet-pack-{pack_id}.log"
+    extended, waiting = False, []
+    while True:
+        queue = subprocess.run(["squeue", "-h", "-j", f"{pack_id},{run_id}", "-o", "%i %T %r"],
                                capture_output=True, text=True).stdout
+        states = {ln.split()[0]: ln.split()[1:] for ln in queue.splitlines()}
+        text = pack_log.read_text() if pack_log.exists() else ""
+        if not extended and "saved after relaxation" in text:
+            subprocess.run(["scontrol", "update", f"JobId={pack_id}", "TimeLimit=15"],
+                           check=True)
+            extended = True
+        if states.get(pack_id, [""])[0] in ("PENDING", "REQUEUED") and "requeued at" in text:
+            waiting.append(states.get(run_id))  # job.sh, while pack.sh is between allocations
         if not queue.strip():
             break
-        time.sleep(3)
-    else:
-        pytest.fail(f"the paper's jobs did not end within {PATIENCE} s: {queue}")
-    pack_log = (job / f"granjet-pack-{pack_id}.log").read_text()
-    assert "prepared (packing, tiles, decks)" in pack_log, pack_log
+        assert time.time() - t0 < PATIENCE, f"the paper's jobs did not end in time: {queue}"
+        time.sleep(2)
+    text = pack_log.read_text()
+    print(f"\npack.sh and job.sh in {time.time() - t0:.0f} s; pack.sh's log:",
+          *[ln for ln in text.splitlines() if "FIRE steps" not in ln], sep="\n  ")
+    # stopped by the warning with its progress saved, requeued, resumed from that save
+    stops = re.findall(r"packing: stopped by SIGTERM, saved after relaxation (\d+) in (\S+);",
+                       text)
+    assert stops, text
+    saved, partial = stops[-1]
+    assert f"resumed from {partial} after {saved} relaxations" in text, text
+    assert "requeued at" in text and "allocation 2, on" in text, text
+    assert "prepared (packing, tiles, decks)" in text, text
+    assert not Path(partial).exists()  # the packing is whole: its checkpoint is gone
+    packed, ran = scontrol_job(pack_id), scontrol_job(run_id)
+    assert int(packed["Restarts"]) >= 1 and packed["JobState"] == "COMPLETED", packed
+    # job.sh waited through the requeue on its dependency, and ran after pack.sh's end
+    assert waiting and all(w == ["PENDING", "Dependency"] for w in waiting), waiting
+    assert ran["JobState"] == "COMPLETED" and ran["StartTime"] >= packed["EndTime"], ran
     run_log = (job / f"granjet-{run_id}.log").read_text()
     meta = json.loads((job / "run" / "run.json").read_text())
     assert meta["status"] == "complete", run_log

@@ -46,3 +46,79 @@ def test_submit_without_sbatch_says_so(tmp_path, monkeypatch):
     assert proc.returncode != 0 and "Traceback" not in proc.stderr
     assert "sbatch not found on PATH" in proc.stderr, proc.stderr
     assert not (tmp_path / "s").exists()  # nothing written
+
+
+def _paper_pack_script(tmp_path) -> str:
+    from granjet.studies import paper
+
+    paper.write_job(tmp_path / "job", progress=lambda m: None,
+                    source=config.EXAMPLES / "small.toml")
+    return (tmp_path / "job" / "pack.sh").read_text()
+
+
+def test_the_paper_pack_job_requeues_itself_as_a_sweeps_points_do(tmp_path):
+    """pack.sh (``granjet paper --scale paper``) asks for the time limit's warning and may
+    be requeued, with the sweeps' defaults (SIGTERM 300 s before, 20 requeues), and its
+    trap-and-requeue block is the points' one (one macro, inputs/slurm/requeue.sh.j2)."""
+    from granjet.deck.render import render
+
+    pack = _paper_pack_script(tmp_path)
+    for line in ("#SBATCH --signal=B:TERM@300", "#SBATCH --requeue",
+                 "#SBATCH --open-mode=append",  # a requeued job's log goes on, not anew
+                 "trap 'kill -TERM $pid 2>/dev/null' TERM",
+                 'if [ $status -eq 143 ] && [ "${SLURM_RESTART_COUNT:-0}" -lt 20 ]; then',
+                 '    scontrol requeue "$SLURM_JOB_ID" && exit 0'):
+        assert line + "\n" in pack, line
+    assert subprocess.run(["bash", "-n"], input=pack, text=True).returncode == 0
+    task = {"run_dir": "r", "config": "c", "log": "l", "failed": "f"}
+    points = render("slurm/points.sh.j2", tasks=[task], ntasks=1, time="1", signal=300,
+                    max_requeues=20, throttle=0, srun_mpi="", what="w", name="n",
+                    slurm_dir="s", sbatch=[], granjet="granjet")
+
+    def block(script):  # from the trap to the failed requeue's advice, which differs
+        start = script.index("trap ")
+        return script[start:script.index("scontrol requeue failed", start)].replace(
+            ' >>"$LOG"', "")
+
+    assert block(pack) == block(points)
+
+
+@pytest.mark.parametrize("restarts,requeued", [(0, True), (20, False)])
+def test_the_pack_scripts_trap_passes_sigterm_on_and_requeues_at_most_20_times(
+        tmp_path, restarts, requeued):
+    """The rendered pack.sh run by bash, with a stand-in ``granjet`` (it waits; SIGTERM
+    makes it exit 143, as the packing does) and ``scontrol`` (it records its arguments):
+    SIGTERM to the script reaches the run, and a 143 requeues the job while it has
+    requeues left (SLURM_RESTART_COUNT < 20), else the script exits 143."""
+    import os
+    import signal
+    import time
+
+    venv, job = tmp_path / "venv", tmp_path / "job"
+    (venv / "bin").mkdir(parents=True)
+    (venv / "bin" / "activate").write_text(f'PATH="{venv / "bin"}:$PATH"\n')
+    for name, body in (("granjet", "trap 'echo granjet got TERM; exit 143' TERM\n"
+                                    "touch started; while :; do sleep 0.1; done"),
+                       ("scontrol", f'echo "$@" > "{tmp_path / "scontrol.args"}"')):
+        (venv / "bin" / name).write_text(f"#!/bin/bash\n{body}\n")
+        (venv / "bin" / name).chmod(0o755)
+    script = _paper_pack_script(tmp_path)
+    env = {**os.environ, "GRANJET_VENV": str(venv), "SLURM_SUBMIT_DIR": str(job),
+           "SLURM_JOB_ID": "41", "SLURM_RESTART_COUNT": str(restarts)}
+    with open(tmp_path / "out.log", "w") as out:
+        proc = subprocess.Popen(["bash", str(job / "pack.sh")], env=env, stdout=out,
+                                stderr=subprocess.STDOUT)
+        deadline = time.time() + 30
+        while not (job / "started").exists():
+            assert time.time() < deadline and proc.poll() is None, \
+                (tmp_path / "out.log").read_text()
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGTERM)  # --signal=B:TERM: to the batch shell alone
+        status = proc.wait(timeout=30)
+    log = (tmp_path / "out.log").read_text()
+    assert "granjet got TERM" in log and "ended with exit status 143" in log, log
+    if requeued:
+        assert status == 0 and "requeued at" in log, log
+        assert (tmp_path / "scontrol.args").read_text().split() == ["requeue", "41"]
+    else:
+        assert status == 143 and not (tmp_path / "scontrol.args").exists(), log

@@ -31,6 +31,7 @@ from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt
 from granjet.config import plan as plan_mod
+from granjet.config.slurm import SlurmOptions
 from granjet.deck.render import render
 from granjet.errors import ConfigError, EngineError, arg
 from granjet.files import read_json, write_json_atomic, write_text_atomic
@@ -489,13 +490,16 @@ def write_job(out: Path, progress=log.info, source: Path | None = None) -> dict:
     # not wait for it and its time does not count against the run's limit
     pack_seconds = plan_mod.packing_seconds(cfg)
     numbers["packing_seconds"] = pack_seconds
+    slurm = SlurmOptions()  # the sweeps' defaults: SIGTERM 300 s before, 20 requeues
     write_text_atomic(out / "config.toml", src.read_text())
     write_json_atomic(out / "plan.json", numbers)
     scripts = {"job.sh": render("slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
                                 limit=max(1, math.ceil(3 * hours)), **est),
+               # requeued at its limit's warning, resuming the packing (paper_pack.sh.j2)
                "pack.sh": render("slurm/paper_pack.sh.j2", ranks=ranks,
                                  packing_minutes=pack_seconds / 60,
-                                 pack_limit=max(1, math.ceil(2 * pack_seconds / 3600))),
+                                 pack_limit=max(1, math.ceil(2 * pack_seconds / 3600)),
+                                 signal=slurm.signal, max_requeues=slurm.max_requeues),
                "submit.sh": render("slurm/paper_submit.sh.j2", ranks=ranks)}
     for name, text in scripts.items():
         write_text_atomic(out / name, text)
