@@ -18,6 +18,7 @@ still runs.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -240,9 +241,11 @@ def test_the_docs_single_run_script_resubmits_itself_until_the_run_is_done(
                     f"(over {len(logs)} jobs of the docs' script)")
 
 
-#: the paper job's test: the tiny jet fed from a packing of period 400 d (4200 disks), 50 s
-#: on a free core, 2-3 min on this loaded machine: it outlasts pack.sh's first 1-min allocation
-PAPER_PACKING = {"jet.repeat_length": 400.0}
+#: the paper job's test: the tiny jet fed from a packing of this period (d), made afresh:
+#: ``scancel``, 2100 disks (20 s on a free core, about 1 min on this loaded machine);
+#: ``time_limit``, 4200 disks (50 s on a free core, 3-4 min here), which outlasts a
+#: 1-min allocation whenever Slurm's warning comes in it
+PAPER_PACKING = {"scancel": 200.0, "time_limit": 400.0}
 
 
 def scontrol_job(job: str) -> dict[str, str]:
@@ -252,35 +255,43 @@ def scontrol_job(job: str) -> dict[str, str]:
     return dict(re.findall(r"(\w+)=(\S*)", text))
 
 
+@pytest.mark.parametrize("signal_by", ["scancel", pytest.param("time_limit",
+                                                               marks=pytest.mark.long)])
 def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
-        slurm_cluster, lammps_available, tmp_path, monkeypatch):
+        slurm_cluster, lammps_available, tmp_path, monkeypatch, signal_by):
     """``granjet paper --scale paper``'s scripts, on the tiny jet: submit.sh queues pack.sh
     (one task: packing, tiles, decks, ``--prepare-only``) and job.sh after it (afterok),
     which runs the prepared directory to the end and analyses it.
 
-    The packing (:data:`PAPER_PACKING`, made afresh in an empty ``GRANJET_CACHE``) needs
-    more than pack.sh's limit, here 1 min (the test's one change to the script: the
-    paper's is hours): the limit's warning (``--signal=B:TERM@50``; Slurm sends it at
-    its first look at the limits, up to 30 s into the job) reaches the script, which
-    passes it on; the packing saves its newest relaxation at once and exits 143; the job
-    requeues itself (the same job id) and its next allocation resumes the packing from
-    that save. Meanwhile job.sh waits (pending, reason Dependency: its afterok survives
-    the requeue) and runs once pack.sh has succeeded. A warning that comes before the
-    first relaxation has ended saves nothing and costs one more allocation; once one
-    saved, the test raises pack.sh's limit to 15 min, so that the rest ends in the next
-    allocation however loaded the machine is. About 3-5 min here."""
+    The packing (made afresh in an empty ``GRANJET_CACHE``) is stopped by a SIGTERM to
+    pack.sh's shell alone, as its time limit's warning (``--signal=B:TERM``) sends it:
+    the script passes it on; the packing saves its newest relaxation at once and exits
+    143; the job requeues itself (the same job id) and its next allocation resumes the
+    packing from that save. Meanwhile job.sh waits (pending, reason Dependency: its
+    afterok survives the requeue) and runs once pack.sh has succeeded.
+
+    ``scancel`` (the suite's, about 2 min here): the test sends that SIGTERM (``scancel
+    --batch --signal=TERM``) once the packing has reported a relaxation.
+    ``time_limit`` (``-m long``, 5 min here): Slurm sends it, pack.sh's limit being 1 min
+    (the test's one change to the script: the paper's is hours) and its warning
+    ``--signal=B:TERM@50`` (it comes at Slurm's first look at the limits, up to 30 s into
+    the job). A warning that comes before the first relaxation has ended saves nothing
+    and costs one more allocation; once one saved, the test raises pack.sh's limit to
+    15 min, so that the rest ends in the next allocation however loaded the machine is."""
     from granjet.studies import paper
 
     tiny = tmp_path / "tiny.toml"
-    tiny.write_text(config.load("small").replace(**TINY, **PAPER_PACKING).to_toml())
+    tiny.write_text(config.load("small").replace(
+        **TINY, **{"jet.repeat_length": PAPER_PACKING[signal_by]}).to_toml())
     job = tmp_path / "job"
     paper.write_job(job, progress=lambda m: None, source=tiny)
     pack = (job / "pack.sh").read_text()
     assert "#SBATCH --ntasks=1" in pack
-    limit = re.search(r"#SBATCH --time=\d+:00:00\n", pack).group(0)
-    pack = pack.replace(limit, "#SBATCH --time=1\n").replace("--signal=B:TERM@300",
-                                                             "--signal=B:TERM@50")
-    (job / "pack.sh").write_text(pack)
+    if signal_by == "time_limit":
+        limit = re.search(r"#SBATCH --time=\d+:00:00\n", pack).group(0)
+        pack = pack.replace(limit, "#SBATCH --time=1\n").replace("--signal=B:TERM@300",
+                                                                 "--signal=B:TERM@50")
+        (job / "pack.sh").write_text(pack)
     monkeypatch.setenv("GRANJET_VENV", sys.prefix)  # the jobs inherit the environment
     monkeypatch.setenv("GRANJET_CACHE", str(tmp_path / "cache"))  # the packing to make
     t0 = time.time()
@@ -288,13 +299,22 @@ def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
                                text=True, timeout=60)
     assert submitted.returncode == 0, submitted.stdout + submitted.stderr
     pack_id, run_id = re.search(r"pack job (\d+), run job (\d+)", submitted.stdout).groups()
+    # the same packing never stopped, beside it, in a cache of its own
+    with open(tmp_path / "reference.log", "w") as fh:
+        reference = subprocess.Popen([*GRANJET, "run", tiny, "--out", tmp_path / "reference",
+                                      "--prepare-only"], stdout=fh, stderr=fh,
+                                     env={**os.environ,
+                                          "GRANJET_CACHE": str(tmp_path / "cache-ref")})
     pack_log = job / f"granjet-pack-{pack_id}.log"
-    extended, waiting = False, []
+    signalled, extended, waiting = signal_by != "scancel", signal_by != "time_limit", []
     while True:
         queue = subprocess.run(["squeue", "-h", "-j", f"{pack_id},{run_id}", "-o", "%i %T %r"],
                                capture_output=True, text=True).stdout
         states = {ln.split()[0]: ln.split()[1:] for ln in queue.splitlines()}
         text = pack_log.read_text() if pack_log.exists() else ""
+        if not signalled and "packing: compressed to phi" in text:
+            subprocess.run(["scancel", "--batch", "--signal=TERM", pack_id], check=True)
+            signalled = True
         if not extended and "saved after relaxation" in text:
             subprocess.run(["scontrol", "update", f"JobId={pack_id}", "TimeLimit=15"],
                            check=True)
@@ -304,7 +324,7 @@ def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
         if not queue.strip():
             break
         assert time.time() - t0 < PATIENCE, f"the paper's jobs did not end in time: {queue}"
-        time.sleep(2)
+        time.sleep(1)
     text = pack_log.read_text()
     print(f"\npack.sh and job.sh in {time.time() - t0:.0f} s; pack.sh's log:",
           *[ln for ln in text.splitlines() if "FIRE steps" not in ln], sep="\n  ")
@@ -317,6 +337,13 @@ def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
     assert "requeued at" in text and "allocation 2, on" in text, text
     assert "prepared (packing, tiles, decks)" in text, text
     assert not Path(partial).exists()  # the packing is whole: its checkpoint is gone
+    # resumed to the same bits: its tiles are those of the packing never stopped
+    assert reference.wait(timeout=PATIENCE) == 0, (tmp_path / "reference.log").read_text()
+    tiles = sorted(p.name for p in (job / "run").glob("tile.*.data"))
+    assert tiles and tiles == sorted(p.name for p in (tmp_path / "reference").glob("tile.*"))
+    for name in tiles:
+        assert (job / "run" / name).read_bytes() == (tmp_path / "reference" / name
+                                                      ).read_bytes(), name
     packed, ran = scontrol_job(pack_id), scontrol_job(run_id)
     assert int(packed["Restarts"]) >= 1 and packed["JobState"] == "COMPLETED", packed
     # job.sh waited through the requeue on its dependency, and ran after pack.sh's end
