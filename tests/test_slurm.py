@@ -335,6 +335,8 @@ def test_the_paper_job_packs_on_one_task_requeues_at_its_limit_then_runs(
     saved, partial = stops[-1]
     assert f"resumed from {partial} after {saved} relaxations" in text, text
     assert "requeued at" in text and "allocation 2, on" in text, text
+    # granjet said it in one line (no second "granjet: stopped by ...") and exited 143
+    assert "ended with exit status 143" in text and "granjet: stopped by" not in text, text
     assert "prepared (packing, tiles, decks)" in text, text
     assert not Path(partial).exists()  # the packing is whole: its checkpoint is gone
     # resumed to the same bits: its tiles are those of the packing never stopped

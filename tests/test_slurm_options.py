@@ -102,7 +102,7 @@ def test_the_pack_scripts_trap_passes_sigterm_on_and_requeues_at_most_20_times(
                        ("scontrol", f'echo "$@" > "{tmp_path / "scontrol.args"}"')):
         (venv / "bin" / name).write_text(f"#!/bin/bash\n{body}\n")
         (venv / "bin" / name).chmod(0o755)
-    script = _paper_pack_script(tmp_path)
+    _paper_pack_script(tmp_path)  # writes job/pack.sh
     env = {**os.environ, "GRANJET_VENV": str(venv), "SLURM_SUBMIT_DIR": str(job),
            "SLURM_JOB_ID": "41", "SLURM_RESTART_COUNT": str(restarts)}
     with open(tmp_path / "out.log", "w") as out:
