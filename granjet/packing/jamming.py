@@ -1032,14 +1032,12 @@ def _run_protocol(jam: _Jammer, p, packing_fraction, say):
         signum = getattr(stop, "signum", signal.SIGINT)
         checkpoint = jam.checkpoint
         if checkpoint is not None:
-            checkpoint.save(jam)
-        if checkpoint is None:
-            said = "nothing saved (no checkpoint)"
-        elif checkpoint.relaxations_saved:
+            checkpoint.save(jam)  # the newest relaxation's state, unless saved already
+        if checkpoint is not None and checkpoint.relaxations_saved:
             said = (f"saved after relaxation {checkpoint.relaxations_saved} in "
                     f"{checkpoint.path}; the same command resumes it from there")
         else:
-            said = "before its first relaxation ended: nothing to save"
+            said = "before its first relaxation ended: nothing saved"
         log.info(f"packing: stopped by {signal.Signals(signum).name}, {said}")
         raise Stopped(signum, told=True) from None
 
