@@ -35,11 +35,12 @@ in the meridian plane: the direction, from the downward axis, of the momentum th
 carries per unit time out of a closed surface of revolution around the disk (the planar
 control box's side as the cylinder r = half width, its bottom the plane y = -depth; in a
 box as small as small3d's the plane cuts the 3 d-thick disk, which moves Psi0 by 0.2 deg
-against a surface below all of it, docs/round-jet.md), the contact stress across it counted; the exit speed is that momentum flux over the mass
-flux. The cone (region) rule, ``psi0_region`` (:func:`cone_sums`), is the direction of the
-mass-weighted mean velocity (``sum m u_r``, ``sum m u_y``) of the mobile grains beyond the
-disk's edge and lower than its surface, both by D_jet/4 (the planar streams' margin),
-moving away from the axis; its exit speed is the norm of that mean velocity.
+against a surface below all of it, docs/round-jet.md), the contact stress across it
+counted; the exit speed is that momentum flux over the mass flux. The cone (region) rule,
+``psi0_region`` (:func:`cone_sums`), is the direction of the mass-weighted mean velocity
+(``sum m u_r``, ``sum m u_y``) of the mobile grains beyond the disk's edge and lower than
+its surface, both by D_jet/4 (the planar streams' margin), moving away from the axis; its
+exit speed is the norm of that mean velocity.
 """
 
 from __future__ import annotations
