@@ -521,6 +521,9 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make, 
             os.kill(os.getpid(), signal.SIGTERM)  # seen at once, as LAMMPS returns
 
     said = []
+    scratch = tmp_path / "tmp"  # the packings' LAMMPS directories (tempfile's)
+    scratch.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
     if how == "after_save":
         monkeypatch.setattr(jamming, "CHECKPOINT_SECONDS", 0.0)  # save after every one
         monkeypatch.setattr(jamming._Jammer, "relax", killed_after_half)
@@ -545,6 +548,7 @@ def test_a_killed_packing_resumes_to_the_same_bits(tmp_path, monkeypatch, make, 
         assert stop.value.told  # one line said it, none more from the CLI
         assert said == [f"packing: stopped by SIGTERM, saved after relaxation {half} in "
                         f"{partial[0]}; the same command resumes it from there"], said
+        assert not list(scratch.iterdir())  # a stop leaves no LAMMPS directory behind
     said = []
     cpu0 = time.process_time()
     resumed = make(tmp_path / "killed", progress=said.append)

@@ -1147,12 +1147,17 @@ def _generate(width, length, packing_fraction, polydispersity, seed, progress, r
             f"after {int(np.sum(saved['kinds'] == 'relax'))} relaxations")
     jam.checkpoint = checkpoint
     try:
-        final, jammed, info = _run_protocol(jam, p, packing_fraction, say)
-        ly, pos = jam.state()
-        diam = jam.diameters()
-        info.update(relaxations=jam.relaxations, fire_iterations=jam.iterations)
-    finally:
-        jam.close()
+        try:
+            final, jammed, info = _run_protocol(jam, p, packing_fraction, say)
+            ly, pos = jam.state()
+            diam = jam.diameters()
+            info.update(relaxations=jam.relaxations, fire_iterations=jam.iterations)
+        finally:
+            jam.close()
+    except Stopped:
+        if not keep:  # what a resume needs is in the checkpoint, not in run_dir
+            _remove(run_dir)
+        raise
     if not keep:
         _remove(run_dir)
     x, y = _wrapped(width, ly, pos)
