@@ -328,6 +328,13 @@ def test_predictions_use_what_this_machine_measured(tmp_path, monkeypatch):
     rate, source = plan_mod.throughput()
     assert rate == 10.0e6 and "last 2 serial lammps" in source
     assert plan_mod.throughput("liggghts")[0] == plan_mod.THROUGHPUT
+    # the newest KEEP_RUNS of each engine are kept: a round jet's rate stays through a
+    # longer stream of planar runs
+    plan_mod.record_throughput(5.0e6, 300.0, 1, "lammps-3d")
+    for _ in range(plan_mod.KEEP_RUNS + 1):
+        plan_mod.record_throughput(10.0e6, 300.0, 1, "lammps")
+    assert plan_mod.throughput("lammps-3d")[0] == 5.0e6
+    assert f"last {plan_mod.KEEP_RUNS} serial lammps" in plan_mod.throughput()[1]
     # the packing's own cost grows with its disks: the default's is about a minute
     before, source = plan_mod.packing_estimate(config.load())
     assert 30 < before < 120 and "development machine" in source

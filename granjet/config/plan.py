@@ -94,7 +94,8 @@ def _throughput_file() -> Path:
 
 def record_throughput(atom_steps_per_second: float, engine_seconds: float, ranks: int,
                       engine: str) -> None:
-    """Keep what a finished run measured (the newest :data:`KEEP_RUNS`), for
+    """Keep what a finished run measured (the newest :data:`KEEP_RUNS` of each engine,
+    so that a stream of planar runs does not push out the round jet's), for
     :func:`throughput`: atom-steps per CPU second of a core (so that other work sharing
     the machine does not lower it); runs shorter than :data:`MIN_ENGINE_SECONDS` are not
     kept."""
@@ -111,7 +112,14 @@ def record_throughput(atom_steps_per_second: float, engine_seconds: float, ranks
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(runs[-KEEP_RUNS:], indent=1))
+        counts: dict = {}
+        kept = []
+        for r in reversed(runs):  # newest first
+            engine = r.get("engine") if isinstance(r, dict) else None
+            counts[engine] = counts.get(engine, 0) + 1
+            if counts[engine] <= KEEP_RUNS:
+                kept.append(r)
+        tmp.write_text(json.dumps(kept[::-1], indent=1))
         os.replace(tmp, path)
     except OSError:
         pass  # a read-only home: predictions keep the default
