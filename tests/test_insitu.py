@@ -354,6 +354,18 @@ def test_insitu_sums_without_the_flux_give_the_region_estimator(both, tmp_path):
     assert a["psi0_deg"] == pytest.approx(b["psi0_region_deg"], rel=1e-12)
 
 
+def assert_same_sums(ours, ref):
+    """Two runs' in-situ sums (:class:`granjet.fields.insitu.InSituSums`) equal bit for
+    bit: their frames, blocks, bins, streams and fluxes."""
+    assert ours.steps == ref.steps and ours.step == ref.step
+    np.testing.assert_array_equal(ours.frames_per_block, ref.frames_per_block)
+    np.testing.assert_array_equal(ours.sums, ref.sums)
+    np.testing.assert_array_equal(ours.streams, ref.streams)
+    np.testing.assert_array_equal(ours.fluxes, ref.fluxes)
+    np.testing.assert_array_equal(ours.flux_frames, ref.flux_frames)
+    assert ours.outside == ref.outside
+
+
 def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed_and_resumed):
     """Killed two frames past a checkpoint, resumed from it as an insitu-only run: it
     re-bins those two frames (and the rest) onto the checkpointed sums, and the result is
@@ -364,13 +376,7 @@ def test_killed_and_resumed_insitu_run_gives_the_uninterrupted_sums(both, killed
     out, partial = killed_and_resumed
     ref = insitu.InSituSums.load(both / "insitu.h5")
     ours = insitu.InSituSums.load(out / "insitu.h5")
-    assert ours.steps == ref.steps and ours.step == ref.step
-    np.testing.assert_array_equal(ours.frames_per_block, ref.frames_per_block)
-    np.testing.assert_array_equal(ours.sums, ref.sums)
-    np.testing.assert_array_equal(ours.streams, ref.streams)
-    np.testing.assert_array_equal(ours.fluxes, ref.fluxes)
-    np.testing.assert_array_equal(ours.flux_frames, ref.flux_frames)
-    assert ours.outside == ref.outside
+    assert_same_sums(ours, ref)
     assert 0 < partial.n_frames < ref.n_frames
     # and checkpoint hygiene: only the last checkpoint's sums remain
     assert sorted(p.name for p in (out / "checkpoints").glob("insitu.*.h5")) == \

@@ -30,14 +30,13 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 import pytest
 
 from granjet import config
 from granjet.config import derived
 from granjet.fields import insitu
 from granjet.workflow import run
-from test_insitu import SMALL, check_fields, check_fluxes, check_sums
+from test_insitu import SMALL, assert_same_sums, check_fields, check_fluxes, check_sums
 from test_launcher import HUNG
 
 pytestmark = [pytest.mark.lammps, pytest.mark.mpi]
@@ -131,10 +130,4 @@ def test_stopped_two_rank_run_has_the_uninterrupted_insitu_only_sums(tiny_toml, 
     assert not (plain / "dumps").exists()
     ref = insitu.InSituSums.load(plain / "insitu.h5")
     ours = insitu.InSituSums.load(stopped[0] / "insitu.h5")
-    assert ours.steps == ref.steps and ours.step == ref.step
-    np.testing.assert_array_equal(ours.frames_per_block, ref.frames_per_block)
-    np.testing.assert_array_equal(ours.sums, ref.sums)
-    np.testing.assert_array_equal(ours.streams, ref.streams)
-    np.testing.assert_array_equal(ours.fluxes, ref.fluxes)
-    np.testing.assert_array_equal(ours.flux_frames, ref.flux_frames)
-    assert ours.outside == ref.outside
+    assert_same_sums(ours, ref)
