@@ -87,3 +87,40 @@ def test_mean_flow_outflux_of_a_uniform_spreading_flow(folded):
     expected = 2 * e * 0.6 * (depth + top) + e * 0.5 * 2 * W
     assert mean_flow_outflux(density, ux, uy, grid, W, depth, top) == pytest.approx(
         expected, rel=1e-9)
+
+
+@pytest.mark.parametrize("phi", [0.0, 0.8])
+def test_the_budgets_error_is_that_of_its_frames_with_their_correlation_time(phi):
+    """Per-frame sums with a known noise: the energy inflow 1 through the top every
+    frame, an outflow 0.5 + x_t through the right side, x_t AR(1) with coefficient phi
+    and stationary sd sigma. The dissipated fraction's error is then sigma sqrt(2 tau /
+    n), tau = (1 + phi) / (2 (1 - phi)) (1/2 for independent frames). Its frames estimate
+    must be that to 15 % (the estimate's own scatter: about sqrt(2 (2M + 1) / n) in tau,
+    Sokal, i.e. 3-9 % here for n = 4000), and the quoted error the larger of it and the
+    four blocks' scatter."""
+    from granjet.fields.budget import budget_results
+
+    rng = np.random.default_rng(3)
+    n, sigma = 4000, 0.05
+    x = np.empty(n)
+    x[0] = rng.normal(0.0, sigma)
+    for t in range(1, n):  # stationary AR(1): innovations of sd sigma sqrt(1 - phi^2)
+        x[t] = phi * x[t - 1] + rng.normal(0.0, sigma * np.sqrt(1 - phi * phi))
+    energy = BUDGET_SUMS.index("energy_translation")
+    mass = BUDGET_SUMS.index("mass")
+    frames = np.zeros((n, len(SIDES), len(BUDGET_SUMS)))
+    frames[:, SIDES.index("top"), energy] = -1.0
+    frames[:, SIDES.index("right"), energy] = 0.5 + x
+    frames[:, SIDES.index("top"), mass] = -1.0
+    frames[:, SIDES.index("right"), mass] = 1.0
+    blocks = frames.reshape(4, n // 4, len(SIDES), len(BUDGET_SUMS)).sum(axis=1)
+    r = budget_results(blocks, [n // 4] * 4, frame_sums=frames)
+    tau = (1 + phi) / (2 * (1 - phi))
+    expected = sigma * np.sqrt(2 * tau / n)
+    assert r["dissipation"] == pytest.approx(0.5 - x.mean(), abs=1e-12)
+    assert r["dissipation_err_frames"] == pytest.approx(expected, rel=0.15)
+    assert r["dissipation_err"] == max(r["dissipation_err_frames"], r["dissipation_err_blocks"])
+    assert r["mass_out_over_in_err"] == 0.0  # no noise in the mass
+    # without frame sums: the blocks' error alone
+    assert budget_results(blocks, [n // 4] * 4)["dissipation_err"] == \
+        r["dissipation_err_blocks"]

@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from granjet.fields.coarse import FrameAnalysis, Results, block_error
+from granjet.fields.coarse import FrameAnalysis, Results, block_error, correlated_error
 
 #: the quantities summed per frame and side: mass, y-momentum and energy outflow
 #: (translation, rotation, and the contact stress's work), and the grains counted
@@ -131,7 +131,9 @@ class ControlBudget(FrameAnalysis):
     results.inflow_mass, results.inflow_energy : float
         Through the top, per unit time (grain mass x U0 / d and x U0^3 / d).
     results.mass_out_over_in, results.energy_out_over_in : float
-        Through the sides and bottom over through the top, with block errors ``_err``.
+        Through the sides and bottom over through the top, with errors ``_err``: the
+        larger of the block error (``_err_blocks``) and the per-frame series' error with
+        its correlation time (``_err_frames``, :func:`budget_results`).
     results.momentum_out : float
         The net y-momentum outflow of the box (the target's force on the grains in a
         steady state), grain mass x U0^2 / d, with its block error.
@@ -156,15 +158,18 @@ class ControlBudget(FrameAnalysis):
 
     def _prepare(self):
         self._sums = np.zeros((self.n_blocks, len(SIDES), len(BUDGET_SUMS)))
+        self._frame_sums = []
 
     def _single_frame(self):
         f = self._frame
-        self._sums[self._block] += side_sums(f.pos, f.vel, f.omega, f.radius, f.mass,
-                                             f.virial, self.half_width, self.depth,
-                                             self.top, self.strip)
+        s = side_sums(f.pos, f.vel, f.omega, f.radius, f.mass, f.virial, self.half_width,
+                      self.depth, self.top, self.strip)
+        self._sums[self._block] += s
+        self._frame_sums.append(s)
 
     def _conclude(self):
-        self._results = budget_results(self._sums, self.frames_per_block)
+        self._results = budget_results(self._sums, self.frames_per_block,
+                                       frame_sums=np.array(self._frame_sums))
         self._results.update(half_width=self.half_width, depth=self.depth, top=self.top,
                              strip=self.strip)
 
@@ -191,16 +196,61 @@ def _numbers(s: np.ndarray, frames: int) -> dict:
                 "energy_out_stress": rest[:, energy[2]].sum() / e_in}
 
 
-def budget_results(sums, frames_per_block) -> Results:
-    """:class:`ControlBudget`'s results from its per-block sums."""
+#: the budget's numbers that get errors
+ERROR_KEYS = ("mass_out_over_in", "energy_out_over_in", "momentum_out", "momentum_out_sides",
+              "momentum_per_mass_out", "dissipation")
+
+
+def _frame_series(frame_sums, total: dict) -> dict:
+    """Per key of :data:`ERROR_KEYS`, the per-frame series whose mean moves that number
+    as the ratio of means does, to first order (the delta method: for R = A/B, ``(a_i -
+    R b_i) / mean(b)``), from per-frame sums (frames, 4, len(BUDGET_SUMS))."""
+    f = np.asarray(frame_sums, float)
+    mass, mom = BUDGET_SUMS.index("mass"), BUDGET_SUMS.index("momentum_y")
+    energy = [BUDGET_SUMS.index(k) for k in ("energy_translation", "energy_rotation",
+                                             "energy_stress")]
+    m_in, m_out = -f[:, 0, mass], f[:, 1:, mass].sum(axis=1)
+    e_in, e_out = -f[:, 0][:, energy].sum(axis=1), f[:, 1:][:, :, energy].sum(axis=(1, 2))
+    p_sides = f[:, 1:, mom].sum(axis=1)
+
+    def ratio(a, b, r):
+        return (a - r * b) / b.mean()
+
+    energy_ratio = ratio(e_out, e_in, total["energy_out_over_in"])
+    return {"mass_out_over_in": ratio(m_out, m_in, total["mass_out_over_in"]),
+            "energy_out_over_in": energy_ratio,
+            "dissipation": -energy_ratio,
+            "momentum_out": f[:, :, mom].sum(axis=1),
+            "momentum_out_sides": p_sides,
+            "momentum_per_mass_out": ratio(p_sides, m_out, total["momentum_per_mass_out"])}
+
+
+def budget_results(sums, frames_per_block, frame_sums=None) -> Results:
+    """:class:`ControlBudget`'s results from its per-block sums and, if given, its
+    per-frame sums (frames, 4, len(BUDGET_SUMS)).
+
+    Each number's error ``_err`` is the larger of the scatter of its block values
+    (``_err_blocks``) and the error of the mean of its per-frame series with that
+    series' correlation time (``_err_frames``, :func:`granjet.fields.coarse.correlated_error`;
+    NaN without frame sums or with fewer than 4 frames): four blocks' scatter is itself
+    uncertain by ~40 % and reads low as often as high (20 d, two seeds: the dissipated
+    fraction 0.440 and 0.462 against a block error of 0.003; the frames' error, 0.0075,
+    covers it), the rule Psi0 and the exit speed follow (:mod:`granjet.fields.ejecta`).
+    """
     sums = np.asarray(sums, float)
     frames = np.asarray(frames_per_block)
     total = _numbers(sums.sum(axis=0), int(frames.sum()))
     blocks = [_numbers(s, int(n)) for s, n in zip(sums, frames) if n > 0]
     out = dict(total)
-    for key in ("mass_out_over_in", "energy_out_over_in", "momentum_out", "momentum_out_sides",
-                "momentum_per_mass_out", "dissipation"):
-        out[f"{key}_err"] = block_error([b[key] for b in blocks])
+    series = (_frame_series(frame_sums, total)
+              if frame_sums is not None and len(frame_sums) >= 4 else None)
+    for key in ERROR_KEYS:
+        out[f"{key}_err_blocks"] = block_error([b[key] for b in blocks])
+        out[f"{key}_err_frames"] = (correlated_error(series[key])["err"]
+                                    if series is not None else math.nan)
+        parts = [v for v in (out[f"{key}_err_blocks"], out[f"{key}_err_frames"])
+                 if math.isfinite(v)]
+        out[f"{key}_err"] = max(parts) if parts else math.nan
     return Results(sums=sums, frames_per_block=frames, **out)
 
 
