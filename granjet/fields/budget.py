@@ -136,7 +136,7 @@ class ControlBudget(FrameAnalysis):
         its correlation time (``_err_frames``, :func:`budget_results`).
     results.momentum_out : float
         The net y-momentum outflow of the box (the target's force on the grains in a
-        steady state), grain mass x U0^2 / d, with its block error.
+        steady state), grain mass x U0^2 / d, with its error (as above).
     results.momentum_out_sides : float
         The same through the sides and bottom alone (the top's inflow left out: the
         engine knows it better, see :func:`granjet.analysis.pipeline._budget_numbers`).
@@ -146,7 +146,7 @@ class ControlBudget(FrameAnalysis):
         outflow.
     results.dissipation : float
         Net energy inflow over the energy inflow through the top (0: nothing dissipated),
-        with its block error.
+        with its error (as above).
     results.half_width, results.depth, results.top, results.strip : float
     """
 

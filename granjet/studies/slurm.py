@@ -199,7 +199,8 @@ def point_states(out: Path) -> dict:
         row = {"point": entry["point"], "seed": entry["seed"], "state": state, "job": job,
                "run_dir": str(p_dir), "progress": _progress(p_dir)}
         if state == "shared":
-            row["progress"] = f"from {Path(entry['trajectory_of']).name}'s dumps, by the table job"
+            source = Path(entry["trajectory_of"])
+            row["progress"] = f"from {source.parent.name}/{source.name}'s dumps, by the table job"
         if queued is not None and queued[1] not in ("", "None"):
             row["reason"] = queued[1]
         if state == "failed":
