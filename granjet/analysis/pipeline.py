@@ -464,13 +464,23 @@ def _analyze(run_dir: Path, info: dict, complete_frames: bool, reader: str,
     store.pop("p_max")
     store.update(euler)
     store["compare_region"] = region
+    store["near_region"] = regions["near"]
+    errs = fields_mod.bin_errors(r.block_fields, r.block_frames, fields,
+                                 ("divergence", "curl"))
+    store.update({f"{name}_err": v for name, v in errs.items()})
     units = dict(FIELD_UNITS)
     units.update(valid=("bin has >= min_samples grain samples", "1"),
                  euler_speed=("Euler |u|/U0 at the bin centre", "U0"),
                  euler_pressure=("Euler pressure", "rho U0^2"),
                  euler_p_over_pmax=("Euler p/p_max (p_max = 1/2)", "p_max"),
                  euler_inside=("bin centre inside the Euler fluid", "1"),
-                 compare_region=("bins where DEM and Euler are compared", "1"))
+                 compare_region=("bins where DEM and Euler are compared", "1"),
+                 near_region=("bins inside the jet within D_jet of the target: the "
+                              "divergence and vorticity statistics' region", "1"),
+                 divergence_err=("block error of the window's divergence in each bin "
+                                 "(low when blocks are correlated)", "U0/D_tar"),
+                 curl_err=("block error of the window's curl in each bin (low when "
+                           "blocks are correlated)", "U0/D_tar"))
     h5 = write_fields(
         run_dir / FIELDS_FILE, grid.x, grid.y, store,
         block_sums={name: r.sums[:, k] for k, name in enumerate(SUMS)},

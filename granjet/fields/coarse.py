@@ -550,6 +550,30 @@ def noise_floor(block_fields: Sequence[dict], grid: Grid, region, target_width: 
             "patterns": len(patterns), "samples": int(min(div.size, curl.size))}
 
 
+def bin_errors(block_fields: Sequence[dict], frames, mean: dict, names) -> dict:
+    """Each bin's error of the window mean of each field in ``names``, from the blocks.
+
+    With block weights w_b = frames_b / frames (a block's variance sigma^2 / w_b if the
+    window mean's is sigma^2), ``sum_b w_b (f_b - f)^2 / (B - 1)`` has expectation
+    sigma^2 for any true field; for B equal blocks it is the squared standard error of
+    their mean. ``mean`` holds the window's fields (f); NaN where a block or the mean
+    is NaN, or with fewer than two blocks. Like every block error this is low when the
+    blocks are correlated (the fields' slow fluctuations: docs/results.md measures by
+    how much, from reruns with other seeds).
+    """
+    B = len(block_fields)
+    w = np.asarray(frames, float)
+    out = {}
+    for name in names:
+        f = np.asarray(mean[name], float)
+        if B < 2 or w.shape != (B,):
+            out[name] = np.full(f.shape, np.nan)
+            continue
+        dev = np.stack([np.asarray(b[name], float) for b in block_fields]) - f
+        out[name] = np.sqrt(np.tensordot(w / w.sum(), dev ** 2, axes=1) / (B - 1))
+    return out
+
+
 FIELD_UNITS = {
     "number_density": ("grains per d^2", "1/d^2"),
     "packing_fraction": ("area fraction of grains (centre-in-bin estimate)", "1"),

@@ -25,6 +25,7 @@ from scipy.stats import chi2 as chi2_dist
 
 from granjet.analysis import plots
 from granjet.analysis.numbers import fmt
+from granjet.studies import fieldcheck
 from granjet.files import read_json
 from granjet.euler import JetImpact
 
@@ -629,6 +630,8 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
                        ("budget_dissipation", "dissipated / in"),
                        ("divergence_median", "divergence median"),
                        ("vorticity_median", "vorticity median"))
+#: the medians whose moves the signed fields judge (granjet.studies.fieldcheck)
+MEDIAN_FIELDS = {"divergence_median": "divergence", "vorticity_median": "curl"}
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
@@ -676,6 +679,18 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
             if big:
                 resolved.append(f"{name} at {key} = {x[i]:g}")
         numbers["changes"][name] = rows
+    numbers["fields"] = fieldcheck.field_changes(load(table).get("rows", []), key, default)
+    numbers["median_moves"] = []
+    for name, field in MEDIAN_FIELDS.items():
+        moved = {r[key] for r in numbers["changes"].get(name, []) if r["resolved"]}
+        test = {r[key]: r for r in numbers["fields"].get(field, {}).get("changes", [])}
+        for v in sorted(moved):
+            if v in test and not test[v]["resolved"]:
+                # the median moved, the signed field did not: noise, not a change
+                resolved.remove(f"{name} at {key} = {v:g}")
+                numbers["median_moves"].append(f"{name} at {key} = {v:g}")
+        resolved += [f"{field} field at {key} = {r[key]:g}" for r in test.values()
+                     if r["resolved"]]
     numbers["converged"] = bool(at.size) and not resolved
     numbers["resolved_changes"] = resolved
     widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
@@ -698,7 +713,29 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
                 + "; ".join(numbers["resolved_changes"])
                 + f" move by more than {RESOLVED:g} errors from the default "
                   f"{numbers['default']:g}")
+    text += "".join(f"; {verdict}" for verdict in field_verdicts(key, numbers))
     return text + "".join(f"; {verdict}" for verdict in floor_verdicts(numbers))
+
+
+def field_verdicts(key: str, numbers: dict) -> list[str]:
+    """Per signed field (divergence, curl): its chi2/dof against the default's at each
+    knob value beside the seed pairs' yardstick, and the medians' moves it overrules."""
+    out = []
+    for name, label in fieldcheck.FIELDS:
+        f = numbers.get("fields", {}).get(name)
+        if not f or not f["changes"]:
+            continue
+        vals = ", ".join(f"{r['chi2_dof']:.2f} at {r[key]:g}" for r in f["changes"])
+        moved = [r for r in f["changes"] if r["resolved"]]
+        out.append(f"{label} chi2/dof against the default's {vals}, seed pairs "
+                   f"{f['yardstick']:.2f} ± {f['yardstick_sd']:.2f} over "
+                   f"{len(f['seed_pairs'])}: "
+                   + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
+                      else "unchanged"))
+    if numbers.get("median_moves"):
+        out.append("the move of " + ", ".join(numbers["median_moves"]) + " is the noise "
+                   "of the near-axis bins (the signed field is unchanged), not counted")
+    return out
 
 
 def convergence_table(knobs: dict, labels: dict) -> str:
@@ -710,7 +747,8 @@ def convergence_table(knobs: dict, labels: dict) -> str:
     study name -> (key, label)."""
     names = [n for n, _ in CONVERGENCE_NUMBERS]
     head = ("| knob | value (default) | " + " | ".join(lab for _, lab in CONVERGENCE_NUMBERS)
-            + " |\n|" + " --- |" * (len(names) + 2))
+            + "".join(f" | {lab} chi2/dof (seeds')" for _, lab in fieldcheck.FIELDS)
+            + " |\n|" + " --- |" * (len(names) + len(fieldcheck.FIELDS) + 2))
     rows, sentences = [], []
     for study, numbers in knobs.items():
         if not numbers.get("changes"):
@@ -725,6 +763,14 @@ def convergence_table(knobs: dict, labels: dict) -> str:
                     cells.append("-")
                     continue
                 cell = f"{r['change']:+.2g} ± {r['change_err']:.2g}"
+                cells.append(f"**{cell}**" if r["resolved"] else cell)
+            for field, _ in fieldcheck.FIELDS:
+                f = numbers.get("fields", {}).get(field, {})
+                r = next((r for r in f.get("changes", []) if r[key] == v), None)
+                if r is None or not math.isfinite(r["chi2_dof"]):
+                    cells.append("-")
+                    continue
+                cell = f"{r['chi2_dof']:.2f} ({f['yardstick']:.2f} ± {f['yardstick_sd']:.2f})"
                 cells.append(f"**{cell}**" if r["resolved"] else cell)
             rows.append(f"| {label} | {v:g} ({numbers['default']:g}) | " + " | ".join(cells)
                         + " |")

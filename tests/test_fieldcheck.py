@@ -1,0 +1,111 @@
+"""The convergence study's field test (granjet.studies.fieldcheck): a knob that leaves the
+signed divergence and curl fields alone is converged in them even when a median of their
+absolute values moves, and one that shifts a field is not. Synthetic fields.h5 files,
+with bin noise larger than the block errors they quote (as the runs' slow fluctuations
+make it: docs/results.md), so the test leans on its seed-pair yardstick, not on the
+block errors being right."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from granjet.fields.coarse import bin_errors
+from granjet.fields.h5io import write_fields
+from granjet.studies import fieldcheck
+from granjet.studies import figures as studies
+
+KEY = "grains.steps_per_collision"
+VALUES = (12.5, 25.0, 50.0)
+ERR = 0.05      # each bin's quoted block error (U0/D_tar)
+SLOW = 1.3      # the true noise over the quoted error (the runs' seed pairs: ~1.1-1.3)
+
+
+def _runs(tmp_path, shift: float, seed: int = 0) -> list[dict]:
+    """Three seeds per knob value; at 12.5 the curl field is shifted by ``shift`` in every
+    near bin. Rows as a sweep table holds them."""
+    rng = np.random.default_rng(seed)
+    x, y = np.arange(10) + 0.5, np.arange(12) + 0.5
+    X, Y = np.meshgrid(x, y)
+    truth = np.sin(X / 3) * np.cos(Y / 4)
+    near = (X < 8) & (Y < 9)
+    rows = []
+    for v in VALUES:
+        for s in (1, 2, 3):
+            d = tmp_path / f"{v:g}" / f"seed-{s}"
+            d.mkdir(parents=True)
+            fields = {"near_region": near}
+            for name in ("divergence", "curl"):
+                fields[name] = (truth + (shift if v == 12.5 and name == "curl" else 0.0)
+                                + rng.normal(0.0, SLOW * ERR, truth.shape))
+                fields[f"{name}_err"] = np.full(truth.shape, ERR)
+            write_fields(d / "fields.h5", x, y, fields)
+            rows.append({KEY: v, "seed": s, "run_dir": str(d)})
+    return rows
+
+
+def _table(rows, median_moves: bool) -> dict:
+    """Averaged points whose every headline number is unchanged, but for the vorticity
+    median, which (with ``median_moves``) rises by 5 of its errors at 12.5."""
+    pts = []
+    for v in VALUES:
+        p = {KEY: v, "jet.width": 20.0, "seeds": [1, 2, 3]}
+        for name, _ in studies.CONVERGENCE_NUMBERS:
+            p[name], p[name + "_err"] = 1.0, 0.01
+        if median_moves and v == 12.5:
+            p["vorticity_median"] += 0.05 * 2 ** 0.5
+        pts.append(p)
+    return {"versions": {}, "points": pts, "rows": rows}
+
+
+def test_bin_errors_are_the_standard_error_of_equal_blocks():
+    rng = np.random.default_rng(3)
+    blocks = [{"curl": rng.normal(size=(4, 5))} for _ in range(4)]
+    mean = {"curl": np.mean([b["curl"] for b in blocks], axis=0)}
+    err = bin_errors(blocks, [10, 10, 10, 10], mean, ["curl"])["curl"]
+    want = np.std([b["curl"] for b in blocks], axis=0, ddof=1) / 2.0
+    assert np.allclose(err, want)
+
+
+def test_a_median_that_moves_over_an_unchanged_field_is_not_counted(tmp_path):
+    rows = _runs(tmp_path, shift=0.0)
+    _, numbers = studies.convergence(_table(rows, median_moves=True), KEY,
+                                     tmp_path / "k.png", "steps per collision", 25.0)
+    # the median's move is resolved in the table...
+    assert numbers["changes"]["vorticity_median"][0]["resolved"]
+    # ...but the signed curl field agrees with the default's within the seeds' yardstick
+    curl = numbers["fields"]["curl"]
+    assert len(curl["seed_pairs"]) == 9 and not any(r["resolved"] for r in curl["changes"])
+    # chi2/dof of noise SLOW times the quoted error: SLOW^2, within the yardstick's scatter
+    assert curl["yardstick"] == pytest.approx(SLOW ** 2, rel=0.25)
+    assert numbers["converged"]
+    text = studies.convergence_sentence("time_step", KEY, "steps per collision", numbers)
+    assert "curl field chi2/dof" in text and "unchanged" in text
+    assert "vorticity_median at grains.steps_per_collision = 12.5 is the noise" in text
+
+
+def test_a_shifted_field_is_not_converged_whatever_its_median_does(tmp_path):
+    # a shift of 2 quoted errors in every bin: chi2/dof rises by ~(2 / sqrt(2/3))^2 = 6
+    rows = _runs(tmp_path, shift=2 * ERR)
+    for moves in (True, False):
+        _, numbers = studies.convergence(_table(rows, median_moves=moves), KEY,
+                                         tmp_path / f"k{moves}.png", "steps per collision",
+                                         25.0)
+        at = {r[KEY]: r for r in numbers["fields"]["curl"]["changes"]}
+        assert at[12.5]["resolved"] and not at[50.0]["resolved"]
+        assert not any(r["resolved"] for r in numbers["fields"]["divergence"]["changes"])
+        # the field's change counts, and so does the median's move beside it
+        assert not numbers["converged"]
+        assert "curl field at grains.steps_per_collision = 12.5" in numbers["resolved_changes"]
+        assert ("vorticity_median at grains.steps_per_collision = 12.5" in
+                numbers["resolved_changes"]) is moves
+    numbers["sentence"] = "s"
+    table = studies.convergence_table({"time_step": numbers},
+                                      {"time_step": (KEY, "steps per collision")})
+    row = next(ln for ln in table.splitlines() if ln.startswith("| steps per collision | 12.5"))
+    assert row.count("**") == 2     # the curl field's cell, bold
+
+
+def test_runs_without_stored_fields_leave_the_test_out(tmp_path):
+    rows = [{KEY: v, "seed": 1, "run_dir": str(tmp_path / "none")} for v in VALUES]
+    assert fieldcheck.field_changes(rows, KEY, 25.0) == {}
