@@ -474,6 +474,21 @@ def test_the_axisymmetric_study_is_a_round_jet_at_three_ratios_within_the_quick_
     assert seconds < 600
 
 
+def test_the_full_round_jet_at_one_ratio_is_the_shipped_default3d_run():
+    """So one run of hours serves `granjet run default3d` and the full study (moved into
+    its pool), and the three ratios share default3d's packing (same jet, same seed)."""
+    from granjet.config.shipped import example_path
+    from granjet.studies import paper
+    from granjet.studies.sweep import same_run
+
+    d3 = config.load(str(example_path("default3d")))
+    base = paper.base_config("full")
+    cfgs = [p.config(base) for p in paper.study_points(paper._study("full", "axisymmetric"),
+                                                        base)]
+    assert [same_run(c, d3) for c in cfgs].count(True) == 1
+    assert all(c.seed == d3.seed and c.jet == d3.jet for c in cfgs)
+
+
 def test_a_single_seed_point_keeps_its_runs_lower_bound_flag():
     def rows(seeds, flag):
         return [{"k": 1, "seed": s, "status": "done", "psi0_deg": 50.0, "psi0_err_deg": 0.1,

@@ -31,6 +31,7 @@ from granjet import config as config_mod
 from granjet import log, rundir
 from granjet.analysis.numbers import NUMBERS, fmt
 from granjet.config import plan as plan_mod
+from granjet.config.shipped import example_path
 from granjet.config.slurm import SlurmOptions
 from granjet.deck.render import render
 from granjet.errors import ConfigError, EngineError, arg
@@ -83,11 +84,14 @@ def knob_default(name: str, base: config_mod.Config) -> float:
 
 #: the round jet (issue 24): small3d's settings (D_jet = 6 d of spheres, bins 1 d), at
 #: D_tar/D_jet = 0.5 with small3d's longer window there (10 + 6 D_tar/U0, the disk 3 d
-#: across), and default3d's (D_jet = 20 d, a 60 d period) at the full scale
+#: across), and default3d's (D_jet = 20 d, a 60 d period) at the full scale, at
+#: default3d's seed: its D_tar = D_jet point is then the shipped default3d run (hours:
+#: `granjet run default3d` serves both, moved into the pool), and all three share its packing
 ROUND_QUICK = {"jet.geometry": ["axisymmetric"], "jet.width": [6.0], "jet.tile_length": [12.0],
                "target.thickness": [3.0], "domain.upstream": [3.0], "domain.side": [1.0],
                "domain.below": [0.75], "output.dump_format": ["binary"],
                "analysis.bin_size": [1.0]}
+ROUND_FULL_SEED = config_mod.load(str(example_path("default3d"))).seed
 ROUND_FULL = {"jet.geometry": ["axisymmetric"], "jet.width": [20.0],
               "jet.repeat_length": [60.0], "output.dump_format": ["binary"],
               "analysis.bin_size": [1.0]}
@@ -98,7 +102,7 @@ AXISYMMETRIC = {
         (dict(ROUND_QUICK, **{"target.width_ratio": [1.0, 2.0]}), (1,))),
         "target.width_ratio"),
     "full": Study("axisymmetric", ((dict(ROUND_FULL, **{"target.width_ratio": [0.5, 1.0, 2.0]}),
-                                    (1,)),), "target.width_ratio"),
+                                    (ROUND_FULL_SEED,)),), "target.width_ratio"),
 }
 
 
