@@ -35,10 +35,11 @@ def _one_line_error(out: subprocess.CompletedProcess) -> str:
     return out.stderr.strip()
 
 
-def test_analyze_of_a_config_file_says_it_wants_a_run_directory(tmp_path):
+@pytest.mark.parametrize("spelling", ["analyze", "analyse"])
+def test_analyze_of_a_config_file_says_it_wants_a_run_directory(tmp_path, spelling):
     cfg = tmp_path / "mine.toml"
     cfg.write_text(SMALL.read_text())
-    text = _one_line_error(granjet("analyze", cfg))
+    text = _one_line_error(granjet(spelling, cfg))
     assert text == (f"granjet: error: {cfg}: a config file, not a run directory; simulate it "
                     f"first with `granjet run {cfg}` (which analyses it too, in runs/mine "
                     "unless --out says otherwise), then `granjet analyze RUN_DIR`")

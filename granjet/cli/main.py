@@ -251,7 +251,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--overwrite", action="store_true", help="replace a run already in --out")
     d.set_defaults(func=_command("deck_cli"))
 
-    a = sub.add_parser("analyze", help="coarse-grain a run's dumps and compare with Euler")
+    a = sub.add_parser("analyze", aliases=["analyse"],
+                       help="coarse-grain a run's dumps and compare with Euler")
     a.add_argument("run_dir")
     a.add_argument("--complete-frames", action="store_true",
                    help="skip broken dump frames instead of failing, and say how many")
