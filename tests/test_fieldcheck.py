@@ -109,3 +109,22 @@ def test_a_shifted_field_is_not_converged_whatever_its_median_does(tmp_path):
 def test_runs_without_stored_fields_leave_the_test_out(tmp_path):
     rows = [{KEY: v, "seed": 1, "run_dir": str(tmp_path / "none")} for v in VALUES]
     assert fieldcheck.field_changes(rows, KEY, 25.0) == {}
+
+
+def test_the_floors_grow_by_the_slow_noise_the_seeds_show(tmp_path):
+    """A divergence median 1.7 block floors up is signal by the blocks alone, but the
+    seeds' yardstick says the noise is SLOW = 1.3 times what the blocks see: against the
+    floor scaled by that it is noise (1.7 / 1.3 = 1.3 < SIGNAL_OVER_FLOOR = 1.5)."""
+    table = _table(_runs(tmp_path, shift=0.0), median_moves=False)
+    for p in table["points"]:
+        p["divergence_median_floor"] = 0.02
+        p["divergence_median"] = 1.7 * 0.02
+    _, numbers = studies.convergence(table, KEY, tmp_path / "f.png", "steps per collision",
+                                     25.0)
+    k = numbers["fields"]["divergence"]["yardstick"] ** 0.5
+    assert 1.7 / k < studies.SIGNAL_OVER_FLOOR < 1.7
+    (verdict,) = [v for v in studies.floor_verdicts(numbers) if v.startswith("divergence")]
+    assert f"x{k:.2f}: the slow noise the seeds show): noise" in verdict
+    numbers.pop("fields")
+    (verdict,) = [v for v in studies.floor_verdicts(numbers) if v.startswith("divergence")]
+    assert verdict.endswith(": signal (it stays above its floor)")

@@ -781,10 +781,18 @@ def convergence_table(knobs: dict, labels: dict) -> str:
 def floor_verdicts(numbers: dict) -> list[str]:
     """For each median with a noise floor (divergence, vorticity), across the knob's
     values: signal when it stays above :data:`SIGNAL_OVER_FLOOR` floors at every value,
-    noise when it is within that of its floor at the knob's largest value."""
+    noise when it is within that of its floor at the knob's largest value.
+
+    A floor is made from the blocks, which miss the slow part of the noise; where the
+    field test's seed pairs measured by how much (their chi2/dof k^2 > 1,
+    :mod:`granjet.studies.fieldcheck`), the floors are scaled by k first, and the
+    sentence says so."""
     out = []
     for name, f in numbers.get("floors", {}).items():
         med, floor = np.asarray(f["median"]), np.asarray(f["floor"])
+        field = numbers.get("fields", {}).get(MEDIAN_FIELDS.get(name), {})
+        k = math.sqrt(max(1.0, field.get("yardstick", 1.0)))
+        floor = floor * k
         ok = np.isfinite(med) & np.isfinite(floor) & (floor > 0)
         if not ok.any():
             continue
@@ -792,8 +800,9 @@ def floor_verdicts(numbers: dict) -> list[str]:
         kind = ("signal (it stays above its floor)" if ratio.min() > SIGNAL_OVER_FLOOR
                 else "noise (it is at its floor)" if ratio[-1] <= SIGNAL_OVER_FLOOR
                 else "partly noise")
+        scaled = f" (x{k:.2f}: the slow noise the seeds show)" if k > 1 else ""
         out.append(f"{name.replace('_', ' ')} {_span(med[ok])} against its noise floor "
-                   f"{_span(floor[ok])}: {kind}")
+                   f"{_span(floor[ok])}{scaled}: {kind}")
     return out
 
 
