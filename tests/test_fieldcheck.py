@@ -81,7 +81,9 @@ def test_a_median_that_moves_over_an_unchanged_field_is_not_counted(tmp_path):
     assert numbers["converged"]
     text = studies.convergence_sentence("time_step", KEY, "steps per collision", numbers)
     assert "curl field chi2/dof" in text and "unchanged" in text
-    assert "vorticity_median at grains.steps_per_collision = 12.5 is the noise" in text
+    assert "but a median whose field does not move" in text
+    assert "vorticity_median at grains.steps_per_collision = 12.5 is not in the signed " \
+        "field" in text
 
 
 def test_a_shifted_field_is_not_converged_whatever_its_median_does(tmp_path):

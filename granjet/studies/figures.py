@@ -707,7 +707,9 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
     if numbers["converged"]:
         text = (f"{name} ({label} = {values}): converged: no headline number moves by "
                 f"more than {RESOLVED:g} of its errors from the default "
-                f"{numbers['default']:g}")
+                f"{numbers['default']:g}"
+                + (" but a median whose field does not move" if numbers.get("median_moves")
+                   else ""))
     else:
         text = (f"{name} ({label} = {values}): not converged: "
                 + "; ".join(numbers["resolved_changes"])
@@ -733,8 +735,9 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
                    + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
                       else "unchanged"))
     if numbers.get("median_moves"):
-        out.append("the move of " + ", ".join(numbers["median_moves"]) + " is the noise "
-                   "of the near-axis bins (the signed field is unchanged), not counted")
+        out.append("the move of " + ", ".join(numbers["median_moves"]) + " is not in the "
+                   "signed field, which is unchanged: a move of the noise under |.|, not "
+                   "counted")
     return out
 
 
