@@ -21,16 +21,18 @@ ERR = 0.05      # each bin's quoted block error (U0/D_tar)
 SLOW = 1.3      # the true noise over the quoted error (the runs' seed pairs: ~1.1-1.3)
 
 
-def _runs(tmp_path, shift: float, seed: int = 0) -> list[dict]:
+def _runs(tmp_path, shift: float, seed: int = 0, other_bins: bool = False) -> list[dict]:
     """Three seeds per knob value; at 12.5 the curl field is shifted by ``shift`` in every
-    near bin. Rows as a sweep table holds them."""
+    near bin (``other_bins``: and its bins are half as wide). Rows as a sweep table holds
+    them."""
     rng = np.random.default_rng(seed)
-    x, y = np.arange(10) + 0.5, np.arange(12) + 0.5
-    X, Y = np.meshgrid(x, y)
-    truth = np.sin(X / 3) * np.cos(Y / 4)
-    near = (X < 8) & (Y < 9)
     rows = []
     for v in VALUES:
+        h = 0.5 if other_bins and v == 12.5 else 1.0
+        x, y = h * (np.arange(10) + 0.5), h * (np.arange(12) + 0.5)
+        X, Y = np.meshgrid(x, y)
+        truth = np.sin(X / 3) * np.cos(Y / 4)
+        near = (X < 8) & (Y < 9)
         for s in (1, 2, 3):
             d = tmp_path / f"{v:g}" / f"seed-{s}"
             d.mkdir(parents=True)
@@ -130,3 +132,14 @@ def test_the_floors_grow_by_the_slow_noise_the_seeds_show(tmp_path):
     numbers.pop("fields")
     (verdict,) = [v for v in studies.floor_verdicts(numbers) if v.startswith("divergence")]
     assert verdict.endswith(": signal (it stays above its floor)")
+
+
+def test_a_median_on_other_bins_is_judged_by_itself(tmp_path):
+    """The bin-size knob: no bin of the finer grid is one of the default's, so there is no
+    field to judge by, and the median's move counts."""
+    rows = _runs(tmp_path, shift=0.0, other_bins=True)
+    _, numbers = studies.convergence(_table(rows, median_moves=True), KEY,
+                                     tmp_path / "b.png", "steps per collision", 25.0)
+    assert [r[KEY] for r in numbers["fields"]["curl"]["changes"]] == [50.0]
+    assert not numbers["converged"] and not numbers["median_moves"]
+    assert numbers["resolved_changes"] == ["vorticity_median at grains.steps_per_collision = 12.5"]

@@ -73,8 +73,9 @@ def field_changes(rows, key: str, default: float) -> dict:
 
     ``rows``: a sweep table's per-run rows (with ``key``, ``run_dir``). Returns
     ``{name: {"seed_pairs": [chi2/dof, ...], "yardstick": mean, "yardstick_sd": sd,
-    "changes": [{key: value, "chi2_dof", "bins", "resolved"}]}}``; a field no run
-    stored is left out, and so is every value without two stored seeds at the default.
+    "changes": [{key: value, "chi2_dof", "bins", "resolved"}]}}``; a field is left out
+    when the default's runs did not store it or fewer than two seed pairs did, and a
+    value whose bins are not the default's (another bin size) has no change listed.
     """
     by_value: dict[float, list] = {}
     for r in rows:
@@ -97,6 +98,8 @@ def field_changes(rows, key: str, default: float) -> dict:
             if v == at or not maps[v]:
                 continue
             c, bins = chi2_dof(_mean(maps[v]), ref)
+            if not bins:  # another grid (the bin-size knob): no bin to compare
+                continue
             changes.append({key: v, "chi2_dof": c, "bins": bins,
                             "resolved": bool(math.isfinite(c) and c > mean + RESOLVED * sd)})
         out[name] = {"seed_pairs": pairs, "yardstick": mean, "yardstick_sd": sd,
