@@ -82,7 +82,7 @@ def test_a_median_that_moves_over_an_unchanged_field_is_not_counted(tmp_path):
     assert curl["yardstick"] == pytest.approx(SLOW ** 2, rel=0.25)
     assert numbers["converged"]
     text = studies.convergence_sentence("time_step", KEY, "steps per collision", numbers)
-    assert "curl field chi2/dof" in text and "unchanged" in text
+    assert "curl field against the default's: chi2/dof" in text and "unchanged" in text
     assert "but a median whose field does not move" in text
     assert "vorticity_median at grains.steps_per_collision = 12.5 is not in the signed " \
         "field" in text
@@ -143,3 +143,21 @@ def test_a_median_on_other_bins_is_judged_by_itself(tmp_path):
     assert [r[KEY] for r in numbers["fields"]["curl"]["changes"]] == [50.0]
     assert not numbers["converged"] and not numbers["median_moves"]
     assert numbers["resolved_changes"] == ["vorticity_median at grains.steps_per_collision = 12.5"]
+
+
+def test_a_coherent_shift_below_the_bins_noise_is_caught_by_its_mean(tmp_path):
+    """0.6 of a quoted error in every bin: chi2/dof rises by ~0.3 (0.6^2 / (2/3) / SLOW^2),
+    near the seed pairs' scatter, but the weighted mean over 56 bins moves by ~5.5 of its
+    errors (~4 once scaled by the slow noise, SLOW), past SHIFT_RESOLVED = 3."""
+    rows = _runs(tmp_path, shift=0.6 * ERR)
+    _, numbers = studies.convergence(_table(rows, median_moves=False), KEY,
+                                     tmp_path / "c.png", "steps per collision", 25.0)
+    curl = numbers["fields"]["curl"]
+    at = {r[KEY]: r for r in curl["changes"]}
+    # chi2 alone would not see it
+    assert at[12.5]["chi2_dof"] < curl["yardstick"] + fieldcheck.RESOLVED * curl["yardstick_sd"]
+    assert at[12.5]["shift"] == pytest.approx(0.6 * ERR, abs=3 * at[12.5]["shift_err"])
+    assert at[12.5]["shift_pull"] > fieldcheck.SHIFT_RESOLVED and at[12.5]["resolved"]
+    assert abs(at[50.0]["shift_pull"]) < fieldcheck.SHIFT_RESOLVED
+    assert 1.0 <= curl["shift_scale"] < 2.0
+    assert not numbers["converged"]

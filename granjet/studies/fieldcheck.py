@@ -14,7 +14,10 @@ f the mean over a point's seeds (err^2 = sum err_seed^2 / seeds^2). Block errors
 by the slow fluctuations, so the same statistic between seeds of one point (every pair of
 seeds of every point of the study: the same knob, another packing) is the yardstick: a
 knob value changes the field when its chi2/dof exceeds the seed pairs' mean by more than
-:data:`RESOLVED` of their standard deviation.
+:data:`RESOLVED` of their standard deviation, or when the weighted mean of its difference
+(a coherent shift over the region, which chi2 dilutes over the bins) is more than
+:data:`SHIFT_RESOLVED` of its error away from zero, that error scaled up by what the seed
+pairs show the blocks miss.
 """
 
 from __future__ import annotations
@@ -34,6 +37,9 @@ FIELDS = (("divergence", "divergence field"), ("curl", "curl field"))
 #: a knob value changes a field when its chi2/dof exceeds the seed pairs' mean by more
 #: than this many of their standard deviations
 RESOLVED = 2.0
+#: ... or when its mean shift exceeds this many of its scaled errors: 3, not 2, since
+#: the scale comes from a few seed pairs and each knob value is tested twice (two fields)
+SHIFT_RESOLVED = 3.0
 
 
 def _near(run_dir, name: str) -> dict | None:
@@ -59,23 +65,34 @@ def _mean(maps: list[dict]) -> dict:
                 math.sqrt(sum(m[k][1] ** 2 for m in maps)) / n) for k in common}
 
 
-def chi2_dof(a: dict, b: dict) -> tuple[float, int]:
-    """chi2/dof of two fields' difference on their common bins, and the bins."""
-    common = [k for k in a if k in b]
-    z2 = [(a[k][0] - b[k][0]) ** 2 / (a[k][1] ** 2 + b[k][1] ** 2) for k in common
-          if a[k][1] ** 2 + b[k][1] ** 2 > 0]
-    return (float(np.mean(z2)) if z2 else math.nan), len(z2)
+def compare(a: dict, b: dict) -> dict:
+    """Two fields' difference on their common bins: ``chi2_dof`` (bin by bin), ``shift``
+    and ``shift_err`` (its weighted mean, which a coherent change of the whole region
+    moves while chi2 dilutes it over the bins) and ``bins``."""
+    common = [k for k in a if k in b and a[k][1] ** 2 + b[k][1] ** 2 > 0]
+    if not common:
+        return {"chi2_dof": math.nan, "shift": math.nan, "shift_err": math.nan, "bins": 0}
+    d = np.array([a[k][0] - b[k][0] for k in common])
+    var = np.array([a[k][1] ** 2 + b[k][1] ** 2 for k in common])
+    w = 1.0 / var
+    return {"chi2_dof": float(np.mean(d ** 2 * w)), "shift": float(np.sum(w * d) / w.sum()),
+            "shift_err": float(1.0 / math.sqrt(w.sum())), "bins": len(common)}
 
 
 def field_changes(rows, key: str, default: float) -> dict:
-    """Per field: the seed pairs' yardstick and, per knob value, its field's chi2/dof
-    against the default's.
+    """Per field: the seed pairs' yardsticks and, per knob value, its field against the
+    default's.
 
     ``rows``: a sweep table's per-run rows (with ``key``, ``run_dir``). Returns
     ``{name: {"seed_pairs": [chi2/dof, ...], "yardstick": mean, "yardstick_sd": sd,
-    "changes": [{key: value, "chi2_dof", "bins", "resolved"}]}}``; a field is left out
-    when the default's runs did not store it or fewer than two seed pairs did, and a
-    value whose bins are not the default's (another bin size) has no change listed.
+    "shift_scale": the larger of sqrt(yardstick) and the rms of the pairs' shift /
+    shift_err (at least 1), "changes": [{key:
+    value, "chi2_dof", "shift", "shift_err", "shift_pull", "bins", "resolved"}]}}``, with
+    ``shift_pull`` = shift / shift_err / shift_scale; a value is resolved when its chi2/dof
+    exceeds the yardstick by :data:`RESOLVED` sd or its |shift_pull| exceeds
+    :data:`SHIFT_RESOLVED`. A field is left out when the default's runs did not store it or
+    fewer than two seed pairs did, and a value whose bins are not the default's (another
+    bin size) has no change listed.
     """
     by_value: dict[float, list] = {}
     for r in rows:
@@ -86,22 +103,29 @@ def field_changes(rows, key: str, default: float) -> dict:
     for name, _ in FIELDS:
         maps = {v: [m for m in (_near(d, name) for d in dirs) if m]
                 for v, dirs in by_value.items()}
-        pairs = [chi2_dof(p, q)[0] for runs in maps.values()
+        pairs = [compare(p, q) for runs in maps.values()
                  for p, q in itertools.combinations(runs, 2)]
-        pairs = [c for c in pairs if math.isfinite(c)]
+        pairs = [c for c in pairs if c["bins"]]
         if at is None or not maps.get(at) or len(pairs) < 2:
             continue
-        mean, sd = float(np.mean(pairs)), float(np.std(pairs, ddof=1))
+        chi2 = [c["chi2_dof"] for c in pairs]
+        mean, sd = float(np.mean(chi2)), float(np.std(chi2, ddof=1))
+        # the slow noise, measured by the pairs bin by bin (well determined) and by their
+        # mean shifts (which also see noise coherent over the region, from few pairs)
+        scale = max(1.0, math.sqrt(mean), math.sqrt(np.mean(
+            [(c["shift"] / c["shift_err"]) ** 2 for c in pairs])))
         ref = _mean(maps[at])
         changes = []
         for v in sorted(maps):
             if v == at or not maps[v]:
                 continue
-            c, bins = chi2_dof(_mean(maps[v]), ref)
-            if not bins:  # another grid (the bin-size knob): no bin to compare
+            c = compare(_mean(maps[v]), ref)
+            if not c["bins"]:  # another grid (the bin-size knob): no bin to compare
                 continue
-            changes.append({key: v, "chi2_dof": c, "bins": bins,
-                            "resolved": bool(math.isfinite(c) and c > mean + RESOLVED * sd)})
-        out[name] = {"seed_pairs": pairs, "yardstick": mean, "yardstick_sd": sd,
-                     "changes": changes}
+            c["shift_pull"] = c["shift"] / c["shift_err"] / scale
+            c["resolved"] = bool(c["chi2_dof"] > mean + RESOLVED * sd
+                                 or abs(c["shift_pull"]) > SHIFT_RESOLVED)
+            changes.append({key: v, **c})
+        out[name] = {"seed_pairs": chi2, "yardstick": mean, "yardstick_sd": sd,
+                     "shift_scale": scale, "changes": changes}
     return out

@@ -728,10 +728,11 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
         if not f or not f["changes"]:
             continue
         vals = ", ".join(f"{r['chi2_dof']:.2f} at {r[key]:g}" for r in f["changes"])
+        shifts = ", ".join(f"{_shift(r, f)} at {r[key]:g}" for r in f["changes"])
         moved = [r for r in f["changes"] if r["resolved"]]
-        out.append(f"{label} chi2/dof against the default's {vals}, seed pairs "
+        out.append(f"{label} against the default's: chi2/dof {vals} (seed pairs "
                    f"{f['yardstick']:.2f} ± {f['yardstick_sd']:.2f} over "
-                   f"{len(f['seed_pairs'])}: "
+                   f"{len(f['seed_pairs'])}), mean shift {shifts}: "
                    + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
                       else "unchanged"))
     if numbers.get("median_moves"):
@@ -739,6 +740,11 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
                    "signed field, which is unchanged: a move of the noise under |.|, not "
                    "counted")
     return out
+
+
+def _shift(r: dict, f: dict) -> str:
+    """A field's mean shift with its error, scaled by the seed pairs' rms pull."""
+    return f"{r['shift']:+.2g} ± {r['shift_err'] * f['shift_scale']:.2g}"
 
 
 def convergence_table(knobs: dict, labels: dict) -> str:
@@ -750,7 +756,8 @@ def convergence_table(knobs: dict, labels: dict) -> str:
     study name -> (key, label)."""
     names = [n for n, _ in CONVERGENCE_NUMBERS]
     head = ("| knob | value (default) | " + " | ".join(lab for _, lab in CONVERGENCE_NUMBERS)
-            + "".join(f" | {lab} chi2/dof (seeds')" for _, lab in fieldcheck.FIELDS)
+            + "".join(f" | {lab}: chi2/dof (seeds'); mean shift"
+                      for _, lab in fieldcheck.FIELDS)
             + " |\n|" + " --- |" * (len(names) + len(fieldcheck.FIELDS) + 2))
     rows, sentences = [], []
     for study, numbers in knobs.items():
@@ -773,7 +780,8 @@ def convergence_table(knobs: dict, labels: dict) -> str:
                 if r is None or not math.isfinite(r["chi2_dof"]):
                     cells.append("-")
                     continue
-                cell = f"{r['chi2_dof']:.2f} ({f['yardstick']:.2f} ± {f['yardstick_sd']:.2f})"
+                cell = (f"{r['chi2_dof']:.2f} ({f['yardstick']:.2f} ± "
+                        f"{f['yardstick_sd']:.2f}); {_shift(r, f)}")
                 cells.append(f"**{cell}**" if r["resolved"] else cell)
             rows.append(f"| {label} | {v:g} ({numbers['default']:g}) | " + " | ".join(cells)
                         + " |")
