@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from granjet import config
+from granjet import config, rundir
 from granjet.config.contact import contact
 from granjet.engines.contact_probe import COMPUTES, engine_contacts, engine_frame
 from granjet.fields.dissipation import CHANNELS, contact_powers, damping_factor
@@ -136,15 +136,15 @@ def test_damping_factor_is_lammps_coeff_restitution():
 
 @pytest.mark.lammps
 def test_a_jets_contacts_account_for_its_energy_budget(small_run):
-    """The small jet, probed as ``granjet run`` does (2 chunks after its end, a sample
-    every 5 steps): its contacts dissipate what the box's energy budget (in - out through
-    its sides) says is lost. Measured: 0.482 +- 0.025 of the inflow against 0.483 +- 0.009
-    over 4 chunks at every step; the closure's own error bounds it, with 0.03 for the
-    probe running after the window the budget averages and its jet not topped up. Most
-    of the loss is Coulomb sliding, not viscous tangential damping."""
+    """The small jet, probed as ``granjet run`` does (1 D_tar/U0 after its end, a sample
+    every collision time): its contacts dissipate what the box's energy budget (in - out
+    through its sides) says is lost. Measured: 0.482 +- 0.025 of the inflow against 0.483
+    +- 0.009 over 4 chunks at every step; the closure's own error bounds it, with 0.03 for
+    the probe running after the window the budget averages and its jet not topped up.
+    Most of the loss is Coulomb sliding, not viscous tangential damping."""
     _, s = small_run
     a = s["analysis"]
-    assert a["energy_probe"]["chunks"] == 2 and a["energy_probe"]["samples"] > 500
+    assert a["energy_probe"]["span"] > 0.9 and a["energy_probe"]["samples"] > 500
     assert a["dissipation_contacts"] > 0.3  # the jet loses ~45 % of its energy
     assert abs(a["energy_closure"]) < 3 * a["energy_closure_err"] + 0.03, a["energy_closure"]
     assert a["dissipation_sliding"] > 5 * a["dissipation_tangential"] > 0
@@ -172,6 +172,11 @@ def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path
     assert a["energy_probe"]["every"] == 3 and math.isfinite(a["energy_closure"])
     assert {p.name: p.stat().st_mtime for p in (run_dir / "dumps").iterdir()} == before
     assert main(["energy", str(run_dir), "--every", "100000"]) == 2
+    # a span past the jet's tail (not topped up) is refused, naming the flag and the most
+    assert main(["energy", str(run_dir), "--span", "50"]) == 2
+    assert main(["energy", str(run_dir), "--span", "0.1"]) == 0
+    probe = json.loads((run_dir / "energy_probe.json").read_text())
+    assert probe["every"] == 25 and probe["span"] <= 0.1   # a sample a collision time
 
 
 @pytest.mark.lammps
@@ -193,7 +198,10 @@ def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_pat
     (run_dir / "summary.json").write_text(json.dumps(summary))
     assert main(["run", "--resume", str(run_dir)]) == 0
     probe = json.loads((run_dir / "energy_probe.json").read_text())
-    assert probe["chunks"] == contact_probe.RUN_CHUNKS
+    info = rundir.read_run(run_dir)
+    span = min(contact_probe.RUN_SPAN, contact_probe.max_span(info))
+    assert probe["chunks"] == contact_probe.chunks_for(info, span) > 1
+    assert probe["span"] == pytest.approx(span, rel=0.1)
     a = json.loads((run_dir / "summary.json").read_text())["analysis"]
     assert math.isfinite(a["energy_closure"]) and a["dissipation_contacts"] > 0.3
 

@@ -594,7 +594,8 @@ def energy_numbers(analysis: dict, probe: dict | None) -> dict:
     out["energy_closure"] = lost - out["dissipation_contacts"]
     out["energy_closure_err"] = math.hypot(
         out["dissipation_contacts_err"], float(analysis.get("budget_dissipation_err", 0.0)))
-    out["energy_probe"] = {k: probe[k] for k in ("from_step", "chunks", "every", "samples")}
+    out["energy_probe"] = {k: probe[k] for k in ("from_step", "chunks", "every", "samples",
+                                                 "span") if k in probe}
     return out
 
 

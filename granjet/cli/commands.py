@@ -195,17 +195,17 @@ def report_cli(args) -> int:
 
 
 def energy_cli(args) -> int:
-    """``granjet energy RUN_DIR [--chunks N] [--every K]``: the contact probe, then the
-    analysis's energy numbers from it."""
+    """``granjet energy RUN_DIR [--span T | --chunks N] [--every K]``: the contact probe,
+    then the analysis's energy numbers from it."""
     from granjet.analysis.pipeline import merge_energy
     from granjet.engines.contact_probe import probe
 
     run_dir = Path(args.run_dir)
-    result = probe(run_dir, chunks=args.chunks, every=args.every)
+    result = probe(run_dir, span=args.span, chunks=args.chunks, every=args.every)
     a = merge_energy(run_dir)
-    print(f"energy probe: {result['samples']} samples over {result['steps']} steps from "
-          f"step {result['from_step']}, {result['wall_seconds']:.0f} s; over the box's "
-          "energy inflow:")
+    print(f"energy probe: {result['samples']} samples over {result['steps']} steps "
+          f"({result['span']:.2g} D_tar/U0) from step {result['from_step']}, "
+          f"{result['wall_seconds']:.0f} s; over the box's energy inflow:")
     for num in NUMBERS:
         if num.about == "energy" or num.name == "budget_dissipation":
             _line(num.label, fmt(a.get(num.name), a.get(num.err_key), missing="n/a"))

@@ -33,7 +33,7 @@ FLAGS = {"out": "--out", "resume": "--resume", "overwrite": "--overwrite", "rank
          "n": "--replicas", "jobs": "--jobs", "sets": "--set", "seeds": "--seeds",
          "analyze": "--no-analyze", "geometry": "--geometry", "solver": "--solver",
          "plot": "--plot", "target_ratio": "--target-ratio", "chunks": "--chunks",
-         "every": "--every", "submit": "--submit", "status": "--status",
+         "every": "--every", "span": "--span", "submit": "--submit", "status": "--status",
          "studies_to_run": "--study", "prepare_only": "--prepare-only"}
 
 
@@ -328,14 +328,19 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("run_dir")
     rp.set_defaults(func=_command("report_cli"))
 
-    en = sub.add_parser("energy", help="where the energy goes, sampled densely: continue an "
-                        "analysed run from its last checkpoint for a few chunks and sum its "
-                        "contacts' dissipation by channel every few steps (energy_probe.json)")
+    en = sub.add_parser("energy", help="where the energy goes: continue an analysed run "
+                        "from its last checkpoint for a span of time and sum its contacts' "
+                        "dissipation by channel every few steps (energy_probe.json)")
     en.add_argument("run_dir")
-    en.add_argument("--chunks", type=_positive_int("--chunks"), default=4,
-                    help="chunks to continue for (default 4)")
-    en.add_argument("--every", type=_positive_int("--every"), default=1,
-                    help="steps between samples (default 1)")
+    when = en.add_mutually_exclusive_group()
+    when.add_argument("--span", type=float, default=None,
+                      help="D_tar/U0 to continue for (default 1, or the most the jet's "
+                           "tail allows if less)")
+    when.add_argument("--chunks", type=_positive_int("--chunks"), default=None,
+                      help="chunks to continue for, instead of --span")
+    en.add_argument("--every", type=_positive_int("--every"), default=None,
+                    help="steps between samples (default: one a collision time, "
+                         "grains.steps_per_collision)")
     en.set_defaults(func=_command("energy_cli"))
     return p
 

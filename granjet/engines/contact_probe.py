@@ -1,5 +1,5 @@
-"""Where the energy goes, sampled densely: a run continued from its last checkpoint for a
-few chunks, its contacts' dissipation summed at every step (or every few).
+"""Where the energy goes: a run continued from its last checkpoint for a span of time, its
+contacts' dissipation summed every few steps.
 
 The dump frames of a run are 0.1 D_tar/U0 apart and hold few contacts each (the grains
 below the feed touch briefly: 30-70 pairs at an instant in the small jet), so the
@@ -10,11 +10,21 @@ contacts (``compute pair/local``, ``property/local``) and the grains (velocities
 the target's contacts) straight from the engine, summing each channel inside the control
 box. Nothing is written to the run but ``energy_probe.json`` (the mean power of each
 channel, engine units, with its error); the analysis divides them by the box's energy
-inflow (:func:`granjet.analysis.pipeline.energy_numbers`). The feed is not topped up (a
-probe of ``chunks`` chunks moves the jet's top down by ``chunks x log_every x dt`` grain
-diameters, a few at most). ``granjet run`` probes every LAMMPS run on a slip target for
-:data:`RUN_CHUNKS` chunks every :data:`RUN_EVERY` steps (seconds); ``granjet energy``
-probes longer.
+inflow (:func:`granjet.analysis.pipeline.energy_numbers`). The feed is not topped up: the
+jet's tail falls by U0 a time unit, so a probe may last at most half the time the tail
+takes from the flux line to the control box's top (:func:`max_span`; 1 D_tar/U0 at D_tar =
+D_jet). ``granjet run`` probes every LAMMPS run on a slip target for :data:`RUN_SPAN`
+D_tar/U0 (or that most), a sample every collision time; ``granjet energy`` as long as
+asked.
+
+Span before density: the power of the contacts is heavy-tailed and varies on the flow's
+time scale, so a short dense probe misreads it beyond its own errors. On the full-scale
+10 and 14 d jets (three seeds each, 2026-12-18), 2 chunks with a sample every 5 steps
+(0.1 D_tar/U0: this module's run probe until then) read the contacts 0.39-0.64 of the
+energy inflow, errors 0.02-0.04, against the box's 0.44-0.47: closures of -0.17 to +0.07,
+rms pull 2.4; 8 chunks every step (0.4 D_tar/U0) still 1.7; 2 D_tar/U0 a sample every
+25 steps 0.449-0.493 (closures -0.055 +- 0.030, +0.013 +- 0.028) in less wall time
+(docs/results.md).
 """
 
 from __future__ import annotations
@@ -43,9 +53,27 @@ from granjet.runtime.lammps import open_lammps
 
 #: what it sums per sample: the channels and the tangential work
 SUMS = CHANNELS + ("work_tangential",)
-#: the probe ``granjet run`` makes: chunks, steps between samples (five samples a
-#: collision of the lightest grains at the default's 25 steps)
-RUN_CHUNKS, RUN_EVERY = 2, 5
+#: the span of the probe ``granjet run`` makes, D_tar/U0 (or :func:`max_span`, if less)
+RUN_SPAN = 1.0
+
+
+def max_span(info) -> float:
+    """The longest probe, D_tar/U0: half the time the jet's tail (not topped up) takes
+    from the flux line to the control box's top, so the box's flow stays fed."""
+    _, _, top = control_box(info.target_width, info.jet_width, info.box)
+    return 0.5 * (info.flux_line - top) / info.target_width
+
+
+def chunks_for(info, span: float) -> int:
+    """The whole chunks (at least one) that last ``span`` D_tar/U0 at most, or one."""
+    steps = span * info.time_unit / info.dt
+    return max(1, int(steps // int(info.steps["log_every"])))
+
+
+def sample_every(info, cfg) -> int:
+    """Steps between samples: one a collision time (``grains.steps_per_collision``),
+    within a chunk."""
+    return max(1, min(int(info.steps["log_every"]), round(cfg.grains.steps_per_collision)))
 #: the contacts' computes (the production decks do not define them: an occasional
 #: neighbour list requested from the start changes a run's round-off)
 COMPUTES = ("compute cforce all pair/local force p1 p2 cutoff radius",
@@ -84,27 +112,43 @@ def engine_contacts(lmp, step: int) -> dict:
             "ft": f[:, 1:3].copy()}
 
 
-def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
-    """Continue the run in ``run_dir`` from its last checkpoint for ``chunks`` chunks,
-    summing its contacts' dissipation in the control box every ``every`` steps; the mean
-    power of each channel (grain mass x U0^3 / d) and its error are written to
-    ``energy_probe.json`` and returned.
+def probe(run_dir, span: float | None = None, chunks: int | None = None,
+          every: int | None = None, progress=log.info) -> dict:
+    """Continue the run in ``run_dir`` from its last checkpoint for ``span`` D_tar/U0
+    (whole chunks; or ``chunks`` chunks; default :data:`RUN_SPAN`, or :func:`max_span` if
+    less), summing its contacts' dissipation in the control box every ``every`` steps
+    (default :func:`sample_every`); the mean power of each channel (grain mass x U0^3 /
+    d) and its error are written to ``energy_probe.json`` and returned.
 
     Raises
     ------
     ConfigError
-        For ``chunks`` or ``every`` out of range, or a stick target (its stuck grains are
-        updated by the driver between segments, which the probe does not do).
+        For ``span``, ``chunks`` or ``every`` out of range (a probe longer than
+        :func:`max_span` would see the jet's tail), or a stick target (its stuck grains
+        are updated by the driver between segments, which the probe does not do).
     """
     run_dir = Path(run_dir)
-    if int(chunks) < 1:
-        raise ConfigError(f"{arg('chunks')} = {chunks}: must be >= 1")
     info = read_run(run_dir)
+    cfg = load_config(run_dir / CONFIG_FILE)
     log_every = int(info.steps["log_every"])
+    longest = max_span(info)
+    chunk_span = log_every * info.dt / info.time_unit
+    if chunks is None:
+        if span is not None and not 0 < span <= longest:
+            raise ConfigError(f"{arg('span')} = {span:g}: must be in (0, {longest:.3g}] "
+                              "D_tar/U0 (half the time the jet's tail, not topped up, takes "
+                              "from the flux line to the control box)")
+        chunks = chunks_for(info, min(RUN_SPAN, longest) if span is None else span)
+    if not 1 <= int(chunks) <= max(1, int(longest / chunk_span)):
+        raise ConfigError(f"{arg('chunks')} = {chunks}: must be in [1, "
+                          f"{max(1, int(longest / chunk_span))}] (a chunk is {chunk_span:.3g} "
+                          f"D_tar/U0, and a probe lasts {longest:.3g} at most: half the time "
+                          "the jet's tail, not topped up, takes from the flux line to the "
+                          "control box)")
+    every = sample_every(info, cfg) if every is None else every
     if not 1 <= int(every) <= log_every:
         raise ConfigError(f"{arg('every')} = {every}: must be in [1, {log_every}] (a chunk "
                           f"is {log_every} steps)")
-    cfg = load_config(run_dir / CONFIG_FILE)
     if cfg.jet.geometry != "planar":
         raise ConfigError(f"jet.geometry = {cfg.jet.geometry!r}: the energy probe runs planar "
                           "jets only (its contact powers are those of disks)")
@@ -155,13 +199,15 @@ def probe(run_dir, chunks: int = 4, every: int = 1, progress=log.info) -> dict:
     powers["contacts"] = float(total.mean())
     powers["contacts_err"] = float(correlated_error(total)["err"])
     prov = record(cfg)
+    steps = int(chunks) * (log_every // int(every)) * int(every)
     result = {"from_step": int(state["step"]), "chunks": int(chunks), "every": int(every),
-              "samples": len(samples["normal"]),
-              "steps": int(chunks) * (log_every // int(every)) * int(every),
+              "samples": len(samples["normal"]), "steps": steps,
+              "span": steps * info.dt / info.time_unit,
               "box": dict(half_width=half, depth=depth, top=top, units="d"),
               "wall_seconds": time.perf_counter() - t0, "power": powers,
               "about": "mean dissipated power inside the control box by channel, grain "
-                       "mass x U0^3 / d, over the probe's steps after the last checkpoint; "
+                       "mass x U0^3 / d, over the probe's steps after the last checkpoint "
+                       "(span in D_tar/U0); "
                        "errors: integrated autocorrelation of the per-sample series",
               "config_toml": prov["config_toml"], "seed": prov["seed"],
               "versions": prov["versions"]}

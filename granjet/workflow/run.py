@@ -205,18 +205,17 @@ def _finish(run_dir: Path, cfg: config_mod.Config, ranks: int, engine: engines.E
 
 
 def _probe_energy(run_dir: Path, cfg: config_mod.Config) -> None:
-    """The contacts' dissipation sampled densely after the run (a few seconds;
+    """The contacts' dissipation sampled after the run (seconds to minutes;
     :mod:`granjet.engines.contact_probe`), for the analysis to divide by the box's energy
     inflow: planar LAMMPS runs on a slip target. A probe that fails costs only its
     numbers."""
     if (cfg.run.engine != "lammps" or cfg.target.kind != "slip" or cfg.jet.geometry != "planar"
             or not has_checkpoint(run_dir)):
         return
-    log.info(f"energy probe: {contact_probe.RUN_CHUNKS} chunks, every "
-             f"{contact_probe.RUN_EVERY} steps")
+    log.info(f"energy probe: {contact_probe.RUN_SPAN:g} D_tar/U0 (or what the feed allows), "
+             "a sample a collision time")
     try:
-        contact_probe.probe(run_dir, chunks=contact_probe.RUN_CHUNKS,
-                            every=contact_probe.RUN_EVERY, progress=lambda m: None)
+        contact_probe.probe(run_dir, progress=lambda m: None)
     except GranjetError as exc:
         log.warning(f"energy probe failed, the run is unharmed: {exc}")
 
