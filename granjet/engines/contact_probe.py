@@ -11,7 +11,7 @@ the target's contacts) straight from the engine, summing each channel inside the
 box. Nothing is written to the run but ``energy_probe.json`` (the mean power of each
 channel, engine units, with its error); the analysis divides them by the box's energy
 inflow (:func:`granjet.analysis.pipeline.energy_numbers`). The feed is not topped up: the
-jet's tail falls by U0 a time unit, so a probe may last at most half the time the tail
+jet's tail falls at U0, so a probe may last at most half the time the tail
 takes from the flux line to the control box's top (:func:`max_span`; 1 D_tar/U0 at D_tar =
 D_jet). ``granjet run`` probes every LAMMPS run on a slip target for :data:`RUN_SPAN`
 D_tar/U0 (or that most), a sample every collision time; ``granjet energy`` as long as
@@ -65,7 +65,7 @@ def max_span(info) -> float:
 
 
 def chunks_for(info, span: float) -> int:
-    """The whole chunks (at least one) that last ``span`` D_tar/U0 at most, or one."""
+    """The most whole chunks that last no longer than ``span`` D_tar/U0 (at least one)."""
     steps = span * info.time_unit / info.dt
     return max(1, int(steps // int(info.steps["log_every"])))
 
@@ -74,6 +74,8 @@ def sample_every(info, cfg) -> int:
     """Steps between samples: one a collision time (``grains.steps_per_collision``),
     within a chunk."""
     return max(1, min(int(info.steps["log_every"]), round(cfg.grains.steps_per_collision)))
+
+
 #: the contacts' computes (the production decks do not define them: an occasional
 #: neighbour list requested from the start changes a run's round-off)
 COMPUTES = ("compute cforce all pair/local force p1 p2 cutoff radius",
