@@ -154,7 +154,7 @@ def test_a_jets_contacts_account_for_its_energy_budget(small_run):
 
 
 @pytest.mark.lammps
-def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path):
+def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path, capsys):
     """``granjet energy DIR --chunks 1 --every 3``: a new probe, in energy_probe.json (with
     the config's seed) and the summary; the run's own files are left as they were; an
     --every longer than a chunk is refused by name."""
@@ -174,6 +174,8 @@ def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path
     assert main(["energy", str(run_dir), "--every", "100000"]) == 2
     # a span past the jet's tail (not topped up) is refused, naming the flag and the most
     assert main(["energy", str(run_dir), "--span", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "--span = 50: must be in (0, " in err and "D_tar/U0" in err
     assert main(["energy", str(run_dir), "--span", "0.1"]) == 0
     probe = json.loads((run_dir / "energy_probe.json").read_text())
     assert probe["every"] == 25 and probe["span"] <= 0.1   # a sample a collision time

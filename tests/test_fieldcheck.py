@@ -23,12 +23,12 @@ SLOW = 1.3      # the true noise over the quoted error (the runs' seed pairs: ~1
 
 def _runs(tmp_path, shift: float, seed: int = 0, other_bins: bool = False) -> list[dict]:
     """Three seeds per knob value; at 12.5 the curl field is shifted by ``shift`` in every
-    near bin (``other_bins``: and its bins are half as wide). Rows as a sweep table holds
-    them."""
+    near bin (``other_bins``: and its bins are three times as wide). Rows as a sweep table
+    holds them."""
     rng = np.random.default_rng(seed)
     rows = []
     for v in VALUES:
-        h = 0.5 if other_bins and v == 12.5 else 1.0
+        h = 3.0 if other_bins and v == 12.5 else 1.0   # 1:3 bins share some centres
         x, y = h * (np.arange(10) + 0.5), h * (np.arange(12) + 0.5)
         X, Y = np.meshgrid(x, y)
         truth = np.sin(X / 3) * np.cos(Y / 4)
@@ -42,7 +42,7 @@ def _runs(tmp_path, shift: float, seed: int = 0, other_bins: bool = False) -> li
                                 + rng.normal(0.0, SLOW * ERR, truth.shape))
                 fields[f"{name}_err"] = np.full(truth.shape, ERR)
             write_fields(d / "fields.h5", x, y, fields)
-            rows.append({KEY: v, "seed": s, "run_dir": str(d)})
+            rows.append({KEY: v, "seed": s, "run_dir": str(d), "status": "done"})
     return rows
 
 
@@ -100,7 +100,7 @@ def test_a_shifted_field_is_not_converged_whatever_its_median_does(tmp_path):
         assert not any(r["resolved"] for r in numbers["fields"]["divergence"]["changes"])
         # the field's change counts, and so does the median's move beside it
         assert not numbers["converged"]
-        assert "curl field at grains.steps_per_collision = 12.5" in numbers["resolved_changes"]
+        assert numbers["field_changes"] == ["the curl field at grains.steps_per_collision = 12.5"]
         assert ("vorticity_median at grains.steps_per_collision = 12.5" in
                 numbers["resolved_changes"]) is moves
     numbers["sentence"] = "s"
@@ -161,3 +161,24 @@ def test_a_coherent_shift_below_the_bins_noise_is_caught_by_its_mean(tmp_path):
     assert abs(at[50.0]["shift_pull"]) < fieldcheck.SHIFT_RESOLVED
     assert 1.0 <= curl["shift_scale"] < 2.0
     assert not numbers["converged"]
+
+
+def test_only_finished_runs_enter_and_a_window_is_not_judged(tmp_path):
+    """A failed run's fields (here: shifted far off) are left out; a window's runs hold the
+    default's trajectory, so the field test judges none of its values (its median's move
+    then counts) and says why."""
+    rows = _runs(tmp_path, shift=0.0)
+    bad = _runs(tmp_path / "bad", shift=10 * ERR)
+    rows += [dict(r, status="failed", seed=r["seed"] + 3) for r in bad if r[KEY] == 12.5]
+    _, numbers = studies.convergence(_table(rows, median_moves=True), KEY, tmp_path / "d.png",
+                                     "steps per collision", 25.0)
+    assert numbers["converged"] and len(numbers["fields"]["curl"]["seed_pairs"]) == 9
+    table = _table([dict(r, **{"time.average": r[KEY] / 25 * 8}) for r in rows],
+                   median_moves=True)
+    for p in table["points"]:
+        p["time.average"] = p[KEY] / 25 * 8
+    _, numbers = studies.convergence(table, "time.average", tmp_path / "w.png", "window", 8.0)
+    assert all(not f["changes"] for f in numbers["fields"].values())
+    assert not numbers["converged"] and not numbers["median_moves"]
+    text = studies.convergence_sentence("window", "time.average", "window", numbers)
+    assert "no field test: this knob's runs hold the default's trajectory" in text

@@ -29,6 +29,7 @@ rms pull 2.4; 8 chunks every step (0.4 D_tar/U0) still 1.7; 2 D_tar/U0 a sample 
 
 from __future__ import annotations
 
+import math
 import os
 import tempfile
 import time
@@ -66,11 +67,11 @@ def max_span(info) -> float:
 
 def chunks_for(info, span: float) -> int:
     """The most whole chunks that last no longer than ``span`` D_tar/U0 (at least one)."""
-    steps = span * info.time_unit / info.dt
-    return max(1, int(steps // int(info.steps["log_every"])))
+    chunk = int(info.steps["log_every"]) * info.dt / info.time_unit
+    return max(1, math.floor(span / chunk + 1e-9))
 
 
-def sample_every(info, cfg) -> int:
+def probe_every(info, cfg) -> int:
     """Steps between samples: one a collision time (``grains.steps_per_collision``),
     within a chunk."""
     return max(1, min(int(info.steps["log_every"]), round(cfg.grains.steps_per_collision)))
@@ -119,7 +120,7 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
     """Continue the run in ``run_dir`` from its last checkpoint for ``span`` D_tar/U0
     (whole chunks; or ``chunks`` chunks; default :data:`RUN_SPAN`, or :func:`max_span` if
     less), summing its contacts' dissipation in the control box every ``every`` steps
-    (default :func:`sample_every`); the mean power of each channel (grain mass x U0^3 /
+    (default :func:`probe_every`); the mean power of each channel (grain mass x U0^3 /
     d) and its error are written to ``energy_probe.json`` and returned.
 
     Raises
@@ -135,19 +136,24 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
     log_every = int(info.steps["log_every"])
     longest = max_span(info)
     chunk_span = log_every * info.dt / info.time_unit
+    if longest < chunk_span:
+        raise ConfigError(f"the energy probe needs the jet's tail to stay above the control "
+                          f"box for one chunk ({chunk_span:.3g} D_tar/U0), but the flux line "
+                          f"is only {2 * longest * info.target_width:.3g} d above the box's top "
+                          "(domain.upstream)")
     if chunks is None:
         if span is not None and not 0 < span <= longest:
             raise ConfigError(f"{arg('span')} = {span:g}: must be in (0, {longest:.3g}] "
                               "D_tar/U0 (half the time the jet's tail, not topped up, takes "
                               "from the flux line to the control box)")
         chunks = chunks_for(info, min(RUN_SPAN, longest) if span is None else span)
-    if not 1 <= int(chunks) <= max(1, int(longest / chunk_span)):
+    if not 1 <= int(chunks) <= chunks_for(info, longest):
         raise ConfigError(f"{arg('chunks')} = {chunks}: must be in [1, "
-                          f"{max(1, int(longest / chunk_span))}] (a chunk is {chunk_span:.3g} "
+                          f"{chunks_for(info, longest)}] (a chunk is {chunk_span:.3g} "
                           f"D_tar/U0, and a probe lasts {longest:.3g} at most: half the time "
                           "the jet's tail, not topped up, takes from the flux line to the "
                           "control box)")
-    every = sample_every(info, cfg) if every is None else every
+    every = probe_every(info, cfg) if every is None else every
     if not 1 <= int(every) <= log_every:
         raise ConfigError(f"{arg('every')} = {every}: must be in [1, {log_every}] (a chunk "
                           f"is {log_every} steps)")
@@ -187,6 +193,8 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
                     inside = (np.abs(x) <= half) & (y >= -depth) & (y <= top)
                     for k in SUMS:
                         samples[k].append(float(p[k][inside].sum()))
+                if log_every % int(every):  # the chunk's last steps, as the driver runs them
+                    lmp.command(f"run {log_every % int(every)} pre no post no")
                 progress(f"energy probe: chunk {chunk + 1} of {chunks} "
                          f"({len(samples['normal'])} samples)")
     finally:
@@ -201,7 +209,7 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
     powers["contacts"] = float(total.mean())
     powers["contacts_err"] = float(correlated_error(total)["err"])
     prov = record(cfg)
-    steps = int(chunks) * (log_every // int(every)) * int(every)
+    steps = int(chunks) * log_every
     result = {"from_step": int(state["step"]), "chunks": int(chunks), "every": int(every),
               "samples": len(samples["normal"]), "steps": steps,
               "span": steps * info.dt / info.time_unit,

@@ -555,8 +555,10 @@ def bin_errors(block_fields: Sequence[dict], frames, mean: dict, names) -> dict:
 
     With block weights w_b = frames_b / frames (a block's variance sigma^2 / w_b if the
     window mean's is sigma^2), ``sum_b w_b (f_b - f)^2 / (B - 1)`` has expectation
-    sigma^2 for any true field; for B equal blocks it is the squared standard error of
-    their mean. ``mean`` holds the window's fields (f); NaN where a block or the mean
+    sigma^2 for any true field when f is the blocks' weighted mean; the window's fields
+    are ratios of the summed sums (a velocity is momentum over mass), which differ from
+    that mean by far less than the noise. For B equal blocks it is the squared standard
+    error of their mean. ``mean`` holds the window's fields (f); NaN where a block or the mean
     is NaN, or with fewer than two blocks. Like every block error this is low when the
     blocks are correlated (the fields' slow fluctuations: docs/results.md measures by
     how much, from reruns with other seeds).

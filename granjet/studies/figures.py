@@ -632,6 +632,10 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
                        ("vorticity_median", "vorticity median"))
 #: the medians whose moves the signed fields judge (granjet.studies.fieldcheck)
 MEDIAN_FIELDS = {"divergence_median": "divergence", "vorticity_median": "curl"}
+#: knobs whose run at a seed holds the default's at that seed (a longer window of the same
+#: trajectory; other bins on it): their field differences are not independent of the
+#: default's, so the seed pairs are no yardstick for them and the field test judges none
+EXTENDS_DEFAULT = ("time.average", "analysis.bin_size")
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
@@ -679,8 +683,14 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
             if big:
                 resolved.append(f"{name} at {key} = {x[i]:g}")
         numbers["changes"][name] = rows
-    numbers["fields"] = fieldcheck.field_changes(load(table).get("rows", []), key, default)
-    numbers["median_moves"] = []
+    # the field test, on the runs of the points drawn (finished, with their seeds)
+    rows = [r for r in load(table).get("rows", []) if np.isclose(x, r.get(key, np.nan)).any()]
+    numbers["fields"] = fieldcheck.field_changes(rows, key, default)
+    numbers["fields_missing"] = fieldcheck.missing(rows, key)
+    if key in EXTENDS_DEFAULT:
+        for f in numbers["fields"].values():
+            f["changes"] = []   # kept: the yardsticks, which scale the floors
+    numbers["median_moves"], numbers["field_changes"] = [], []
     for name, field in MEDIAN_FIELDS.items():
         moved = {r[key] for r in numbers["changes"].get(name, []) if r["resolved"]}
         test = {r[key]: r for r in numbers["fields"].get(field, {}).get("changes", [])}
@@ -689,9 +699,9 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
                 # the median moved, the signed field did not: noise, not a change
                 resolved.remove(f"{name} at {key} = {v:g}")
                 numbers["median_moves"].append(f"{name} at {key} = {v:g}")
-        resolved += [f"{field} field at {key} = {r[key]:g}" for r in test.values()
-                     if r["resolved"]]
-    numbers["converged"] = bool(at.size) and not resolved
+        numbers["field_changes"] += [f"the {field} field at {key} = {r[key]:g}"
+                                     for r in test.values() if r["resolved"]]
+    numbers["converged"] = bool(at.size) and not resolved and not numbers["field_changes"]
     numbers["resolved_changes"] = resolved
     widths = sorted({p["jet.width"] for p in pts}) if pts and "jet.width" in pts[0] else []
     fig.suptitle(f"numerical convergence in {label} (default {default:g}); D_jet = "
@@ -711,10 +721,14 @@ def convergence_sentence(name: str, key: str, label: str, numbers: dict) -> str:
                 + (" but a median whose field does not move" if numbers.get("median_moves")
                    else ""))
     else:
+        moved = numbers["resolved_changes"]
+        fields = numbers.get("field_changes", [])
         text = (f"{name} ({label} = {values}): not converged: "
-                + "; ".join(numbers["resolved_changes"])
-                + f" move by more than {RESOLVED:g} errors from the default "
-                  f"{numbers['default']:g}")
+                + ("; ".join(moved) + f" move by more than {RESOLVED:g} errors from the "
+                   f"default {numbers['default']:g}" if moved else "")
+                + ("; " if moved and fields else "")
+                + ("; ".join(fields) + " differ from the default's beyond their seed "
+                   "pairs' yardstick" if fields else ""))
     text += "".join(f"; {verdict}" for verdict in field_verdicts(key, numbers))
     return text + "".join(f"; {verdict}" for verdict in floor_verdicts(numbers))
 
@@ -735,6 +749,12 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
                    f"{len(f['seed_pairs'])}), mean shift {shifts}: "
                    + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
                       else "unchanged"))
+    if key in EXTENDS_DEFAULT and numbers.get("fields"):
+        out.append("no field test: this knob's runs hold the default's trajectory, so "
+                   "seed pairs are no yardstick for their differences")
+    if numbers.get("fields_missing"):
+        out.append(f"{numbers['fields_missing']} runs have no stored field to test "
+                   "(analysed before fields.h5 kept near_region: re-analyse them)")
     if numbers.get("median_moves"):
         out.append("the move of " + ", ".join(numbers["median_moves"]) + " is not in the "
                    "signed field, which is unchanged: a move of the noise under |.|, not "
