@@ -163,22 +163,22 @@ def test_a_coherent_shift_below_the_bins_noise_is_caught_by_its_mean(tmp_path):
     assert not numbers["converged"]
 
 
-def test_only_finished_runs_enter_and_a_window_is_not_judged(tmp_path):
-    """A failed run's fields (here: shifted far off) are left out; a window's runs hold the
-    default's trajectory, so the field test judges none of its values (its median's move
-    then counts) and says why."""
+def test_only_finished_runs_enter_and_a_reanalysis_is_not_judged(tmp_path):
+    """A failed run's fields (here: shifted far off) are left out; an ``analysis.*`` knob's
+    points are the default's trajectory analysed another way, so the field test judges
+    none of its values (its median's move then counts) and says why."""
     rows = _runs(tmp_path, shift=0.0)
     bad = _runs(tmp_path / "bad", shift=10 * ERR)
     rows += [dict(r, status="failed", seed=r["seed"] + 3) for r in bad if r[KEY] == 12.5]
     _, numbers = studies.convergence(_table(rows, median_moves=True), KEY, tmp_path / "d.png",
                                      "steps per collision", 25.0)
     assert numbers["converged"] and len(numbers["fields"]["curl"]["seed_pairs"]) == 9
-    table = _table([dict(r, **{"time.average": r[KEY] / 25 * 8}) for r in rows],
-                   median_moves=True)
+    other = "analysis.blocks"
+    table = _table([dict(r, **{other: r[KEY] / 25 * 4}) for r in rows], median_moves=True)
     for p in table["points"]:
-        p["time.average"] = p[KEY] / 25 * 8
-    _, numbers = studies.convergence(table, "time.average", tmp_path / "w.png", "window", 8.0)
+        p[other] = p[KEY] / 25 * 4
+    _, numbers = studies.convergence(table, other, tmp_path / "b.png", "blocks", 4.0)
     assert all(not f["changes"] for f in numbers["fields"].values())
     assert not numbers["converged"] and not numbers["median_moves"]
-    text = studies.convergence_sentence("window", "time.average", "window", numbers)
-    assert "no field test: this knob's runs hold the default's trajectory" in text
+    text = studies.convergence_sentence("blocks", other, "blocks", numbers)
+    assert "no field test: this knob's points are the default's trajectory" in text

@@ -632,10 +632,10 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
                        ("vorticity_median", "vorticity median"))
 #: the medians whose moves the signed fields judge (granjet.studies.fieldcheck)
 MEDIAN_FIELDS = {"divergence_median": "divergence", "vorticity_median": "curl"}
-#: knobs whose run at a seed holds the default's at that seed (a longer window of the same
-#: trajectory; other bins on it): their field differences are not independent of the
-#: default's, so the seed pairs are no yardstick for them and the field test judges none
-EXTENDS_DEFAULT = ("time.average", "analysis.bin_size")
+#: knobs whose points are the default's trajectory analysed another way (``analysis.*``:
+#: granjet.studies.sweep.trajectory_of): their field differences are not independent of
+#: the default's, so the seed pairs are no yardstick for them and the field test judges none
+SAME_TRAJECTORY = "analysis."
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
@@ -687,7 +687,7 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
     rows = [r for r in load(table).get("rows", []) if np.isclose(x, r.get(key, np.nan)).any()]
     numbers["fields"] = fieldcheck.field_changes(rows, key, default)
     numbers["fields_missing"] = fieldcheck.missing(rows, key)
-    if key in EXTENDS_DEFAULT:
+    if key.startswith(SAME_TRAJECTORY):
         for f in numbers["fields"].values():
             f["changes"] = []   # kept: the yardsticks, which scale the floors
     numbers["median_moves"], numbers["field_changes"] = [], []
@@ -749,9 +749,10 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
                    f"{len(f['seed_pairs'])}), mean shift {shifts}: "
                    + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
                       else "unchanged"))
-    if key in EXTENDS_DEFAULT and numbers.get("fields"):
-        out.append("no field test: this knob's runs hold the default's trajectory, so "
-                   "seed pairs are no yardstick for their differences")
+    if key.startswith(SAME_TRAJECTORY) and numbers.get("fields"):
+        out.append("no field test: this knob's points are the default's trajectory "
+                   "analysed another way, so seed pairs are no yardstick for their "
+                   "differences")
     if numbers.get("fields_missing"):
         out.append(f"{numbers['fields_missing']} runs have no stored field to test "
                    "(analysed before fields.h5 kept near_region: re-analyse them)")
