@@ -111,8 +111,9 @@ def test_a_shifted_field_is_not_converged_whatever_its_median_does(tmp_path):
 
 
 def test_runs_without_stored_fields_leave_the_test_out(tmp_path):
-    rows = [{KEY: v, "seed": 1, "run_dir": str(tmp_path / "none")} for v in VALUES]
-    assert fieldcheck.field_changes(rows, KEY, 25.0) == {}
+    rows = [{KEY: v, "seed": 1, "run_dir": str(tmp_path / "none"), "status": "done"}
+            for v in VALUES]
+    assert fieldcheck.field_changes(rows, KEY, 25.0) == ({}, 3)
 
 
 def test_the_floors_grow_by_the_slow_noise_the_seeds_show(tmp_path):

@@ -65,10 +65,14 @@ def max_span(info) -> float:
     return 0.5 * (info.flux_line - top) / info.target_width
 
 
+def chunk_span(info) -> float:
+    """One chunk of the driver (``log_every`` steps), in D_tar/U0."""
+    return int(info.steps["log_every"]) * info.dt / info.time_unit
+
+
 def chunks_for(info, span: float) -> int:
     """The most whole chunks that last no longer than ``span`` D_tar/U0 (at least one)."""
-    chunk = int(info.steps["log_every"]) * info.dt / info.time_unit
-    return max(1, math.floor(span / chunk + 1e-9))
+    return max(1, math.floor(span / chunk_span(info) + 1e-9))
 
 
 def probe_every(info, cfg) -> int:
@@ -134,11 +138,10 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
     info = read_run(run_dir)
     cfg = load_config(run_dir / CONFIG_FILE)
     log_every = int(info.steps["log_every"])
-    longest = max_span(info)
-    chunk_span = log_every * info.dt / info.time_unit
-    if longest < chunk_span:
+    longest, chunk = max_span(info), chunk_span(info)
+    if longest < chunk:
         raise ConfigError(f"the energy probe needs the jet's tail to stay above the control "
-                          f"box for one chunk ({chunk_span:.3g} D_tar/U0), but the flux line "
+                          f"box for one chunk ({chunk:.3g} D_tar/U0), but the flux line "
                           f"is only {2 * longest * info.target_width:.3g} d above the box's top "
                           "(domain.upstream)")
     if chunks is None:
@@ -149,7 +152,7 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
         chunks = chunks_for(info, min(RUN_SPAN, longest) if span is None else span)
     if not 1 <= int(chunks) <= chunks_for(info, longest):
         raise ConfigError(f"{arg('chunks')} = {chunks}: must be in [1, "
-                          f"{chunks_for(info, longest)}] (a chunk is {chunk_span:.3g} "
+                          f"{chunks_for(info, longest)}] (a chunk is {chunk:.3g} "
                           f"D_tar/U0, and a probe lasts {longest:.3g} at most: half the time "
                           "the jet's tail, not topped up, takes from the flux line to the "
                           "control box)")

@@ -42,36 +42,34 @@ RESOLVED = 2.0
 SHIFT_RESOLVED = 3.0
 
 
-def _near(run_dir, name: str) -> dict | None:
-    """{(bin size, x, y): (value, error)} over a run's near region (the bin size in the
-    key: grids of other bins share no bin, even where their centres coincide), None if
-    its fields.h5 lacks them (analysed before they were stored, or not analysed)."""
+def _near(run_dir) -> dict | None:
+    """Per field of :data:`FIELDS`, {(bin size, x, y): (value, error)} over a run's near
+    region (the bin size in the key: grids of other bins share no bin, even where their
+    centres coincide); None if its fields.h5 lacks them (analysed before they were
+    stored, or not analysed). One read of the file for both fields."""
     try:
         x, y, f, _ = read_fields(Path(run_dir) / FIELDS_FILE)
     except InputFileError:
         return None
-    if "near_region" not in f or f"{name}_err" not in f:
+    if "near_region" not in f or any(f"{name}_err" not in f for name, _ in FIELDS):
         return None
     h = round(float(y[1] - y[0]), 6) if len(y) > 1 else 0.0
     X, Y = np.meshgrid(x, y)
-    m = f["near_region"] & np.isfinite(f[name]) & np.isfinite(f[f"{name}_err"])
-    return {(h, round(float(a), 6), round(float(b), 6)): (float(v), float(e))
-            for a, b, v, e in zip(X[m], Y[m], f[name][m], f[f"{name}_err"][m])}
+    out = {}
+    for name, _ in FIELDS:
+        m = f["near_region"] & np.isfinite(f[name]) & np.isfinite(f[f"{name}_err"])
+        out[name] = {(h, round(float(a), 6), round(float(b), 6)): (float(v), float(e))
+                     for a, b, v, e in zip(X[m], Y[m], f[name][m], f[f"{name}_err"][m])}
+    return out
 
 
-def done_runs(rows, key: str) -> dict[float, list[str]]:
+def _done_runs(rows, key: str) -> dict[float, list[str]]:
     """The finished runs' directories of a sweep table's rows, by their ``key`` value."""
     by_value: dict[float, list] = {}
     for r in rows:
         if r.get("status") == "done" and r.get("run_dir") and r.get(key) is not None:
             by_value.setdefault(float(r[key]), []).append(r["run_dir"])
     return by_value
-
-
-def missing(rows, key: str) -> int:
-    """How many finished runs have no stored field to test (re-analyse them)."""
-    return sum(_near(d, FIELDS[0][0]) is None
-               for dirs in done_runs(rows, key).values() for d in dirs)
 
 
 def _mean(maps: list[dict]) -> dict:
@@ -96,12 +94,12 @@ def compare(a: dict, b: dict) -> dict:
             "shift_err": float(1.0 / math.sqrt(w.sum())), "bins": len(common)}
 
 
-def field_changes(rows, key: str, default: float) -> dict:
+def field_changes(rows, key: str, default: float) -> tuple[dict, int]:
     """Per field: the seed pairs' yardsticks and, per knob value, its field against the
-    default's.
+    default's; and how many finished runs have no stored fields to test (re-analyse them).
 
     ``rows``: a sweep table's per-run rows (with ``key``, ``run_dir``, ``status``; the
-    finished ones count). Returns
+    finished ones count). Returns ``(fields, missing)``, fields
     ``{name: {"seed_pairs": [chi2/dof, ...], "yardstick": mean, "yardstick_sd": sd,
     "shift_scale": the larger of sqrt(yardstick) and the rms of the pairs' shift /
     shift_err (at least 1), "changes": [{key:
@@ -112,12 +110,12 @@ def field_changes(rows, key: str, default: float) -> dict:
     fewer than two seed pairs did, and a value whose bins are not the default's (another
     bin size) has no change listed.
     """
-    by_value = done_runs(rows, key)
-    at = next((v for v in by_value if np.isclose(v, default)), None)
+    stored = {v: [_near(d) for d in dirs] for v, dirs in _done_runs(rows, key).items()}
+    missing = sum(m is None for runs in stored.values() for m in runs)
+    at = next((v for v in stored if np.isclose(v, default)), None)
     out = {}
     for name, _ in FIELDS:
-        maps = {v: [m for m in (_near(d, name) for d in dirs) if m]
-                for v, dirs in by_value.items()}
+        maps = {v: [m[name] for m in runs if m and m[name]] for v, runs in stored.items()}
         pairs = [compare(p, q) for runs in maps.values()
                  for p, q in itertools.combinations(runs, 2)]
         pairs = [c for c in pairs if c["bins"]]
@@ -143,4 +141,4 @@ def field_changes(rows, key: str, default: float) -> dict:
             changes.append({key: v, **c})
         out[name] = {"seed_pairs": chi2, "yardstick": mean, "yardstick_sd": sd,
                      "shift_scale": scale, "changes": changes}
-    return out
+    return out, missing

@@ -684,9 +684,10 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
                 resolved.append(f"{name} at {key} = {x[i]:g}")
         numbers["changes"][name] = rows
     # the field test, on the runs of the points drawn (finished, with their seeds)
-    rows = [r for r in load(table).get("rows", []) if np.isclose(x, r.get(key, np.nan)).any()]
-    numbers["fields"] = fieldcheck.field_changes(rows, key, default)
-    numbers["fields_missing"] = fieldcheck.missing(rows, key)
+    rows = [r for r in load(table).get("rows", [])
+            if r.get(key) is not None and np.isclose(x, r[key]).any()]
+    numbers["fields"], numbers["fields_missing"] = fieldcheck.field_changes(rows, key,
+                                                                            default)
     if key.startswith(SAME_TRAJECTORY):
         for f in numbers["fields"].values():
             f["changes"] = []   # kept: the yardsticks, which scale the floors
