@@ -91,10 +91,14 @@ ROUND_QUICK = {"jet.geometry": ["axisymmetric"], "jet.width": [6.0], "jet.tile_l
                "target.thickness": [3.0], "domain.upstream": [3.0], "domain.side": [1.0],
                "domain.below": [0.75], "output.dump_format": ["binary"],
                "analysis.bin_size": [1.0]}
-ROUND_FULL_SEED = config_mod.load(str(example_path("default3d"))).seed
+_DEFAULT3D = config_mod.load(str(example_path("default3d")))
+ROUND_FULL_SEED = _DEFAULT3D.seed
 ROUND_FULL = {"jet.geometry": ["axisymmetric"], "jet.width": [20.0],
               "jet.repeat_length": [60.0], "output.dump_format": ["binary"],
-              "analysis.bin_size": [1.0]}
+              "analysis.bin_size": [1.0],
+              # default3d's cheaper numerics (licensed by the planar convergence table)
+              "grains.max_overlap": [_DEFAULT3D.grains.max_overlap],
+              "grains.steps_per_collision": [_DEFAULT3D.grains.steps_per_collision]}
 AXISYMMETRIC = {
     "quick": Study("axisymmetric", (
         (dict(ROUND_QUICK, **{"target.width_ratio": [0.5], "time.transient": [10.0],
