@@ -229,5 +229,31 @@ def test_axisymmetric_study_draws_the_round_jet_beside_its_references(tmp_path):
     assert "X = 1: Psi0 43.3" in numbers["sentence"] and "Clanet 49.6" in numbers["sentence"]
     assert numbers["psi0_region_deg"][1] == 48.3 and "(cone rule 48.30 +- 0.40)" in \
         numbers["sentence"]
+    assert "planar_twin" not in numbers  # no planar jet of its grain size given
     # without the planar study in the pool the figure is made all the same
     assert studies.axisymmetric({"versions": {}, "points": pts}, tmp_path / "b.png")[0].exists()
+
+
+def test_the_round_jet_is_set_beside_the_planar_jet_of_its_grain_size(tmp_path):
+    pts = [{"seeds": [12347], "target.width_ratio": x, "jet.width": 20.0, "psi0_deg": psi,
+            "psi0_deg_err": 0.3, "psi0_euler_deg": 50.0, "exit_speed": 0.8 + x / 100,
+            "exit_speed_err": 0.002, "engine_seconds": 1500.0 * x, "atom_steps": 2.2e10 * x}
+           for x, psi in ((0.5, 30.0), (1.0, 47.5), (2.0, 65.0))]
+    twin = {"seeds": [1, 2, 3], "psi0_deg": 50.73, "psi0_deg_err": 0.15, "exit_speed": 0.742,
+            "exit_speed_err": 0.001, "engine_seconds": 213.0, "atom_steps": 3.0e9}
+    _, numbers = studies.axisymmetric({"versions": {}, "points": pts}, tmp_path / "a.png",
+                                      twin=twin)
+    t = numbers["planar_twin"]
+    # the D_tar = D_jet point, not the first or the last
+    assert t["psi0_deg"] == {"round": 47.5, "round_err": 0.3, "planar": 50.73,
+                             "planar_err": 0.15}
+    assert t["exit_speed"]["round"] == pytest.approx(0.81) and t["seeds"] == [1, 2, 3]
+    assert t["round_seeds"] == [12347] and math.isnan(t["target_force"]["round"])
+    assert "(seeds 1, 2, 3): psi0_deg 47.50 +- 0.30 against 50.73 +- 0.15" in t["sentence"]
+    assert "engine 25 against 3.5 CPU min a run" in t["sentence"]
+    assert t["sentence"] in numbers["sentence"]
+    # a twin with no finished run, or a study without its D_tar = D_jet point: no comparison
+    assert "planar_twin" not in studies.axisymmetric(
+        {"versions": {}, "points": pts}, tmp_path / "b.png", twin={"seeds": []})[1]
+    assert "planar_twin" not in studies.axisymmetric(
+        {"versions": {}, "points": [pts[0], pts[2]]}, tmp_path / "c.png", twin=twin)[1]

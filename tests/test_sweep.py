@@ -489,6 +489,22 @@ def test_the_full_round_jet_at_one_ratio_is_the_shipped_default3d_run():
     assert all(c.seed == d3.seed and c.jet == d3.jet for c in cfgs)
 
 
+def test_the_round_jets_planar_twin_is_the_full_scales_20d_default_at_its_seeds():
+    """The full study's round jet (D_jet = 20 d) is set beside the planar base run at 20 d,
+    seeds 1-3 (the grain-size and knob studies' default point); the quick scale runs no
+    planar jet of the round one's 6 d, so it has none."""
+    from pathlib import Path
+
+    from granjet.studies import paper
+
+    full = paper.base_config("full")
+    twins = paper.twin_points("full", full)
+    assert [p.run_dir(Path("P")) for p in twins] == [Path(f"P/seed-{s}") for s in (1, 2, 3)]
+    assert all(p.config(full).jet.geometry == "planar" and p.config(full).jet.width == 20.0
+               for p in twins)
+    assert paper.twin_points("quick", paper.base_config("quick")) == []
+
+
 def test_a_single_seed_point_keeps_its_runs_lower_bound_flag():
     def rows(seeds, flag):
         return [{"k": 1, "seed": s, "status": "done", "psi0_deg": 50.0, "psi0_err_deg": 0.1,

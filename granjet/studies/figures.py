@@ -207,11 +207,18 @@ ROUND_NUMBERS = ("psi0_deg", "psi0_region_deg", "exit_speed", "target_force", "m
                  "euler_speed_rms", "euler_pressure_rms")
 
 
-def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
+#: what the round jet is set beside the planar jet of its grain size with (and the cost)
+TWIN_NUMBERS = ("psi0_deg", "exit_speed", "target_force", "momentum_closure",
+                "feed_load_fraction", "temperature_warm", "engine_seconds", "atom_steps")
+
+
+def axisymmetric(table, path, planar=None, twin=None) -> tuple[Path, dict]:
     """The round jet (issue 24): Psi0 against D_tar/D_jet for the 3D DEM, the axisymmetric
     ideal fluid (each point's own solve, granjet.euler.axisymmetric), Clanet's water-bell
     fit and, from ``planar`` (the target_width study's numbers, if the pool has them), the
-    planar DEM beside the exact planar Euler curve."""
+    planar DEM beside the exact planar Euler curve. ``twin``: the planar jet of the round
+    jet's D_jet at D_tar = D_jet, seeds averaged (a row of :func:`sweep.average`); the
+    numbers then hold ``planar_twin``, the round jet's D_tar = D_jet point beside it."""
     pts = _points(table, "target.width_ratio")
     r = _col(pts, "target.width_ratio")
     y, e = _col(pts, "psi0_deg"), _col(pts, "psi0_deg_err")
@@ -254,7 +261,33 @@ def axisymmetric(table, path, planar=None) -> tuple[Path, dict]:
         + (f" (cone rule {fmt(q, qe)})" if math.isfinite(q) else "")
         + f", ideal fluid {i:.1f}" + (f", Clanet {c:.1f}" if math.isfinite(c) else "")
         for x, p, pe, q, qe, i, c in zip(r, y, e, yf, ef, ideal, numbers["psi0_clanet_deg"]))
+    same = [p for p in pts if p["target.width_ratio"] == 1.0 and p.get("seeds")]
+    if twin and twin.get("seeds") and same:
+        numbers["planar_twin"] = _twin(same[0], twin)
+        numbers["sentence"] += "; " + numbers["planar_twin"]["sentence"]
     return plots.save(fig, path, _prov(table, "round-jet sweep")), numbers
+
+
+def _twin(round_point: dict, planar: dict) -> dict:
+    """The round jet's D_tar = D_jet point beside the planar jet ``planar`` (both
+    :func:`sweep.average` rows): each of :data:`TWIN_NUMBERS`, round and planar, with
+    errors, and a sentence."""
+    out: dict = {"seeds": planar["seeds"], "round_seeds": round_point["seeds"]}
+    parts = []
+    for name in TWIN_NUMBERS:
+        a, b = round_point.get(name, math.nan), planar.get(name, math.nan)
+        ae = round_point.get(f"{name}_err", math.nan)
+        be = planar.get(f"{name}_err", math.nan)
+        out[name] = {"round": a, "round_err": ae, "planar": b, "planar_err": be}
+        if name == "engine_seconds":
+            parts.append(f"engine {a / 60:.0f} against {b / 60:.1f} CPU min a run")
+        elif name == "atom_steps":
+            parts.append(f"{a:.2g} against {b:.2g} atom-steps")
+        else:
+            parts.append(f"{name} {fmt(a, ae)} against {fmt(b, be)}")
+    out["sentence"] = (f"at D_tar = D_jet beside the planar jet of its grain size (seeds "
+                       f"{', '.join(str(s) for s in planar['seeds'])}): " + ", ".join(parts))
+    return out
 
 
 def parameter(table, key, path, label) -> tuple[Path, dict]:

@@ -307,8 +307,8 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
         elif study.name == "stick":
             _, numbers[study.name] = studies.stick_slip(table, path)
         elif study.name == "axisymmetric":
-            _, numbers[study.name] = studies.axisymmetric(table, path,
-                                                          numbers.get("target_width"))
+            _, numbers[study.name] = studies.axisymmetric(
+                table, path, numbers.get("target_width"), _planar_twin(scale, base, out))
         elif study.name in KNOBS:
             label = KNOBS[study.name][1]
             _, numbers[study.name] = studies.convergence(
@@ -362,6 +362,22 @@ def make_paper(scale: str = "quick", out=None, jobs: int = 1,
                           f"what was made); see {log_file}; run the same command again to retry",
                           run_dir=out, returncode=1)
     return result
+
+
+def twin_points(scale: str, base) -> list[Point]:
+    """The planar jet at the round study's D_jet with D_tar = D_jet, at every seed the
+    scale's studies run it (issue 24: the round jet beside the planar of its grain size)."""
+    width = study_points(_study(scale, "axisymmetric"), base)[0].config(base).jet.width
+    want = Point((("jet.width", width),), 0).canonical(base).values
+    return sorted({p.canonical(base) for p in all_points(scale)
+                   if p.canonical(base).values == want}, key=lambda p: p.seed)
+
+
+def _planar_twin(scale: str, base, out: Path) -> dict | None:
+    """:func:`twin_points`' finished runs averaged (a :func:`sweep.average` row), or None."""
+    rows = [sweep_mod.row(p, pool(out), base) for p in twin_points(scale, base)]
+    groups = sweep_mod.average(rows, []) if rows else []
+    return groups[0] if groups and groups[0]["seeds"] else None
 
 
 def _run_numbers(point: Point, where: Path, base) -> dict:
