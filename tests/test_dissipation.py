@@ -182,11 +182,12 @@ def test_granjet_energy_probes_again_and_updates_the_summary(small_run, tmp_path
 
 
 @pytest.mark.lammps
-def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_path):
+def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_path, capsys):
     """A kill during the probe leaves a complete run with neither the probe nor the
     analysis; ``granjet run --resume`` then probes (as the run would have) before it
     analyses: its channels are not lost. (Before 2026-12-18 the resumed run analysed
-    without them: a 20 d study point stopped at its probe lost its dissipation.)"""
+    without them: a 20 d study point stopped at its probe lost its dissipation.) The probe
+    says how far it is, in a few lines (it was silent: 50 min at 80 d)."""
     import shutil
 
     from granjet.cli import main
@@ -206,6 +207,10 @@ def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_pat
     assert probe["span"] == pytest.approx(span, rel=0.1)
     a = json.loads((run_dir / "summary.json").read_text())["analysis"]
     assert math.isfinite(a["energy_closure"]) and a["dissipation_contacts"] > 0.3
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if "energy probe: chunk" in ln]
+    assert 1 <= len(lines) <= contact_probe.PROGRESS_LINES
+    assert f"chunk {probe['chunks']} of {probe['chunks']} (" in lines[-1]
+    assert "min left)" in lines[-1]
 
 
 @pytest.mark.lammps

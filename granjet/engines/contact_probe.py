@@ -65,6 +65,10 @@ def max_span(info) -> float:
     return 0.5 * (info.flux_line - top) / info.target_width
 
 
+#: at most this many progress lines a probe (minutes at 80 d, seconds at 10 d)
+PROGRESS_LINES = 5
+
+
 def chunk_span(info) -> float:
     """One chunk of the driver (``log_every`` steps), in D_tar/U0."""
     return int(info.steps["log_every"]) * info.dt / info.time_unit
@@ -173,6 +177,7 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
     half, depth, top = control_box(info.target_width, info.jet_width, info.box)
     deck = lammps_deck(cfg, restart=str(restart), restart_step=int(state["step"]))
     samples = {k: [] for k in SUMS}
+    report_every = max(1, math.ceil(int(chunks) / PROGRESS_LINES))
     t0 = time.perf_counter()
     cwd = os.getcwd()
     lmp = open_lammps(("-log", "none", "-screen", "none", "-nocite"))
@@ -198,8 +203,11 @@ def probe(run_dir, span: float | None = None, chunks: int | None = None,
                         samples[k].append(float(p[k][inside].sum()))
                 if log_every % int(every):  # the chunk's last steps, as the driver runs them
                     lmp.command(f"run {log_every % int(every)} pre no post no")
-                progress(f"energy probe: chunk {chunk + 1} of {chunks} "
-                         f"({len(samples['normal'])} samples)")
+                if (chunk + 1) % report_every == 0 or chunk + 1 == int(chunks):
+                    spent = time.perf_counter() - t0
+                    progress(f"energy probe: chunk {chunk + 1} of {chunks} "
+                             f"({len(samples['normal'])} samples, {spent / 60:.1f} min, "
+                             f"{spent * (int(chunks) / (chunk + 1) - 1) / 60:.1f} min left)")
     finally:
         os.chdir(cwd)
         lmp.close()

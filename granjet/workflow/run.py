@@ -215,7 +215,7 @@ def _probe_energy(run_dir: Path, cfg: config_mod.Config) -> None:
     log.info(f"energy probe: {contact_probe.RUN_SPAN:g} D_tar/U0 (or what the feed allows), "
              "a sample a collision time")
     try:
-        contact_probe.probe(run_dir, progress=lambda m: None)
+        contact_probe.probe(run_dir)
     except GranjetError as exc:
         log.warning(f"energy probe failed, the run is unharmed: {exc}")
 
