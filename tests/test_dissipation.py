@@ -187,7 +187,7 @@ def test_a_run_killed_in_its_energy_probe_probes_when_resumed(small_run, tmp_pat
     analysis; ``granjet run --resume`` then probes (as the run would have) before it
     analyses: its channels are not lost. (Before 2026-12-18 the resumed run analysed
     without them: a 20 d study point stopped at its probe lost its dissipation.) The probe
-    says how far it is, in a few lines (it was silent: 50 min at 80 d)."""
+    says how far it is, in a few lines (it was silent: 42 min at 80 d)."""
     import shutil
 
     from granjet.cli import main
