@@ -26,6 +26,7 @@ from scipy.stats import chi2 as chi2_dist
 from granjet.analysis import plots
 from granjet.analysis.numbers import fmt
 from granjet.studies import fieldcheck
+from granjet.studies.sweep import ANALYSIS_ONLY
 from granjet.files import read_json
 from granjet.euler import JetImpact
 
@@ -665,10 +666,6 @@ CONVERGENCE_NUMBERS = (("psi0_deg", "Psi0 (deg)"), ("exit_speed", "exit speed (U
                        ("vorticity_median", "vorticity median"))
 #: the medians whose moves the signed fields judge (granjet.studies.fieldcheck)
 MEDIAN_FIELDS = {"divergence_median": "divergence", "vorticity_median": "curl"}
-#: knobs whose points are the default's trajectory analysed another way (``analysis.*``:
-#: granjet.studies.sweep.trajectory_of): their field differences are not independent of
-#: the default's, so the seed pairs are no yardstick for them and the field test judges none
-SAME_TRAJECTORY = "analysis."
 #: a change is resolved when it exceeds this many of its errors (the seed errors of the
 #: two points, in quadrature)
 RESOLVED = 2.0
@@ -721,7 +718,10 @@ def convergence(table, key, path, label, default) -> tuple[Path, dict]:
             if r.get(key) is not None and np.isclose(x, r[key]).any()]
     numbers["fields"], numbers["fields_missing"] = fieldcheck.field_changes(rows, key,
                                                                             default)
-    if key.startswith(SAME_TRAJECTORY):
+    if key.startswith(ANALYSIS_ONLY):
+        # the point is the default's trajectory analysed another way
+        # (granjet.studies.sweep.trajectory_of): its field differences are not independent
+        # of the default's, so the seed pairs are no yardstick and the field test judges none
         for f in numbers["fields"].values():
             f["changes"] = []   # kept: the yardsticks, which scale the floors
     numbers["median_moves"], numbers["field_changes"] = [], []
@@ -783,7 +783,7 @@ def field_verdicts(key: str, numbers: dict) -> list[str]:
                    f"{len(f['seed_pairs'])}), mean shift {shifts}: "
                    + ("changed at " + ", ".join(f"{r[key]:g}" for r in moved) if moved
                       else "unchanged"))
-    if key.startswith(SAME_TRAJECTORY) and numbers.get("fields"):
+    if key.startswith(ANALYSIS_ONLY) and numbers.get("fields"):
         out.append("no field test: this knob's points are the default's trajectory "
                    "analysed another way, so seed pairs are no yardstick for their "
                    "differences")

@@ -25,6 +25,7 @@ import math
 import shutil
 import time
 from dataclasses import dataclass
+from operator import attrgetter
 from pathlib import Path
 
 from granjet import config as config_mod
@@ -93,12 +94,11 @@ ROUND_QUICK = {"jet.geometry": ["axisymmetric"], "jet.width": [6.0], "jet.tile_l
                "analysis.bin_size": [1.0]}
 _DEFAULT3D = config_mod.load(str(example_path("default3d")))
 ROUND_FULL_SEED = _DEFAULT3D.seed
-ROUND_FULL = {"jet.geometry": ["axisymmetric"], "jet.width": [20.0],
-              "jet.repeat_length": [60.0], "output.dump_format": ["binary"],
-              "analysis.bin_size": [1.0],
-              # default3d's cheaper numerics (licensed by the planar convergence table)
-              "grains.max_overlap": [_DEFAULT3D.grains.max_overlap],
-              "grains.steps_per_collision": [_DEFAULT3D.grains.steps_per_collision]}
+#: default3d's settings, read from its file (its cheaper numerics among them, licensed by
+#: the planar convergence table)
+ROUND_FULL = {key: [attrgetter(key)(_DEFAULT3D)] for key in (
+    "jet.geometry", "jet.width", "jet.repeat_length", "output.dump_format",
+    "analysis.bin_size", "grains.max_overlap", "grains.steps_per_collision")}
 AXISYMMETRIC = {
     "quick": Study("axisymmetric", (
         (dict(ROUND_QUICK, **{"target.width_ratio": [0.5], "time.transient": [10.0],
@@ -369,14 +369,13 @@ def twin_points(scale: str, base) -> list[Point]:
     scale's studies run it (issue 24: the round jet beside the planar of its grain size)."""
     width = study_points(_study(scale, "axisymmetric"), base)[0].config(base).jet.width
     want = Point((("jet.width", width),), 0).canonical(base).values
-    return sorted({p.canonical(base) for p in all_points(scale)
-                   if p.canonical(base).values == want}, key=lambda p: p.seed)
+    return sorted((p for p in all_points(scale) if p.values == want), key=lambda p: p.seed)
 
 
 def _planar_twin(scale: str, base, out: Path) -> dict | None:
     """:func:`twin_points`' finished runs averaged (a :func:`sweep.average` row), or None."""
     rows = [sweep_mod.row(p, pool(out), base) for p in twin_points(scale, base)]
-    groups = sweep_mod.average(rows, []) if rows else []
+    groups = sweep_mod.average(rows, [])
     return groups[0] if groups and groups[0]["seeds"] else None
 
 

@@ -235,12 +235,16 @@ def run_order(base: config_mod.Config, points: list[Point]) -> list[Point]:
                                          -plan_mod.estimate(p.config(base))["atom_steps"]))
 
 
+#: the section whose settings change only how a run's dumps are analysed, not the run
+ANALYSIS_ONLY = "analysis."
+
+
 def trajectory_of(point: Point, base: config_mod.Config) -> Point | None:
     """The point whose run is ``point``'s trajectory when ``point`` changes only how the
     dumps are analysed (``analysis.*``: the deck, the packing and every step are the
     same): ``point`` without those changes. None if it changes none of them, or if the
     fields are binned during the run (``output.fields`` other than dumps)."""
-    kept = tuple((k, v) for k, v in point.values if not k.startswith("analysis."))
+    kept = tuple((k, v) for k, v in point.values if not k.startswith(ANALYSIS_ONLY))
     if len(kept) == len(point.values) or point.config(base).output.fields != "dumps":
         return None
     return Point(kept, point.seed).canonical(base)
