@@ -57,19 +57,23 @@ def _paper_pack_script(tmp_path) -> str:
 
 
 def test_the_paper_pack_job_requeues_itself_as_a_sweeps_points_do(tmp_path):
-    """pack.sh (``granjet paper --scale paper``) asks for the time limit's warning and may
-    be requeued, with the sweeps' defaults (SIGTERM 300 s before, 20 requeues), and its
+    """pack.sh and job.sh (``granjet paper --scale paper``) ask for the time limit's
+    warning and may be requeued, with the sweeps' defaults (SIGTERM 300 s before, 20
+    requeues: job.sh no longer submits itself anew without a cap), and their
     trap-and-requeue block is the points' one (one macro, inputs/slurm/requeue.sh.j2)."""
     from granjet.deck.render import render
 
     pack = _paper_pack_script(tmp_path)
-    for line in ("#SBATCH --signal=B:TERM@300", "#SBATCH --requeue",
-                 "#SBATCH --open-mode=append",  # a requeued job's log goes on, not anew
-                 "trap 'kill -TERM $pid 2>/dev/null' TERM",
-                 'if [ $status -eq 143 ] && [ "${SLURM_RESTART_COUNT:-0}" -lt 20 ]; then',
-                 '    scontrol requeue "$SLURM_JOB_ID" && exit 0'):
-        assert line + "\n" in pack, line
-    assert subprocess.run(["bash", "-n"], input=pack, text=True).returncode == 0
+    job = (tmp_path / "job" / "job.sh").read_text()
+    for script in (pack, job):
+        for line in ("#SBATCH --signal=B:TERM@300", "#SBATCH --requeue",
+                     "#SBATCH --open-mode=append",  # a requeued job's log goes on, not anew
+                     "trap 'kill -TERM $pid 2>/dev/null' TERM",
+                     'if [ $status -eq 143 ] && [ "${SLURM_RESTART_COUNT:-0}" -lt 20 ]; then',
+                     '    scontrol requeue "$SLURM_JOB_ID" && exit 0'):
+            assert line + "\n" in script, line
+        assert subprocess.run(["bash", "-n"], input=script, text=True).returncode == 0
+    assert "srun granjet run --resume run &\n" in job and 'sbatch "$SLURM' not in job
     task = {"run_dir": "r", "config": "c", "log": "l", "failed": "f"}
     points = render("slurm/points.sh.j2", tasks=[task], ntasks=1, time="1", signal=300,
                     max_requeues=20, throttle=0, srun_mpi="", what="w", name="n",
@@ -80,7 +84,7 @@ def test_the_paper_pack_job_requeues_itself_as_a_sweeps_points_do(tmp_path):
         return script[start:script.index("scontrol requeue failed", start)].replace(
             ' >>"$LOG"', "")
 
-    assert block(pack) == block(points)
+    assert block(pack) == block(points) == block(job)
 
 
 @pytest.mark.parametrize("restarts,requeued", [(0, True), (20, False)])

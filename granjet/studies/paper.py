@@ -516,9 +516,11 @@ def write_job(out: Path, progress=log.info, source: Path | None = None) -> dict:
     slurm = SlurmOptions()  # the sweeps' defaults: SIGTERM 300 s before, 20 requeues
     write_text_atomic(out / "config.toml", src.read_text())
     write_json_atomic(out / "plan.json", numbers)
+    # both requeued at their limit's warning (slurm/requeue.sh.j2), job.sh resuming the
+    # run and pack.sh the packing
     scripts = {"job.sh": render("slurm/paper.sh.j2", core_hours=core_hours, hours=hours,
-                                limit=max(1, math.ceil(3 * hours)), **est),
-               # requeued at its limit's warning, resuming the packing (paper_pack.sh.j2)
+                                limit=max(1, math.ceil(3 * hours)), signal=slurm.signal,
+                                max_requeues=slurm.max_requeues, **est),
                "pack.sh": render("slurm/paper_pack.sh.j2", ranks=ranks,
                                  packing_minutes=pack_seconds / 60,
                                  pack_limit=max(1, math.ceil(2 * pack_seconds / 3600)),
