@@ -19,6 +19,7 @@ disks' (their key says spheres, and :data:`ALGORITHM_VERSION`).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -36,8 +37,9 @@ from granjet.files import atomic_file
 from granjet.packing import jamming as disks
 from granjet.packing.jamming import Packing, contacts, largest_overlap
 
-#: part of the cache key of sphere packings (bump when their protocol changes)
-ALGORITHM_VERSION = "lammps-fire-jam3d-1"
+#: part of the cache key of sphere packings (bump when their protocol changes). 2: the
+#: pressure the approach stops at is :data:`PRESSURE_TARGET_3D`, not the disks' one.
+ALGORITHM_VERSION = "lammps-fire-jam3d-2"
 
 #: the volume fraction of a just-jammed packing of these spheres (diameters uniform in
 #: [0.8, 1.2] d; random close packing of nearly monodisperse spheres is 0.64; measured
@@ -45,9 +47,21 @@ ALGORITHM_VERSION = "lammps-fire-jam3d-1"
 #: comes out close to the length asked for, and the cost plan counts grains with it
 PHI_JAMMED_3D = derived.PHI_JAMMED_3D
 
-#: the largest overlap, in d, of an accepted jammed state (3D contact forces are ~p d^2,
-#: so the protocol's pressure target gives overlaps of ~1e-6 d)
-PROTOCOL_MAX_OVERLAP = 1e-4
+#: the pressure (over kn) the spheres' approach to jamming aims at: it stops at the first
+#: jammed state below 2.5 times this, 1e-4. The disks' target (5e-7, jamming.PRESSURE_TARGET)
+#: was out of reach for the D_jet = 20 d cell (28 202 spheres): near phi 0.64805 its
+#: states held p/kn 1e-5 to 4e-5 (the jammed branch's p = B (phi - phi_J), B ~ 0.4) but
+#: did not balance their forces to 1e-3 of the aimed pressure within the FIRE cap (212 845
+#: steps, 18 min each), so they counted as unjamming and the bisection closed in on a
+#: bracket of jammed states: 7 capped relaxations, 1.8 CPU h, no packing. Stopping at
+#: p/kn <= 1e-4 leaves the packing 3e-4 above phi_J (p / B) and its overlaps ~1e-4 d, a
+#: hundredth of those the jet's own contacts are built for (grains.max_overlap = 1e-2 d).
+PRESSURE_TARGET_3D = 4e-5
+
+#: the largest overlap, in d, of an accepted jammed state: a mean contact force is
+#: ~0.8 p d^2 (p = z phi <f> / (pi d^2), z = 6, phi = 0.64), its overlap <f>/kn, and the
+#: largest of them ~10 times the mean, so ~8e-4 d at the accepted 1e-4 kn
+PROTOCOL_MAX_OVERLAP = 2e-3
 
 
 @dataclass(frozen=True)
@@ -85,7 +99,10 @@ class SpherePacking(Packing):
         return float("nan")
 
     def contacts(self) -> dict:
-        return contacts(self.positions(), self.diameter, self.periods())
+        # a force-free packing's (:func:`force_free`) contacts are those of the jammed state
+        # it was deflated from: the pairs within its deflation of touching
+        return contacts(self.positions(), self.diameter, self.periods(),
+                        min_overlap=-self.protocol.get("deflated_by", 0.0))
 
     def stats(self) -> dict:
         c = self.contacts()
@@ -120,7 +137,8 @@ def _protocol_3d(polydispersity, grains: int = 0) -> dict:
     m_min = np.pi * (1.0 - a) ** 3 / 6.0
     t_contact = math.pi / math.sqrt(p["kn"] / (0.5 * m_min))
     # random close packing is 0.64, not 0.84: start dilute at 0.3 and quench to 0.58
-    p.update(dt=t_contact / 16.0, start_fraction=0.3, quench_fraction=0.58)
+    p.update(dt=t_contact / 16.0, start_fraction=0.3, quench_fraction=0.58,
+             pressure_target=PRESSURE_TARGET_3D)
     return p
 
 
@@ -228,7 +246,7 @@ def make_sphere_packing(width, length, polydispersity=0.2, seed=12345, *, cache_
         else:
             if progress:
                 progress(f"packing: {packing.n} spheres from cache {path}")
-            return packing
+            return force_free(packing)
     t0 = time.perf_counter()
     checkpoint = disks._Checkpoint(path.with_name(path.stem + ".partial.npz"), path.stem)
     packing = _generate(width, length, polydispersity, seed, progress, checkpoint=checkpoint)
@@ -246,7 +264,27 @@ def make_sphere_packing(width, length, polydispersity=0.2, seed=12345, *, cache_
         progress(f"packing: {packing.n} spheres, jammed at phi {s['packing_fraction']:.4f}, "
                  f"L {packing.length:.2f} d, max overlap {s['max_overlap']:.1e} d, z "
                  f"{s['contact_number']:.3f}, {packing.protocol['wall_time']:.1f} s")
-    return packing
+    return force_free(packing)
+
+
+def force_free(packing: SpherePacking) -> SpherePacking:
+    """The jammed cell with every diameter reduced by its largest overlap: no two spheres
+    overlap, so the jet starts free of the jammed state's pre-stress. (It matters: the
+    jet's contacts are soft, built for overlaps of grains.max_overlap at the impact, and
+    a cell at the approach's p/kn of up to 1e-4 (:data:`PRESSURE_TARGET_3D`) carried a
+    pre-stress that loaded small3d's rigid feed with 4.1 % of the disk's force, against
+    0.3 % from a cell at 1e-6.) Each pair's overlap falls by exactly the reduction, a few
+    1e-4 d: the diameters stay in [0.8, 1.2] d to that, the packing fraction falls by
+    about 3 times it (relative), and the pairs that touched are those within the
+    reduction of touching (:meth:`SpherePacking.contacts`). The cache keeps the jammed
+    cell; this is applied when it is read."""
+    worst = packing.max_overlap()
+    if worst <= 0.0 or "deflated_by" in packing.protocol:
+        return packing
+    shrink = worst + 1e-12  # the rounding of (d_i + d_j) / 2 - r is ~1e-16 d
+    return dataclasses.replace(packing, diameter=packing.diameter - shrink,
+                               protocol=dict(packing.protocol, deflated_by=shrink,
+                                             jammed_max_overlap=worst))
 
 
 def cylinder(packing: SpherePacking) -> SpherePacking:
