@@ -455,6 +455,33 @@ def test_a_bin_size_point_is_analysed_from_its_trajectorys_run(tmp_path, monkeyp
     assert abs(ny[1] / ny[0] - 2) < 0.2  # bins twice as tall
 
 
+def test_a_point_finished_meanwhile_by_another_process_is_not_run_again(tmp_path,
+                                                                       monkeypatch):
+    """A sweep decides what to run when it starts; a point analysed meanwhile by another
+    process is skipped, not started (``granjet run`` would refuse its complete directory
+    and the sweep would call it failed). The stand-in for the first point's run writes
+    the second point's summary, as a `granjet run` of its config elsewhere would."""
+    import shlex
+
+    from granjet import config as config_mod
+    from granjet.studies import sweep
+
+    (tmp_path / "tiny.toml").write_text(TINY)
+    base = config_mod.load(tmp_path / "tiny.toml")
+    first, second = [p.canonical(base) for p in grid({"analysis.bin_size": [2.5, 5.0]}, (7,))]
+    out = (tmp_path / "S").resolve()
+    other = shlex.quote(str(second.run_dir(out)))
+    monkeypatch.setattr(sweep, "GRANJET", [
+        "sh", "-c", f"mkdir -p {other} && echo '{{\"analysis\": {{}}}}' > {other}/summary.json",
+        "granjet"])
+    said = []
+    failed = sweep._run_queue(base, [first, second], out, 1, said.append, "point", False)
+    assert failed == [], said
+    assert said[1] == f"point {first.slug} seed 7: starting", said
+    assert said[-1] == f"point {second.slug} seed 7: done meanwhile, not run", said
+    assert sweep.status(second, out) == "done"
+
+
 def test_the_axisymmetric_study_is_a_round_jet_at_three_ratios_within_the_quick_budget():
     from granjet.config import plan
     from granjet.studies import paper

@@ -244,6 +244,9 @@ def axisymmetric(table, path, planar=None, twin=None) -> tuple[Path, dict]:
         ax.errorbar(r, yf, yerr=ef, fmt="^", mfc="none", capsize=3, color="tab:purple",
                     label="round DEM: cone rule, D_jet/4 below the disk (psi0_region_deg)")
     ax.set_xscale("log")
+    # plain ratios (the log axis's minor labels 3x10^-1, 4x10^-1 overlapped)
+    ax.set_xticks([0.25, 0.5, 1, 2, 4], ["0.25", "0.5", "1", "2", "4"])
+    ax.set_xticks([], minor=True)
     ax.set_xlabel("D_tar / D_jet")
     ax.set_ylabel("Psi0 (deg from the jet axis)")
     ax.set_title(f"the round jet's cone angle against the disk's width; {_seeds_note(pts)}",

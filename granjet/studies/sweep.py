@@ -349,6 +349,11 @@ def _run_queue(base, points, out, jobs, progress, label, longest_first):
         while todo or running:
             while todo and len(running) < max(1, jobs):
                 p, cmd = todo.pop(0)
+                if status(p, out) == "done":
+                    # finished meanwhile by another process (a `granjet run` of its
+                    # config, another sweep on the pool): `granjet run` would refuse it
+                    progress(f"{label} {p.slug} seed {p.seed}: done meanwhile, not run")
+                    continue
                 how = "resuming" if "--resume" in cmd else "starting"
                 progress(f"{label} {p.slug} seed {p.seed}: {how}")
                 with open(log_file(p, out), "ab") as fh:
