@@ -56,9 +56,10 @@ def test_the_jet_is_a_jammed_cylinder_with_a_rough_surface(small3d):
     # random close packing of spheres is 0.64; cut by centres, a cylinder of ~1000 of
     # them keeps it to its count's Poisson noise, 1/sqrt(1000) = 3 %
     assert 0.62 < record["packing_fraction"] < 0.66
-    # the protocol stops at p/kn <= 1e-4: overlaps a few times that (measured 1.8e-4 d at
-    # W = 6 d, L = 12 d), within the bound it checks
-    assert packing["cylinder"] and packing["max_overlap"] < spheres.PROTOCOL_MAX_OVERLAP
+    # the protocol stops at p/kn <= 1e-4 with overlaps a few times that (measured 4.1e-4 d
+    # for this cell), within the bound it checks; read force-free, no pair overlaps
+    assert packing["cylinder"] and packing["max_overlap"] <= 0.0
+    assert 0.0 < packing["protocol"]["deflated_by"] < spheres.PROTOCOL_MAX_OVERLAP
     # the cell it is cut from is jammed and isostatic: z = 2 x 3 contacts per non-rattler
     # (the protocol's stopping pressure leaves a few excess contacts at most)
     assert packing["protocol"]["jammed"]

@@ -14,7 +14,8 @@ The round jet is then the spheres whose centres lie within ``W/2`` of the axis
 (:func:`cylinder`): cut by centres, so its mean packing fraction is the cell's and its
 surface is rough at the grain scale, and it is still periodic along y, so its pieces
 (:func:`granjet.packing.jamming.pieces`) tile seamlessly. Results are cached like the
-disks' (their key says spheres, and :data:`ALGORITHM_VERSION`).
+disks' (their key says spheres, and :data:`ALGORITHM_VERSION`), jammed, and read
+force-free (:func:`force_free`).
 """
 
 from __future__ import annotations
@@ -53,9 +54,9 @@ PHI_JAMMED_3D = derived.PHI_JAMMED_3D
 #: states held p/kn 1e-5 to 4e-5 (the jammed branch's p = B (phi - phi_J), B ~ 0.4) but
 #: did not balance their forces to 1e-3 of the aimed pressure within the FIRE cap (212 845
 #: steps, 18 min each), so they counted as unjamming and the bisection closed in on a
-#: bracket of jammed states: 7 capped relaxations, 1.8 CPU h, no packing. Stopping at
-#: p/kn <= 1e-4 leaves the packing 3e-4 above phi_J (p / B) and its overlaps ~1e-4 d, a
-#: hundredth of those the jet's own contacts are built for (grains.max_overlap = 1e-2 d).
+#: bracket of jammed states (three of the four relaxations after 0.648101 capped; 1.8 CPU
+#: h, no packing). Stopping at p/kn <= 1e-4 leaves the cell ~3e-4 above phi_J (p / B)
+#: with overlaps of a few 1e-4 d; its pre-stress is then taken out (:func:`force_free`).
 PRESSURE_TARGET_3D = 4e-5
 
 #: the largest overlap, in d, of an accepted jammed state: a mean contact force is
