@@ -280,7 +280,7 @@ def force_free(packing: SpherePacking) -> SpherePacking:
     reduction of touching (:meth:`SpherePacking.contacts`). The cache keeps the jammed
     cell; this is applied when it is read."""
     worst = packing.max_overlap()
-    if worst <= 0.0 or "deflated_by" in packing.protocol:
+    if worst <= 0.0:  # (a force-free packing among them)
         return packing
     shrink = worst + 1e-12  # the rounding of (d_i + d_j) / 2 - r is ~1e-16 d
     return dataclasses.replace(packing, diameter=packing.diameter - shrink,
